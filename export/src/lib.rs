@@ -1,0 +1,1 @@
+//! vxs-export: checkpoint -> quantised model file for `vxs-runtime`.

@@ -1,0 +1,1 @@
+//! vxs-trainer: LiDAR simulator, DREAMer-VXS world model and agent, baselines, evaluation.
