@@ -1,1 +1,7 @@
 //! vxs-trainer: LiDAR simulator, DREAMer-VXS world model and agent, baselines, evaluation.
+
+pub mod cli;
+pub mod metrics;
+pub mod policy;
+pub mod render;
+pub mod sim;

@@ -1,0 +1,102 @@
+//! `vxs eval`: a policy on a world for N episodes -> metrics table, metrics.json,
+//! trajectories.png.
+
+use std::path::PathBuf;
+
+use clap::Args;
+use indicatif::{ProgressBar, ProgressStyle};
+
+use super::{CliError, EnvArgs};
+use crate::metrics::{EpisodeMetrics, EpisodeRecorder, Summary};
+use crate::policy::{policy_from_spec, Policy, PolicyContext};
+use crate::render::{render_png, EpisodeTrace};
+use crate::sim::Env;
+
+/// Arguments of `vxs eval`.
+#[derive(Debug, Clone, Args)]
+pub struct EvalArgs {
+    /// The world and its perturbations.
+    #[command(flatten)]
+    pub env: EnvArgs,
+    /// Policy: random (random walk), wall (wall follower) or frontier (frontier exploration).
+    #[arg(long, default_value = "frontier")]
+    pub policy: String,
+    /// Number of episodes; episode i uses seed S + i.
+    #[arg(long, default_value_t = 10)]
+    pub episodes: usize,
+    /// Seed S of the first episode.
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+    /// Directory for metrics.json and trajectories.png (nothing is written without it).
+    #[arg(long, value_name = "DIR")]
+    pub out: Option<PathBuf>,
+}
+
+/// Runs one episode of `policy` in `env` from `seed`.
+pub fn run_episode(
+    env: &mut Env,
+    policy: &mut dyn Policy,
+    seed: u64,
+) -> Result<(EpisodeMetrics, EpisodeTrace), CliError> {
+    let mut obs = env.reset(seed)?;
+    policy.reset(seed);
+    let mut rec = EpisodeRecorder::default();
+    rec.start(env);
+    let mut trace = EpisodeTrace::default();
+    trace.path.push([env.pose().x, env.pose().y]);
+    loop {
+        let a = policy.act(&obs, &PolicyContext::from_env(env))?;
+        let s = env.step(a)?;
+        rec.record(&s);
+        trace.path.push([s.info.pose.x, s.info.pose.y]);
+        obs = s.obs;
+        if s.terminated || s.truncated {
+            trace.collision = s.info.collision;
+            trace.obstacles = env.obstacles().to_vec();
+            return Ok((rec.metrics(), trace));
+        }
+    }
+}
+
+/// Runs `vxs eval`.
+pub fn run(a: &EvalArgs) -> Result<(), CliError> {
+    let mut env = a.env.build()?;
+    let mut policy = policy_from_spec(&a.policy)?;
+    let n = a.episodes.max(1);
+    let bar = ProgressBar::new(n as u64).with_style(
+        ProgressStyle::with_template("{msg} [{bar:30}] {pos}/{len} episodes, eta {eta}")
+            .expect("static template")
+            .progress_chars("=> "),
+    );
+    bar.set_message(format!("{} on {}", policy.name(), a.env.label()));
+    let cells = env.explored().explored().len();
+    let mut counts = vec![0u32; cells];
+    let mut episodes = Vec::with_capacity(n);
+    let mut traces = Vec::with_capacity(n);
+    for i in 0..n {
+        let (m, t) = run_episode(&mut env, policy.as_mut(), a.seed.wrapping_add(i as u64))?;
+        for (c, e) in counts.iter_mut().zip(env.explored().explored()) {
+            *c += *e as u32;
+        }
+        episodes.push(m);
+        traces.push(t);
+        bar.inc(1);
+    }
+    bar.finish_and_clear();
+    let summary = Summary::new(episodes);
+    println!(
+        "{}",
+        summary.markdown(&format!("{} on {}", policy.name(), a.env.label()))
+    );
+    if let Some(dir) = &a.out {
+        let io = |path: PathBuf| move |source| CliError::Io { path, source };
+        std::fs::create_dir_all(dir).map_err(io(dir.clone()))?;
+        let path = dir.join("metrics.json");
+        let json = serde_json::to_string_pretty(&summary).expect("metrics serialise");
+        std::fs::write(&path, json).map_err(io(path.clone()))?;
+        let png = dir.join("trajectories.png");
+        render_png(&png, env.map(), env.explored(), &counts, n, &traces)?;
+        println!("wrote {} and {}", path.display(), png.display());
+    }
+    Ok(())
+}

@@ -1,0 +1,174 @@
+//! The `vxs` command line (clap derive). The binary only parses and calls [`run`].
+
+pub mod eval;
+pub mod render;
+
+use std::path::PathBuf;
+use std::sync::Arc;
+
+use clap::{Args, Parser, Subcommand};
+
+use crate::policy::PolicyError;
+use crate::render::RenderError;
+use crate::sim::{
+    BuiltinEnv, Env, EnvConfig, EnvError, MapError, ObstacleConfig, OccupancyMap, World,
+    WorldError, START_CLEARANCE,
+};
+
+/// DREAMer-VXS: LiDAR exploration simulator, world-model agent and baselines.
+#[derive(Debug, Parser)]
+#[command(name = "vxs", version, about, long_about = None)]
+pub struct Cli {
+    /// What to do.
+    #[command(subcommand)]
+    pub command: Command,
+}
+
+/// Subcommands.
+#[derive(Debug, Subcommand)]
+pub enum Command {
+    /// Run a policy for N episodes; print a metrics table, write metrics.json and
+    /// trajectories.png.
+    ///
+    /// Example: vxs eval --env complex --policy frontier --episodes 10 --out runs/frontier
+    Eval(eval::EvalArgs),
+    /// Run one episode and draw it to a PNG.
+    ///
+    /// Example: vxs render --env maze --policy wall --seed 3 --out maze.png
+    Render(render::RenderArgs),
+    /// Regenerate the built-in map files (developers only).
+    #[command(hide = true)]
+    MakeMaps {
+        /// Output directory.
+        #[arg(long, default_value = "trainer/maps")]
+        out: PathBuf,
+    },
+}
+
+/// Which world and which perturbations (shared by `eval` and `render`).
+#[derive(Debug, Clone, Args)]
+pub struct EnvArgs {
+    /// Built-in environment: simple, complex, maze or dynamic.
+    #[arg(long, conflicts_with = "map", default_value = "simple")]
+    pub env: BuiltinEnv,
+    /// A ROS map_server YAML file to use instead of a built-in map.
+    #[arg(long, value_name = "FILE.yaml")]
+    pub map: Option<PathBuf>,
+    /// Episode length limit (steps of 0.1 s).
+    #[arg(long, default_value_t = 1000)]
+    pub max_steps: usize,
+    /// Std (m) of Gaussian noise on each LiDAR range.
+    #[arg(long, default_value_t = 0.0)]
+    pub sensor_noise: f64,
+    /// Std of Gaussian noise on the commanded v (m/s) and w (rad/s).
+    #[arg(long, default_value_t = 0.0)]
+    pub actuator_noise: f64,
+    /// Fraction of beams masked to "no return" each step (0..1).
+    #[arg(long, default_value_t = 0.0)]
+    pub occlusion: f64,
+    /// Number of moving obstacles (default: 6 on dynamic, 0 elsewhere).
+    #[arg(long)]
+    pub obstacles: Option<usize>,
+}
+
+impl EnvArgs {
+    /// Short label of the world (`complex` or the map file).
+    pub fn label(&self) -> String {
+        match &self.map {
+            Some(p) => p.display().to_string(),
+            None => self.env.name().to_string(),
+        }
+    }
+    /// Loads the map and builds one environment.
+    pub fn build(&self) -> Result<Env, CliError> {
+        let map = match &self.map {
+            Some(p) => OccupancyMap::load(p)?,
+            None => self.env.load_map()?,
+        };
+        let count = self.obstacles.unwrap_or(if self.map.is_some() {
+            0
+        } else {
+            self.env.obstacles()
+        });
+        let cfg = EnvConfig {
+            max_steps: self.max_steps,
+            sensor_noise: self.sensor_noise,
+            actuator_noise: self.actuator_noise,
+            occlusion: self.occlusion,
+            obstacles: ObstacleConfig {
+                count,
+                ..ObstacleConfig::default()
+            },
+            ..EnvConfig::default()
+        };
+        let world = World::new(Arc::new(map), START_CLEARANCE)?;
+        Ok(Env::new(Arc::new(world), cfg)?)
+    }
+}
+
+/// Anything a subcommand can fail with.
+#[derive(Debug, thiserror::Error)]
+pub enum CliError {
+    /// Map loading.
+    #[error(transparent)]
+    Map(#[from] MapError),
+    /// Map unusable for the robot.
+    #[error(transparent)]
+    World(#[from] WorldError),
+    /// Environment.
+    #[error(transparent)]
+    Env(#[from] EnvError),
+    /// Policy.
+    #[error(transparent)]
+    Policy(#[from] PolicyError),
+    /// Picture.
+    #[error(transparent)]
+    Render(#[from] RenderError),
+    /// Output files.
+    #[error("{path}: {source}")]
+    Io {
+        /// The file or directory.
+        path: PathBuf,
+        /// The OS error.
+        source: std::io::Error,
+    },
+}
+
+/// Runs a parsed command line.
+pub fn run(cli: Cli) -> Result<(), CliError> {
+    match cli.command {
+        Command::Eval(a) => eval::run(&a),
+        Command::Render(a) => render::run(&a),
+        Command::MakeMaps { out } => make_maps(&out),
+    }
+}
+
+fn make_maps(out: &std::path::Path) -> Result<(), CliError> {
+    use crate::sim::map::{encode_pgm, encode_yaml};
+    use crate::sim::mapgen;
+    let io = |path: PathBuf| move |source| CliError::Io { path, source };
+    std::fs::create_dir_all(out).map_err(io(out.to_path_buf()))?;
+    for (name, map) in [
+        ("simple", mapgen::simple()),
+        ("complex", mapgen::complex()),
+        ("maze", mapgen::maze()),
+    ] {
+        let pgm = out.join(format!("{name}.pgm"));
+        std::fs::write(&pgm, encode_pgm(&map)).map_err(io(pgm.clone()))?;
+        let yaml = out.join(format!("{name}.yaml"));
+        let text = encode_yaml(&format!("{name}.pgm"), &map);
+        std::fs::write(&yaml, &text).map_err(io(yaml.clone()))?;
+        if name == "complex" {
+            let dy = out.join("dynamic.yaml");
+            std::fs::write(&dy, &text).map_err(io(dy.clone()))?;
+        }
+        println!(
+            "{}: {}x{} cells, {:.1} m^2 free",
+            pgm.display(),
+            map.width(),
+            map.height(),
+            map.free_area()
+        );
+    }
+    Ok(())
+}

@@ -1,0 +1,85 @@
+//! Policies: anything that maps a scan (plus, for classical planners, privileged state) to
+//! an action `[v, w]`. Object safe, so the CLI holds a `Box<dyn Policy>`.
+
+pub mod frontier;
+pub mod random_walk;
+pub mod wall_follower;
+
+pub use frontier::FrontierExplorer;
+pub use random_walk::RandomWalk;
+pub use wall_follower::WallFollower;
+
+use crate::sim::{Env, ExploredGrid, Pose, RobotConfig, Scan, World};
+
+/// What a policy may look at besides the scan. Learned policies use only the scan; the
+/// classical planners use the privileged pose, explored grid and map.
+#[derive(Debug, Clone, Copy)]
+pub struct PolicyContext<'a> {
+    /// True robot pose.
+    pub pose: Pose,
+    /// Explored cells so far.
+    pub explored: &'a ExploredGrid,
+    /// The map and its precomputed clearance field.
+    pub world: &'a World,
+    /// Robot limits.
+    pub robot: RobotConfig,
+    /// Steps taken in the episode.
+    pub step: usize,
+}
+
+impl<'a> PolicyContext<'a> {
+    /// The context of an env's current state.
+    pub fn from_env(env: &'a Env) -> Self {
+        Self {
+            pose: env.pose(),
+            explored: env.explored(),
+            world: env.world(),
+            robot: env.config().robot,
+            step: env.info().step,
+        }
+    }
+}
+
+/// Why a policy could not be built or could not act.
+#[derive(Debug, thiserror::Error)]
+pub enum PolicyError {
+    /// `--policy` names nothing we know.
+    #[error("unknown policy '{0}' (expected random, wall or frontier)")]
+    Unknown(String),
+    /// The policy failed (e.g. a model error in a learned policy).
+    #[error("policy failed: {0}")]
+    Failed(String),
+}
+
+/// A controller. `reset` starts an episode; `act` is called once per step.
+pub trait Policy: Send {
+    /// Short name for tables and file names.
+    fn name(&self) -> String;
+    /// Starts an episode (seed for any randomness the policy has).
+    fn reset(&mut self, seed: u64);
+    /// The action `[v, w]` for the current scan.
+    fn act(&mut self, obs: &Scan, ctx: &PolicyContext<'_>) -> Result<[f32; 2], PolicyError>;
+}
+
+/// Parses `--policy`: `random`, `wall`, `frontier`.
+///
+/// Extension point: later issues add `checkpoint:DIR` (the trainer's actor) and
+/// `runtime:FILE` (an exported model run by vxs-runtime) as further match arms on the
+/// prefix before `:`.
+pub fn policy_from_spec(spec: &str) -> Result<Box<dyn Policy>, PolicyError> {
+    let (kind, _arg) = spec.split_once(':').unwrap_or((spec, ""));
+    match kind {
+        "random" => Ok(Box::new(RandomWalk::default())),
+        "wall" => Ok(Box::new(WallFollower::default())),
+        "frontier" => Ok(Box::new(FrontierExplorer::default())),
+        // "checkpoint" => ..., "runtime" => ...  (issues to come)
+        _ => Err(PolicyError::Unknown(spec.to_string())),
+    }
+}
+
+/// Smallest range over beams `from..=to` degrees (wrapping, e.g. `-30..=30`).
+pub fn min_range(obs: &Scan, from: i32, to: i32) -> f32 {
+    (from..=to)
+        .map(|d| obs[d.rem_euclid(360) as usize])
+        .fold(f32::INFINITY, f32::min)
+}

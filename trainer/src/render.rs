@@ -1,0 +1,193 @@
+//! PNG pictures of episodes: the map, the explored cells (shaded by the share of episodes
+//! that explored them) and each episode's path.
+
+use std::io::BufWriter;
+use std::path::Path;
+
+use crate::sim::{Circle, ExploredGrid, OccupancyMap};
+
+/// Why a picture could not be written.
+#[derive(Debug, thiserror::Error)]
+pub enum RenderError {
+    /// File creation or PNG encoding failed.
+    #[error("{path}: cannot write PNG: {msg}")]
+    Write {
+        /// The file.
+        path: String,
+        /// What went wrong.
+        msg: String,
+    },
+}
+
+/// What to draw of one episode.
+#[derive(Debug, Clone, Default)]
+pub struct EpisodeTrace {
+    /// Robot positions, start first.
+    pub path: Vec<[f64; 2]>,
+    /// Ended in a collision (drawn as a red cross at the end).
+    pub collision: bool,
+    /// Moving obstacles at the end of the episode.
+    pub obstacles: Vec<Circle>,
+}
+
+const PALETTE: [[u8; 3]; 8] = [
+    [31, 119, 180],
+    [255, 127, 14],
+    [44, 160, 44],
+    [148, 103, 189],
+    [140, 86, 75],
+    [227, 119, 194],
+    [23, 190, 207],
+    [188, 189, 34],
+];
+
+struct Canvas<'a> {
+    map: &'a OccupancyMap,
+    scale: usize,
+    w: usize,
+    h: usize,
+    px: Vec<u8>,
+}
+
+impl Canvas<'_> {
+    fn put(&mut self, x: i64, y: i64, c: [u8; 3]) {
+        if x >= 0 && y >= 0 && (x as usize) < self.w && (y as usize) < self.h {
+            let i = (y as usize * self.w + x as usize) * 3;
+            self.px[i..i + 3].copy_from_slice(&c);
+        }
+    }
+    /// World -> pixel (y down).
+    fn to_px(&self, p: [f64; 2]) -> (f64, f64) {
+        let [ox, oy] = self.map.origin();
+        let s = self.scale as f64 / self.map.resolution();
+        ((p[0] - ox) * s, self.h as f64 - (p[1] - oy) * s)
+    }
+    fn dot(&mut self, p: [f64; 2], r: f64, c: [u8; 3]) {
+        let (cx, cy) = self.to_px(p);
+        let ri = r.ceil() as i64;
+        for dy in -ri..=ri {
+            for dx in -ri..=ri {
+                if ((dx * dx + dy * dy) as f64) <= r * r {
+                    self.put(cx as i64 + dx, cy as i64 + dy, c);
+                }
+            }
+        }
+    }
+    fn line(&mut self, a: [f64; 2], b: [f64; 2], c: [u8; 3], thick: f64) {
+        let (ax, ay) = self.to_px(a);
+        let (bx, by) = self.to_px(b);
+        let n = ((bx - ax).abs().max((by - ay).abs()).ceil() as usize).max(1);
+        for k in 0..=n {
+            let t = k as f64 / n as f64;
+            let (x, y) = (ax + t * (bx - ax), ay + t * (by - ay));
+            let r = (thick / 2.0).ceil() as i64;
+            for dy in -r + 1..=r {
+                for dx in -r + 1..=r {
+                    self.put(x as i64 + dx, y as i64 + dy, c);
+                }
+            }
+        }
+    }
+}
+
+/// Draws `map`, explored-cell counts (`counts[i]` of `episodes` explored cell `i` of the
+/// `grid`'s geometry) and the traces into a PNG at `path`.
+pub fn render_png(
+    path: &Path,
+    map: &OccupancyMap,
+    grid: &ExploredGrid,
+    counts: &[u32],
+    episodes: usize,
+    traces: &[EpisodeTrace],
+) -> Result<(), RenderError> {
+    let scale = (900 / map.width().max(map.height())).clamp(1, 8);
+    let (w, h) = (map.width() * scale, map.height() * scale);
+    let mut cv = Canvas {
+        map,
+        scale,
+        w,
+        h,
+        px: vec![0; w * h * 3],
+    };
+    let k = grid.k();
+    for iy in 0..map.height() {
+        for ix in 0..map.width() {
+            let blocked = map.cells()[iy * map.width() + ix];
+            let e = (iy / k) * grid.width() + ix / k;
+            let f = if episodes > 0 {
+                counts.get(e).copied().unwrap_or(0) as f32 / episodes as f32
+            } else {
+                0.0
+            };
+            let c = if blocked {
+                [40, 40, 40]
+            } else {
+                // White -> light blue with the share of episodes that explored the cell.
+                let t = 0.15 + 0.55 * f;
+                let t = if f > 0.0 { t } else { 0.0 };
+                [
+                    (255.0 * (1.0 - t) + 160.0 * t) as u8,
+                    (255.0 * (1.0 - t) + 200.0 * t) as u8,
+                    255,
+                ]
+            };
+            let py = map.height() - 1 - iy;
+            for sy in 0..scale {
+                for sx in 0..scale {
+                    cv.put((ix * scale + sx) as i64, (py * scale + sy) as i64, c);
+                }
+            }
+        }
+    }
+    let thick = (scale as f64).max(2.0);
+    for (n, t) in traces.iter().enumerate() {
+        let col = PALETTE[n % PALETTE.len()];
+        for o in &t.obstacles {
+            cv.dot(
+                [o.x, o.y],
+                o.r / map.resolution() * scale as f64,
+                [120, 120, 120],
+            );
+        }
+        for seg in t.path.windows(2) {
+            cv.line(seg[0], seg[1], col, thick);
+        }
+        if let Some(s) = t.path.first() {
+            cv.dot(*s, 3.0 * thick, col);
+        }
+        if let Some(e) = t.path.last() {
+            if t.collision {
+                let d = 0.3;
+                cv.line(
+                    [e[0] - d, e[1] - d],
+                    [e[0] + d, e[1] + d],
+                    [220, 20, 20],
+                    thick,
+                );
+                cv.line(
+                    [e[0] - d, e[1] + d],
+                    [e[0] + d, e[1] - d],
+                    [220, 20, 20],
+                    thick,
+                );
+            } else {
+                cv.dot(*e, 1.5 * thick, [0, 0, 0]);
+            }
+        }
+    }
+    write_png(path, w, h, &cv.px)
+}
+
+fn write_png(path: &Path, w: usize, h: usize, rgb: &[u8]) -> Result<(), RenderError> {
+    let err = |msg: String| RenderError::Write {
+        path: path.display().to_string(),
+        msg,
+    };
+    let f = std::fs::File::create(path).map_err(|e| err(e.to_string()))?;
+    let mut enc = png::Encoder::new(BufWriter::new(f), w as u32, h as u32);
+    enc.set_color(png::ColorType::Rgb);
+    enc.set_depth(png::BitDepth::Eight);
+    let mut wr = enc.write_header().map_err(|e| err(e.to_string()))?;
+    wr.write_image_data(rgb).map_err(|e| err(e.to_string()))?;
+    wr.finish().map_err(|e| err(e.to_string()))
+}

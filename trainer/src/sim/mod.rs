@@ -1,0 +1,28 @@
+//! The LiDAR exploration simulator of SPEC section 2.
+//!
+//! [`World`] holds what is shared per map (grid, ray caster, start cells); [`Env`] is one
+//! robot with Gymnasium-style `reset(seed)` / `step(action)`; [`VecEnv`] steps many in
+//! parallel. See `docs/simulator.md`.
+
+pub mod builtin;
+pub mod env;
+pub mod explored;
+pub mod lidar;
+pub mod map;
+pub mod mapgen;
+pub mod obstacles;
+pub mod reward;
+pub mod robot;
+pub mod vec_env;
+pub mod world;
+
+pub use builtin::BuiltinEnv;
+pub use env::{Env, EnvConfig, EnvError, Info, Step, START_CLEARANCE};
+pub use explored::ExploredGrid;
+pub use lidar::{Circle, Lidar, Scan, MAX_RANGE, NUM_BEAMS};
+pub use map::{MapError, OccupancyMap};
+pub use obstacles::ObstacleConfig;
+pub use reward::RewardTerms;
+pub use robot::{Pose, RobotConfig};
+pub use vec_env::{episode_seed, VecEnv, VecStep};
+pub use world::{World, WorldError};

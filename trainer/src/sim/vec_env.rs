@@ -1,0 +1,152 @@
+//! N environments stepped in parallel (rayon), with same-step auto-reset.
+//!
+//! Auto-reset: when env `i` terminates or truncates in `step`, its final observation goes to
+//! `final_obs[i]`, its episode metrics to `finished[i]`, and it is reset at once with its
+//! next seed, so `obs[i]` is already the first scan of the new episode (and `info[i]` is
+//! still the final step's info). `terminated[i]` / `truncated[i]` say the returned reward
+//! ended an episode. Env `i`'s `k`-th episode uses [`episode_seed`]`(seed, i, k)`.
+
+use std::sync::Arc;
+
+use rayon::prelude::*;
+
+use super::env::{Env, EnvConfig, EnvError, Info};
+use super::lidar::{Scan, MAX_RANGE, NUM_BEAMS};
+use super::world::World;
+use crate::metrics::{EpisodeMetrics, EpisodeRecorder};
+
+/// Seed of episode `episode` of env `env` in a vector seeded with `seed` (SplitMix64 mix).
+pub fn episode_seed(seed: u64, env: usize, episode: u64) -> u64 {
+    let mut z = seed
+        ^ (env as u64).wrapping_mul(0x9e37_79b9_7f4a_7c15)
+        ^ episode.wrapping_mul(0xd1b5_4a32_d192_ed03);
+    z = (z ^ (z >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
+    z = (z ^ (z >> 27)).wrapping_mul(0x94d0_49bb_1331_11eb);
+    z ^ (z >> 31)
+}
+
+/// Outputs of one batched step; buffers are reused between steps.
+#[derive(Debug, Clone)]
+pub struct VecStep {
+    /// Observation per env (first scan of a new episode where one just ended).
+    pub obs: Vec<Scan>,
+    /// Reward per env.
+    pub reward: Vec<f32>,
+    /// Episode ended by collision.
+    pub terminated: Vec<bool>,
+    /// Episode ended by the step limit.
+    pub truncated: Vec<bool>,
+    /// Info of the step just taken.
+    pub info: Vec<Info>,
+    /// Last observation of the episode that ended (meaningful where done).
+    pub final_obs: Vec<Scan>,
+    /// Metrics of the episode that ended in this step.
+    pub finished: Vec<Option<EpisodeMetrics>>,
+}
+
+/// A vector of environments on one world.
+#[derive(Debug)]
+pub struct VecEnv {
+    envs: Vec<Env>,
+    recorders: Vec<EpisodeRecorder>,
+    episodes: Vec<u64>,
+    seed: u64,
+    out: VecStep,
+}
+
+impl VecEnv {
+    /// `n` envs sharing `world`.
+    pub fn new(world: Arc<World>, cfg: EnvConfig, n: usize) -> Result<Self, EnvError> {
+        let envs = (0..n)
+            .map(|_| Env::new(Arc::clone(&world), cfg))
+            .collect::<Result<Vec<_>, _>>()?;
+        let blank = [MAX_RANGE; NUM_BEAMS];
+        Ok(Self {
+            recorders: (0..n).map(|_| EpisodeRecorder::default()).collect(),
+            envs,
+            episodes: vec![0; n],
+            seed: 0,
+            out: VecStep {
+                obs: vec![blank; n],
+                reward: vec![0.0; n],
+                terminated: vec![false; n],
+                truncated: vec![false; n],
+                info: vec![Info::default(); n],
+                final_obs: vec![blank; n],
+                finished: vec![None; n],
+            },
+        })
+    }
+
+    /// Number of envs.
+    pub fn len(&self) -> usize {
+        self.envs.len()
+    }
+    /// True when there are no envs.
+    pub fn is_empty(&self) -> bool {
+        self.envs.is_empty()
+    }
+    /// The envs (e.g. to build policy contexts).
+    pub fn envs(&self) -> &[Env] {
+        &self.envs
+    }
+
+    /// Resets every env with `episode_seed(seed, i, 0)`; returns the first scans.
+    pub fn reset(&mut self, seed: u64) -> Result<&[Scan], EnvError> {
+        self.seed = seed;
+        let out = &mut self.out;
+        self.envs
+            .par_iter_mut()
+            .zip(self.recorders.par_iter_mut())
+            .zip(out.obs.par_iter_mut())
+            .enumerate()
+            .try_for_each(|(i, ((env, rec), obs))| {
+                *obs = env.reset(episode_seed(seed, i, 0))?;
+                rec.start(env);
+                Ok::<(), EnvError>(())
+            })?;
+        self.episodes.fill(0);
+        Ok(&self.out.obs)
+    }
+
+    /// Steps env `i` with `actions[i]`, in parallel; auto-resets finished envs.
+    pub fn step(&mut self, actions: &[[f32; 2]]) -> Result<&VecStep, EnvError> {
+        assert_eq!(actions.len(), self.envs.len(), "one action per env");
+        let seed = self.seed;
+        let out = &mut self.out;
+        self.envs
+            .par_iter_mut()
+            .zip(self.recorders.par_iter_mut())
+            .zip(self.episodes.par_iter_mut())
+            .zip(out.obs.par_iter_mut())
+            .zip(out.reward.par_iter_mut())
+            .zip(out.terminated.par_iter_mut())
+            .zip(out.truncated.par_iter_mut())
+            .zip(out.info.par_iter_mut())
+            .zip(out.final_obs.par_iter_mut())
+            .zip(out.finished.par_iter_mut())
+            .enumerate()
+            .try_for_each(
+                |(i, (((((((((env, rec), ep), obs), rew), term), trunc), info), fin), done))| {
+                    let s = env.step(actions[i])?;
+                    rec.record(&s);
+                    *rew = s.reward;
+                    *term = s.terminated;
+                    *trunc = s.truncated;
+                    *info = s.info;
+                    *done = None;
+                    if s.terminated || s.truncated {
+                        *fin = s.obs;
+                        *done = Some(rec.finish(env));
+                        *ep += 1;
+                        *obs = env.reset(episode_seed(seed, i, *ep))?;
+                        rec.start(env);
+                    } else {
+                        *obs = s.obs;
+                    }
+                    Ok::<(), EnvError>(())
+                },
+            )?;
+        Ok(&self.out)
+    }
+}
