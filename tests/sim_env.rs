@@ -25,10 +25,13 @@ fn collision_exactly_at_the_boundary() {
     // The wall cell column ix = 0 ends at x = 0.25; a 0.25 m disk at x = 0.5 touches it.
     assert!(!m.disk_collides(0.5, 2.0, 0.25));
     assert!(m.disk_collides(0.5 - 1e-9, 2.0, 0.25));
-    // Corner: cell (0, 0) has its corner at (0.25, 0.25); distance from (0.5, 0.5) is
-    // sqrt(0.125) = 0.35355.
-    assert!(!m.disk_collides(0.5, 0.5, 0.353));
-    assert!(m.disk_collides(0.5, 0.5, 0.354));
+    // Corner: a lone blocked cell [2.0, 2.25]^2; from (1.75, 1.75) its corner is
+    // sqrt(0.125) = 0.353553 m away.
+    let mut cells = m.cells().to_vec();
+    cells[8 * 16 + 8] = true;
+    let m = OccupancyMap::from_cells("pillar", 16, 16, 0.25, [0.0, 0.0], cells).unwrap();
+    assert!(!m.disk_collides(1.75, 1.75, 0.353));
+    assert!(m.disk_collides(1.75, 1.75, 0.354));
 }
 
 #[test]

@@ -2,7 +2,7 @@
 
 use std::sync::Arc;
 
-use vxs_trainer::sim::{Circle, Env, EnvConfig, OccupancyMap, World};
+use vxs_trainer::sim::{Circle, Env, EnvConfig, OccupancyMap, Pose, World};
 
 /// A `w x h` m map at `res` with everything blocked whose cell centre satisfies `blocked`.
 fn map_from(w: f64, h: f64, res: f64, blocked: impl Fn(f64, f64) -> bool) -> OccupancyMap {
@@ -40,7 +40,15 @@ fn box_room_ranges_match_hand_computed_distances() {
     assert!((l.cast(x, y, deg(45.0), &[]) - 2.121_320_34).abs() < 1e-6);
     // Scan with heading 90 deg: beam 0 points at +y (1.5 m), beam 90 at -x (1.0 m).
     let mut out = [0.0; 360];
-    l.scan(x, y, deg(90.0), &[], &mut out);
+    l.scan(
+        &Pose {
+            x,
+            y,
+            theta: deg(90.0),
+        },
+        &[],
+        &mut out,
+    );
     assert!((out[0] - 1.5).abs() < 1e-9);
     assert!((out[90] - 1.0).abs() < 1e-9);
     assert!((out[270] - 2.0).abs() < 1e-9);
@@ -53,7 +61,15 @@ fn no_return_reads_exactly_max_range() {
     });
     let w = World::new(Arc::new(m), 0.5).unwrap();
     let mut out = [0.0; 360];
-    w.lidar().scan(7.0, 7.0, 0.3, &[], &mut out);
+    w.lidar().scan(
+        &Pose {
+            x: 7.0,
+            y: 7.0,
+            theta: 0.3,
+        },
+        &[],
+        &mut out,
+    );
     assert!(out.iter().all(|r| *r == 5.0), "{out:?}");
 }
 
@@ -83,8 +99,8 @@ fn circle_obstacle_exact_intersection() {
     }];
     // Head-on: 2.0 m to the centre minus the radius.
     assert!((w.lidar().cast(3.0, 4.0, 0.0, &c) - 1.5).abs() < 1e-12);
-    // 10 deg: t = 2 cos10 - sqrt(4 cos^2 10 - 3.75) = 1.969616 - 0.359692 = 1.609924.
-    assert!((w.lidar().cast(3.0, 4.0, 10f64.to_radians(), &c) - 1.609_924).abs() < 1e-5);
+    // 10 deg: t = 2 cos10 - sqrt(4 cos^2 10 - 3.75) = 1.969616 - 0.359702 = 1.609914.
+    assert!((w.lidar().cast(3.0, 4.0, 10f64.to_radians(), &c) - 1.609_914).abs() < 1e-5);
     // 20 deg misses (sin 20 * 2 = 0.684 > 0.5): the wall 5 m+ away reads no return.
     assert_eq!(w.lidar().cast(3.0, 4.0, 20f64.to_radians(), &c), 5.0);
 }

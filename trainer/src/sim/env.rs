@@ -370,9 +370,7 @@ impl Env {
             }
         }
         let d_area = self.world.lidar().scan_explore(
-            self.pose.x,
-            self.pose.y,
-            self.pose.theta,
+            &self.pose,
             &self.circles,
             &self.skip,
             &mut self.explored,
@@ -421,6 +419,15 @@ impl Env {
                 return Some(Pose { x, y, theta });
             }
         }
-        None
+        // Cell centres have the clearance from the map by construction; only moving
+        // obstacles can rule them all out.
+        let c = cells[self.world_rng.random_range(0..cells.len())] as usize;
+        let x = ox + (c % map.width()) as f64 * res + 0.5 * res;
+        let y = oy + (c / map.width()) as f64 * res + 0.5 * res;
+        let ok = keep_out
+            .iter()
+            .chain(&self.circles)
+            .all(|k| (k.x - x).hypot(k.y - y) >= k.r + clearance);
+        ok.then_some(Pose { x, y, theta: 0.0 })
     }
 }

@@ -7,6 +7,7 @@
 
 use super::explored::ExploredGrid;
 use super::map::OccupancyMap;
+use super::robot::Pose;
 
 /// Beams per scan; beam `i` points `i` degrees counter-clockwise from the heading.
 pub const NUM_BEAMS: usize = 360;
@@ -109,9 +110,10 @@ impl Lidar {
         self.traverse::<false>(x, y, dx, dy, t, None)
     }
 
-    /// A full scan from pose `(x, y, heading)` into `out` (metres, `MAX_RANGE` = no return).
-    pub fn scan(&self, x: f64, y: f64, heading: f64, circles: &[Circle], out: &mut [f64; 360]) {
-        let (ch, sh) = (heading.cos(), heading.sin());
+    /// A full scan from `pose` into `out` (metres, `MAX_RANGE` = no return).
+    pub fn scan(&self, pose: &Pose, circles: &[Circle], out: &mut [f64; NUM_BEAMS]) {
+        let (x, y) = (pose.x, pose.y);
+        let (ch, sh) = (pose.theta.cos(), pose.theta.sin());
         for i in 0..NUM_BEAMS {
             let dx = ch * self.cos[i] - sh * self.sin[i];
             let dy = sh * self.cos[i] + ch * self.sin[i];
@@ -124,15 +126,14 @@ impl Lidar {
     /// still measured but explore nothing. Returns the newly explored free area (m^2).
     pub fn scan_explore(
         &self,
-        x: f64,
-        y: f64,
-        heading: f64,
+        pose: &Pose,
         circles: &[Circle],
         skip: &[bool; NUM_BEAMS],
         explored: &mut ExploredGrid,
         out: &mut [f64; NUM_BEAMS],
     ) -> f64 {
-        let (ch, sh) = (heading.cos(), heading.sin());
+        let (x, y) = (pose.x, pose.y);
+        let (ch, sh) = (pose.theta.cos(), pose.theta.sin());
         let before = explored.explored_m2();
         for i in 0..NUM_BEAMS {
             let dx = ch * self.cos[i] - sh * self.sin[i];

@@ -32,15 +32,19 @@ pub struct World {
 
 impl World {
     /// Precomputes the ray caster, the clearance field and the start cells (cells whose
-    /// centre is at least `start_clearance` m from anything blocked).
+    /// centre is provably at least `start_clearance` m from anything blocked).
     pub fn new(map: Arc<OccupancyMap>, start_clearance: f64) -> Result<Self, WorldError> {
         let explored_template = ExploredGrid::new(&map);
         let lidar = Lidar::new(&map, &explored_template);
         let clearance = chamfer(&map);
+        // Conservative: the 8-neighbour chamfer overestimates the Euclidean centre-to-centre
+        // distance by at most 8.24%, and a blocked square is at most res/sqrt(2) closer than
+        // its centre, so every start cell's centre has the full clearance.
+        let slack = map.resolution() * std::f64::consts::FRAC_1_SQRT_2;
         let start_cells: Vec<u32> = clearance
             .iter()
             .enumerate()
-            .filter(|(_, c)| **c as f64 >= start_clearance)
+            .filter(|(_, c)| **c as f64 / 1.0824 - slack >= start_clearance)
             .map(|(i, _)| i as u32)
             .collect();
         if start_cells.is_empty() {
