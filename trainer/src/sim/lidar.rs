@@ -114,11 +114,11 @@ impl Lidar {
     pub fn scan(&self, pose: &Pose, circles: &[Circle], out: &mut [f64; NUM_BEAMS]) {
         let (x, y) = (pose.x, pose.y);
         let (ch, sh) = (pose.theta.cos(), pose.theta.sin());
-        for i in 0..NUM_BEAMS {
+        for (i, o) in out.iter_mut().enumerate() {
             let dx = ch * self.cos[i] - sh * self.sin[i];
             let dy = sh * self.cos[i] + ch * self.sin[i];
             let t = self.circles_limit(x, y, dx, dy, circles);
-            out[i] = self.traverse::<false>(x, y, dx, dy, t, None);
+            *o = self.traverse::<false>(x, y, dx, dy, t, None);
         }
     }
 
@@ -135,11 +135,11 @@ impl Lidar {
         let (x, y) = (pose.x, pose.y);
         let (ch, sh) = (pose.theta.cos(), pose.theta.sin());
         let before = explored.explored_m2();
-        for i in 0..NUM_BEAMS {
+        for (i, o) in out.iter_mut().enumerate() {
             let dx = ch * self.cos[i] - sh * self.sin[i];
             let dy = sh * self.cos[i] + ch * self.sin[i];
             let t = self.circles_limit(x, y, dx, dy, circles);
-            out[i] = if skip[i] {
+            *o = if skip[i] {
                 self.traverse::<false>(x, y, dx, dy, t, None)
             } else {
                 self.traverse::<true>(x, y, dx, dy, t, Some(explored))

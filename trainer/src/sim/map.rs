@@ -320,7 +320,8 @@ fn pixel_is_free(v: u16, maxval: u16, y: &MapYaml) -> bool {
     }
     let f = v as f64 / maxval as f64;
     let p = if y.negate == 1 { f } else { 1.0 - f };
-    p < y.free_thresh && !(p > y.occupied_thresh)
+    // free_thresh <= occupied_thresh (checked), so a free pixel is never occupied.
+    p < y.free_thresh
 }
 
 /// A decoded grey image.

@@ -122,7 +122,7 @@ pub fn maze() -> OccupancyMap {
     let mut east = vec![false; nx * ny];
     let mut north = vec![false; nx * ny];
     let mut seen = vec![false; nx * ny];
-    let mut rng = SplitMix(0x5eed_0f_3a2e);
+    let mut rng = SplitMix(0x005e_ed0f_3a2e);
     let mut stack = vec![0usize];
     seen[0] = true;
     while let Some(&cur) = stack.last() {
