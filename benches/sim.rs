@@ -21,10 +21,67 @@ fn poses(world: &Arc<World>, n: usize) -> Vec<Pose> {
         .collect()
 }
 
+/// CPU time (s) this thread has used, from /proc (Linux); None elsewhere. On a shared
+/// machine wall-clock figures include time spent waiting for a core, CPU time does not.
+fn thread_cpu_seconds() -> Option<f64> {
+    let s = std::fs::read_to_string("/proc/thread-self/stat").ok()?;
+    let rest = &s[s.rfind(')')? + 2..];
+    let f: Vec<&str> = rest.split_whitespace().collect();
+    // Fields 14 and 15 of stat (utime, stime) are 11 and 12 after the command name.
+    let ticks: f64 = f.get(11)?.parse::<f64>().ok()? + f.get(12)?.parse::<f64>().ok()?;
+    Some(ticks / 100.0)
+}
+
+/// Prints operations per CPU-second of `f` run `n` times.
+fn cpu_rate(label: &str, n: usize, mut f: impl FnMut(usize)) {
+    let (Some(t0), w0) = (thread_cpu_seconds(), std::time::Instant::now()) else {
+        return;
+    };
+    for i in 0..n {
+        f(i);
+    }
+    let (t1, w1) = (thread_cpu_seconds().unwrap(), w0.elapsed().as_secs_f64());
+    println!(
+        "{label}: {:.0} per CPU-second ({:.0} per wall-second, {n} runs)",
+        n as f64 / (t1 - t0).max(0.01),
+        n as f64 / w1
+    );
+}
+
 fn bench(c: &mut Criterion) {
     let map = Arc::new(BuiltinEnv::Complex.load_map().unwrap());
     let world = Arc::new(World::new(map, 0.5).unwrap());
     let ps = poses(&world, 64);
+
+    let mut out = [0.0; 360];
+    cpu_rate("cpu-time scan_360 (complex)", 20_000, |i| {
+        world.lidar().scan(&ps[i % ps.len()], &[], &mut out);
+        black_box(&out);
+    });
+    let mut ex = world.new_explored();
+    let skip = [false; 360];
+    cpu_rate(
+        "cpu-time scan_360_with_explored_grid (complex)",
+        20_000,
+        |i| {
+            if i % 1000 == 0 {
+                ex.clear();
+            }
+            black_box(
+                world
+                    .lidar()
+                    .scan_explore(&ps[i % ps.len()], &[], &skip, &mut ex, &mut out),
+            );
+        },
+    );
+    let mut env = Env::new(Arc::clone(&world), EnvConfig::default()).unwrap();
+    env.reset(0).unwrap();
+    cpu_rate("cpu-time env_1 steps (complex)", 20_000, |i| {
+        let s = env.step([0.3, 0.2]).unwrap();
+        if s.terminated || s.truncated {
+            env.reset(i as u64).unwrap();
+        }
+    });
 
     let mut g = c.benchmark_group("lidar_complex");
     g.throughput(Throughput::Elements(1));

@@ -114,3 +114,33 @@ fn first_scan_of_a_convex_room_explores_all_of_it() {
     assert!(c > 0.999 && c <= 1.0 + 1e-9, "coverage {c}");
     assert_eq!(env.info().d_area, 0.0);
 }
+
+#[test]
+fn fast_scan_agrees_with_the_cell_by_cell_traversal() {
+    // `scan` jumps through open space; `scan_explore` walks every cell. Same ranges.
+    for env in [
+        vxs_trainer::sim::BuiltinEnv::Maze,
+        vxs_trainer::sim::BuiltinEnv::Complex,
+    ] {
+        let world = Arc::new(World::new(Arc::new(env.load_map().unwrap()), 0.5).unwrap());
+        let mut env = Env::new(Arc::clone(&world), EnvConfig::default()).unwrap();
+        let mut ex = world.new_explored();
+        let (mut a, mut b) = ([0.0; 360], [0.0; 360]);
+        for seed in 0..30 {
+            env.reset(seed).unwrap();
+            let p = env.pose();
+            world.lidar().scan(&p, &[], &mut a);
+            world
+                .lidar()
+                .scan_explore(&p, &[], &[false; 360], &mut ex, &mut b);
+            for i in 0..360 {
+                assert!(
+                    (a[i] - b[i]).abs() < 1e-9,
+                    "seed {seed} beam {i}: {} vs {}",
+                    a[i],
+                    b[i]
+                );
+            }
+        }
+    }
+}

@@ -55,6 +55,9 @@ pub struct Lidar {
     sin: [f64; NUM_BEAMS],
     /// Padded grid, 1 = blocked; `(w + 2) x (h + 2)`, padding ring blocked.
     grid: Vec<u8>,
+    /// Padded, in cells: a lower bound on the distance from any point of the cell to any
+    /// blocked cell (0 on and next to blocked cells). Lets `scan` jump through open space.
+    safe: Vec<f32>,
     stride: usize,
     res: f64,
     origin: [f64; 2],
@@ -67,13 +70,21 @@ pub struct Lidar {
 
 impl Lidar {
     /// Builds the caster for `map`; `explored` fixes the explored-grid geometry.
-    pub fn new(map: &OccupancyMap, explored: &ExploredGrid) -> Self {
+    /// `clearance` is the map's chamfer field (see [`super::World::clearance`]).
+    pub fn new(map: &OccupancyMap, explored: &ExploredGrid, clearance: &[f32]) -> Self {
         let (w, h) = (map.width(), map.height());
         let stride = w + 2;
         let mut grid = vec![1u8; stride * (h + 2)];
+        let mut safe = vec![0f32; stride * (h + 2)];
+        let inv = 1.0 / map.resolution() as f32;
         for iy in 0..h {
             for ix in 0..w {
                 grid[(iy + 1) * stride + ix + 1] = map.cells()[iy * w + ix] as u8;
+                // The chamfer overestimates Euclidean distance by at most 8.24%; a point in
+                // the cell and a point of the blocked cell are at most sqrt(2)/2 cell from
+                // their centres each.
+                let c = clearance[iy * w + ix] * inv / 1.0824 - std::f32::consts::SQRT_2;
+                safe[(iy + 1) * stride + ix + 1] = c.max(0.0);
             }
         }
         let k = explored.k();
@@ -94,6 +105,7 @@ impl Lidar {
             cos,
             sin,
             grid,
+            safe,
             stride,
             res: map.resolution(),
             origin: map.origin(),
@@ -107,7 +119,7 @@ impl Lidar {
     pub fn cast(&self, x: f64, y: f64, angle: f64, circles: &[Circle]) -> f64 {
         let (dx, dy) = (angle.cos(), angle.sin());
         let t = self.circles_limit(x, y, dx, dy, circles);
-        self.traverse::<false>(x, y, dx, dy, t, None)
+        self.march(x, y, dx, dy, t)
     }
 
     /// A full scan from `pose` into `out` (metres, `MAX_RANGE` = no return).
@@ -118,7 +130,7 @@ impl Lidar {
             let dx = ch * self.cos[i] - sh * self.sin[i];
             let dy = sh * self.cos[i] + ch * self.sin[i];
             let t = self.circles_limit(x, y, dx, dy, circles);
-            *o = self.traverse::<false>(x, y, dx, dy, t, None);
+            *o = self.march(x, y, dx, dy, t);
         }
     }
 
@@ -157,6 +169,67 @@ impl Lidar {
             }
         }
         t
+    }
+
+    /// Same result as the plain traversal, faster in open space: jump by the safe distance
+    /// while it is at least 2 cells, walk cells (DDA) near obstacles.
+    #[inline(always)]
+    fn march(&self, x: f64, y: f64, dx: f64, dy: f64, t_max: f64) -> f64 {
+        let inv = 1.0 / self.res;
+        let px0 = (x - self.origin[0]) * inv + 1.0;
+        let py0 = (y - self.origin[1]) * inv + 1.0;
+        let limit = t_max * inv;
+        let no_hit = if t_max < self.max_range {
+            t_max
+        } else {
+            MAX_RANGE as f64
+        };
+        let w = self.stride as isize;
+        let h = (self.grid.len() / self.stride) as isize;
+        let (fx, fy) = (px0.floor() as isize, py0.floor() as isize);
+        if fx < 0 || fy < 0 || fx >= w || fy >= h || self.grid[(fy * w + fx) as usize] != 0 {
+            return 0.0;
+        }
+        let grid = &self.grid[..];
+        let safe = &self.safe[..];
+        let mut t0 = 0.0;
+        loop {
+            let (px, py) = (px0 + t0 * dx, py0 + t0 * dy);
+            let mut idx = (py.floor() as isize * w + px.floor() as isize) as usize;
+            let s = safe[idx] as f64;
+            if s >= 2.0 {
+                t0 += s;
+                if t0 >= limit {
+                    return no_hit;
+                }
+                continue;
+            }
+            let (sx, tdx, mut tmx) = axis(px, dx);
+            let (sy, tdy, mut tmy) = axis(py, dy);
+            let (step_x, step_y) = (sx, sy * w);
+            loop {
+                let along_x = tmx < tmy;
+                let t = if along_x { tmx } else { tmy };
+                tmx += if along_x { tdx } else { 0.0 };
+                tmy += if along_x { 0.0 } else { tdy };
+                idx = (idx as isize + if along_x { step_x } else { step_y }) as usize;
+                if t0 + t >= limit {
+                    return no_hit;
+                }
+                if grid[idx] != 0 {
+                    return (t0 + t) * self.res;
+                }
+                let s = safe[idx] as f64;
+                if s >= 4.0 {
+                    // The entry point lies in this cell, so its safe distance holds there.
+                    t0 += t + s;
+                    if t0 >= limit {
+                        return no_hit;
+                    }
+                    break;
+                }
+            }
+        }
     }
 
     /// Walks the cells of the ray up to `t_max` metres; returns the range to the first
@@ -200,18 +273,15 @@ impl Lidar {
                     e.mark(c as usize);
                 }
             }
-            let t;
-            if tmx < tmy {
-                t = tmx;
-                tmx += tdx;
-                ix += sx;
-                idx = (idx as isize + step_x) as usize;
-            } else {
-                t = tmy;
-                tmy += tdy;
-                iy += sy;
-                idx = (idx as isize + step_y) as usize;
-            }
+            // Branch-free step (selects compile to conditional moves): which axis is
+            // crossed next is a coin flip the branch predictor cannot learn.
+            let along_x = tmx < tmy;
+            let t = if along_x { tmx } else { tmy };
+            tmx += if along_x { tdx } else { 0.0 };
+            tmy += if along_x { 0.0 } else { tdy };
+            ix += if along_x { sx } else { 0 };
+            iy += if along_x { 0 } else { sy };
+            idx = (idx as isize + if along_x { step_x } else { step_y }) as usize;
             if t >= limit {
                 return if t_max < self.max_range {
                     t_max

@@ -35,8 +35,8 @@ impl World {
     /// centre is provably at least `start_clearance` m from anything blocked).
     pub fn new(map: Arc<OccupancyMap>, start_clearance: f64) -> Result<Self, WorldError> {
         let explored_template = ExploredGrid::new(&map);
-        let lidar = Lidar::new(&map, &explored_template);
         let clearance = chamfer(&map);
+        let lidar = Lidar::new(&map, &explored_template, &clearance);
         // Conservative: the 8-neighbour chamfer overestimates the Euclidean centre-to-centre
         // distance by at most 8.24%, and a blocked square is at most res/sqrt(2) closer than
         // its centre, so every start cell's centre has the full clearance.
