@@ -1,8 +1,16 @@
 //! `vxs`: the DREAMer-VXS command line. Parses arguments and hands over to the library.
+use std::process::ExitCode;
+
 use clap::Parser;
 
-fn main() -> anyhow::Result<()> {
+fn main() -> ExitCode {
     let cli = vxs_trainer::cli::Cli::parse();
-    vxs_trainer::cli::run(cli)?;
-    Ok(())
+    match vxs_trainer::cli::run(cli) {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            // Library errors already name the file and the problem; one line is enough.
+            eprintln!("error: {e}");
+            ExitCode::FAILURE
+        }
+    }
 }
