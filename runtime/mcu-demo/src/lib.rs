@@ -1,0 +1,41 @@
+//! Board support for the DREAMer-VXS firmware on QEMU's `mps2-an500` (Cortex-M7).
+//!
+//! Everything the binaries share: semihosting output and exit (so QEMU ends with the
+//! firmware's status), an instruction counter built on SysTick, a global allocator that
+//! fails the run if anything allocates, stack painting for the peak-RAM figure, and the
+//! linker-symbol arithmetic for the flash and RAM figures.
+#![no_std]
+#![deny(missing_docs)]
+
+pub mod alloc_trap;
+pub mod counter;
+pub mod kernels;
+pub mod memory;
+
+use cortex_m_semihosting::debug;
+pub use cortex_m_semihosting::hprintln;
+
+/// Ends the QEMU run: status 0 when `ok`, non-zero otherwise (semihosting `SYS_EXIT`).
+pub fn exit(ok: bool) -> ! {
+    debug::exit(if ok {
+        debug::EXIT_SUCCESS
+    } else {
+        debug::EXIT_FAILURE
+    });
+    // Only reached without a debugger/semihosting host; spin rather than return.
+    loop {
+        cortex_m::asm::bkpt();
+    }
+}
+
+/// Prints `mcu: FAIL <why>` and ends the run with a non-zero status.
+pub fn fail(why: &str) -> ! {
+    hprintln!("mcu: FAIL {}", why);
+    exit(false)
+}
+
+#[panic_handler]
+fn panic(info: &core::panic::PanicInfo) -> ! {
+    hprintln!("mcu: FAIL panic: {}", info);
+    exit(false)
+}
