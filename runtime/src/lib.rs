@@ -1,10 +1,64 @@
 //! vxs-runtime: runs an exported DREAMer-VXS exploration policy on the robot.
 //!
-//! `#![no_std]`, no allocation inside a step, no panic on any input. See `docs/` for the
-//! model-file format and the equations as implemented.
+//! Why it looks the way it does: the same code must run on a Linux host and on a Cortex-M7
+//! with a fixed 10 Hz budget, so it is `no_std`, never allocates (the caller hands in one
+//! workspace slice, sized by [`workspace_len`]), never panics on any input (malformed files
+//! and NaN scans are errors or defined results), and does the same work every step.
+//! Weights are borrowed from the model file's bytes; `docs/model-format.md` describes the
+//! file byte by byte and `docs/runtime.md` the design and invariants.
+//!
+//! ```ignore
+//! let model = Model::from_bytes(bytes)?;
+//! let mut ws = vec![0.0f32; model.workspace_len()];
+//! let mut policy = Policy::new(&model, &mut ws)?;
+//! let action = policy.step(&scan_360_metres)?;
+//! ```
 #![cfg_attr(not(test), no_std)]
 #![deny(missing_docs)]
 
+#[cfg(feature = "std")]
+extern crate std;
+
 pub mod arch;
+mod activation;
+mod conv;
+mod crc;
+mod error;
+pub mod format;
+mod gru;
+mod layout;
+mod linear;
+mod mlp;
+mod model;
+mod policy;
+mod quant;
+mod scan;
+#[cfg(feature = "std")]
+pub mod writer;
 
 pub use arch::{Arch, ArchError};
+pub use crc::crc32;
+pub use error::Error;
+pub use format::{Heads, Precision};
+pub use layout::workspace_len;
+pub use model::Model;
+pub use policy::{Action, Imagined, Policy, StepReport};
+pub use scan::{observe, LaserScan};
+#[cfg(feature = "std")]
+pub use writer::{ModelWriter, WriteError};
+
+/// Embeds a model file with the 16-byte alignment [`Model::from_bytes`] needs for its
+/// in-place f32 reads; evaluates to a `&'static [u8]`.
+///
+/// ```ignore
+/// static MODEL: &[u8] = vxs_runtime::include_model!("../policy.vxs");
+/// ```
+#[macro_export]
+macro_rules! include_model {
+    ($path:expr) => {{
+        #[repr(C, align(16))]
+        struct Aligned<B: ?Sized>(B);
+        static ALIGNED: &Aligned<[u8]> = &Aligned(*include_bytes!($path));
+        &ALIGNED.0
+    }};
+}

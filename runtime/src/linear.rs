@@ -1,0 +1,163 @@
+//! Linear layers `y = W x + b` over weights borrowed from the model file.
+//!
+//! One matrix-vector product per call: f32 through faer's row-major matvec (which does not
+//! allocate), int8 / int4 through hand-written integer loops.
+
+use faer::linalg::matmul::matmul;
+use faer::{Accum, ColMut, ColRef, MatRef, Par};
+
+use crate::format::INT4_GROUP;
+
+/// A weight matrix in one of the file's precisions, rows contiguous.
+#[derive(Clone, Copy, Debug)]
+pub(crate) enum Weights<'a> {
+    /// `rows * cols` values.
+    F32(&'a [f32]),
+    /// `rows * cols` values and one scale per row.
+    Int8 { q: &'a [i8], scales: &'a [f32] },
+    /// `rows * groups * 16` bytes and `rows * groups` scales.
+    Int4 { q: &'a [u8], scales: &'a [f32] },
+}
+
+/// A dense layer; shapes were checked against the [`crate::Arch`] when the model loaded.
+#[derive(Clone, Copy, Debug)]
+pub(crate) struct Linear<'a> {
+    pub rows: usize,
+    pub cols: usize,
+    pub w: Weights<'a>,
+    pub b: &'a [f32],
+}
+
+impl<'a> Linear<'a> {
+    /// Bytes of weights (and scales) one forward pass reads.
+    pub fn weight_bytes(&self) -> usize {
+        let b = self.b.len() * 4;
+        b + match self.w {
+            Weights::F32(w) => w.len() * 4,
+            Weights::Int8 { q, scales } => q.len() + scales.len() * 4,
+            Weights::Int4 { q, scales } => q.len() + scales.len() * 4,
+        }
+    }
+
+    /// `y = W x + b` for f32 `x`; quantises `x` into `qbuf` first when the weights are integer.
+    ///
+    /// `x.len() == cols`, `y.len() == rows`, `qbuf.len() >= cols` (guaranteed by the callers,
+    /// which size every buffer from the same `Arch`).
+    /// Returns the multiply-accumulates done (for the fixed-work tests).
+    pub fn forward(&self, x: &[f32], y: &mut [f32], qbuf: &mut [i8]) -> usize {
+        match self.w {
+            Weights::F32(w) => self.forward_f32(w, x, y),
+            _ => {
+                let n = x.len().min(qbuf.len());
+                let (q, _) = qbuf.split_at_mut(n);
+                let sx = crate::quant::quantize(x, q);
+                self.forward_q(q, sx, y)
+            }
+        }
+    }
+
+    /// f32 product through faer: row-major `W` times a contiguous column is faer's
+    /// `matvec_rowmajor` path (dot products, no allocation, sequential).
+    pub fn forward_f32(&self, w: &[f32], x: &[f32], y: &mut [f32]) -> usize {
+        if w.len() != self.rows * self.cols
+            || x.len() != self.cols
+            || y.len() != self.rows
+            || self.b.len() != self.rows
+        {
+            debug_assert!(false, "linear shape mismatch");
+            return 0;
+        }
+        y.copy_from_slice(self.b);
+        let lhs = MatRef::from_row_major_slice(w, self.rows, self.cols);
+        let rhs = ColRef::from_slice(x);
+        let dst = ColMut::from_slice_mut(y);
+        matmul(dst.as_mat_mut(), Accum::Add, lhs, rhs.as_mat(), 1.0f32, Par::Seq);
+        self.rows * self.cols
+    }
+
+    /// Integer product on an already quantised input `xq` (scale `sx`).
+    pub fn forward_q(&self, xq: &[i8], sx: f32, y: &mut [f32]) -> usize {
+        if xq.len() != self.cols || y.len() != self.rows {
+            debug_assert!(false, "linear shape mismatch");
+            return 0;
+        }
+        let mut done = 0;
+        match self.w {
+            Weights::F32(_) => {}
+            Weights::Int8 { q, scales } => {
+                let rows = q.chunks_exact(self.cols.max(1));
+                for (((yo, row), &s), &b) in y.iter_mut().zip(rows).zip(scales).zip(self.b) {
+                    *yo = dot_i8(row, xq) as f32 * (s * sx) + b;
+                    done += self.cols;
+                }
+            }
+            Weights::Int4 { q, scales } => {
+                let groups = self.cols.div_ceil(INT4_GROUP);
+                let row_bytes = groups * (INT4_GROUP / 2);
+                let rows = q.chunks_exact(row_bytes.max(1));
+                let srows = scales.chunks_exact(groups.max(1));
+                for (((yo, row), srow), &b) in y.iter_mut().zip(rows).zip(srows).zip(self.b) {
+                    *yo = dot_i4(row, srow, xq) * sx + b;
+                    done += self.cols;
+                }
+            }
+        }
+        done
+    }
+}
+
+/// Integer dot product; fixed-width chunks let LLVM vectorise it on the host.
+#[inline]
+fn dot_i8(w: &[i8], x: &[i8]) -> i32 {
+    let mut acc = [0i32; 16];
+    let wc = w.chunks_exact(16);
+    let xc = x.chunks_exact(16);
+    let (wr, xr) = (wc.remainder(), xc.remainder());
+    for (wb, xb) in wc.zip(xc) {
+        for ((a, &wi), &xi) in acc.iter_mut().zip(wb).zip(xb) {
+            *a += wi as i32 * xi as i32;
+        }
+    }
+    let mut tail = 0i32;
+    for (&wi, &xi) in wr.iter().zip(xr) {
+        tail += wi as i32 * xi as i32;
+    }
+    acc.iter().sum::<i32>() + tail
+}
+
+/// Grouped int4 dot product: integer sum per group of 32, then one f32 multiply per group.
+#[inline]
+fn dot_i4(w: &[u8], scales: &[f32], x: &[i8]) -> f32 {
+    let mut total = 0.0f32;
+    let half = INT4_GROUP / 2;
+    let wg = w.chunks_exact(half);
+    let mut xg = x.chunks(INT4_GROUP);
+    for (wb, &s) in wg.zip(scales) {
+        let Some(xb) = xg.next() else { break };
+        let mut acc = 0i32;
+        if xb.len() == INT4_GROUP {
+            let mut lanes = [0i32; 16];
+            for ((l, &byte), xp) in lanes.iter_mut().zip(wb).zip(xb.chunks_exact(2)) {
+                let (lo, hi) = nibbles(byte);
+                if let [x0, x1] = *xp {
+                    *l = lo * x0 as i32 + hi * x1 as i32;
+                }
+            }
+            acc = lanes.iter().sum();
+        } else {
+            for (i, &xi) in xb.iter().enumerate() {
+                let byte = wb.get(i / 2).copied().unwrap_or(0);
+                let (lo, hi) = nibbles(byte);
+                acc += if i % 2 == 0 { lo } else { hi } * xi as i32;
+            }
+        }
+        total += acc as f32 * s;
+    }
+    total
+}
+
+/// Sign-extends the two 4-bit values of a byte (low nibble first).
+#[inline(always)]
+fn nibbles(b: u8) -> (i32, i32) {
+    (((b << 4) as i8 >> 4) as i32, ((b as i8) >> 4) as i32)
+}

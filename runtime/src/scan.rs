@@ -1,0 +1,70 @@
+//! Scan input: preprocessing of a beam array and resampling of a ROS-style LaserScan.
+
+use crate::error::Error;
+
+/// A ROS `sensor_msgs/LaserScan`-style scan (angles in radians, ranges in metres).
+///
+/// REP 117 semantics: `+inf` = no return, `-inf` = too close to measure, NaN = invalid.
+/// Finite values outside `[range_min, range_max]` are invalid too.
+#[derive(Clone, Copy, Debug)]
+pub struct LaserScan<'s> {
+    /// Angle of the first range, counter-clockwise from the robot's heading.
+    pub angle_min: f32,
+    /// Angle between consecutive ranges (may be negative for clockwise scanners).
+    pub angle_increment: f32,
+    /// Measured ranges; any count, covering any angular span (less than 360 degrees is fine).
+    pub ranges: &'s [f32],
+    /// Smallest valid range.
+    pub range_min: f32,
+    /// Largest valid range.
+    pub range_max: f32,
+}
+
+impl LaserScan<'_> {
+    /// Resamples into `out.len()` equal bins over the full circle, bin `b` centred on
+    /// `b * 360 / out.len()` degrees (beam `i` at `i` degrees for 360 bins).
+    ///
+    /// Each bin gets the minimum of its valid returns (`-inf` counts as a return at 0 m);
+    /// a bin without any valid return gets `+inf` (no return), which the policy maps to
+    /// the maximum range. Errors when the angles are not finite or `out` is empty.
+    pub fn resample(&self, out: &mut [f32]) -> Result<(), Error> {
+        if !self.angle_min.is_finite() || !self.angle_increment.is_finite() || out.is_empty() {
+            return Err(Error::BadLaserScan);
+        }
+        out.fill(f32::INFINITY);
+        let bins = out.len();
+        let per_rad = bins as f32 / core::f32::consts::TAU;
+        for (i, &r) in self.ranges.iter().enumerate() {
+            let value = if r == f32::NEG_INFINITY {
+                0.0
+            } else if r.is_finite() && r >= self.range_min && r <= self.range_max {
+                r
+            } else {
+                continue;
+            };
+            let theta = self.angle_min + i as f32 * self.angle_increment;
+            if !theta.is_finite() {
+                continue;
+            }
+            // Position in bins, wrapped into [0, bins); `as` saturates so huge angles are safe.
+            let pos = libm::roundf(libm::fmodf(theta * per_rad, bins as f32));
+            let pos = if pos < 0.0 { pos + bins as f32 } else { pos };
+            let b = (pos as usize) % bins;
+            if let Some(o) = out.get_mut(b) {
+                *o = o.min(value);
+            }
+        }
+        Ok(())
+    }
+}
+
+/// Observation of one beam: `clamp(r, 0, max_range) / max_range`, NaN and `-inf` -> 0,
+/// `+inf` -> 1 (SPEC section 3, REP 117).
+#[inline]
+pub fn observe(r: f32, max_range: f32) -> f32 {
+    if r.is_nan() {
+        0.0
+    } else {
+        r.max(0.0).min(max_range) / max_range
+    }
+}

@@ -1,0 +1,350 @@
+//! Writes model files (host only, `std` feature): the one place where the trainer's
+//! PyTorch layouts become the runtime's layouts.
+//!
+//! Re-layouts done here: conv weights `[out, in, k]` -> `[out, k * in]` (channels-last
+//! windows), `enc.fc` columns from channel-major `c * L + l` to channels-last `l * C + c`.
+//! Quantisation done here: int8 per output row, int4 per group of 32 inputs.
+
+use std::collections::BTreeMap;
+use std::string::{String, ToString};
+use std::vec;
+use std::vec::Vec;
+
+use crate::arch::{Arch, ArchError, ENC_LAYERS};
+use crate::crc::crc32;
+use crate::format::{
+    data_len, int4_groups, scale_len, Head, Header, Heads, Precision, TensorEntry, ALIGN,
+    FORMAT_VERSION, INT4_GROUP, MAGIC, PREAMBLE_LEN,
+};
+
+/// Why a model file could not be written.
+#[derive(Clone, Debug, PartialEq)]
+#[non_exhaustive]
+pub enum WriteError {
+    /// The architecture is invalid.
+    Arch(ArchError),
+    /// The tensor name is not part of this architecture (with these heads).
+    Unknown(String),
+    /// The shape or data length does not match `docs/tensor-names.md` for this `Arch`.
+    Shape(String),
+    /// A required tensor was never given.
+    Missing(String),
+    /// A tensor holds NaN or infinite values.
+    NonFinite(String),
+    /// The file would exceed the format's 32-bit offsets.
+    TooLarge,
+}
+
+impl core::fmt::Display for WriteError {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        core::fmt::Debug::fmt(self, f)
+    }
+}
+
+impl std::error::Error for WriteError {}
+
+/// Collects named f32 tensors in PyTorch layout and writes a model file.
+#[derive(Clone, Debug)]
+pub struct ModelWriter {
+    arch: Arch,
+    heads: Heads,
+    precision: Precision,
+    overrides: BTreeMap<String, Precision>,
+    tensors: BTreeMap<String, Vec<f32>>,
+}
+
+/// Every tensor a file for `arch` with `heads` holds: name and PyTorch shape, in file order.
+pub fn tensor_specs(arch: &Arch, heads: Heads) -> Vec<(String, Vec<usize>)> {
+    let a = arch;
+    let d = a.deter as usize;
+    let st = a.stoch as usize;
+    let lh = a.latent_hidden as usize;
+    let hh = a.head_hidden as usize;
+    let mut v: Vec<(String, Vec<usize>)> = Vec::new();
+    let lin = |v: &mut Vec<(String, Vec<usize>)>, name: &str, out: usize, inp: usize| {
+        v.push((std::format!("{name}.weight"), vec![out, inp]));
+        v.push((std::format!("{name}.bias"), vec![out]));
+    };
+    for i in 0..ENC_LAYERS {
+        let c = a.enc_channels[i] as usize;
+        v.push((
+            std::format!("enc.conv{i}.weight"),
+            vec![c, a.enc_in_channels(i), a.enc_kernels[i] as usize],
+        ));
+        v.push((std::format!("enc.conv{i}.bias"), vec![c]));
+    }
+    lin(&mut v, "enc.fc", a.embed as usize, a.enc_flat());
+    lin(&mut v, "post.fc0", lh, d + a.embed as usize);
+    lin(&mut v, "post.out", 2 * st, lh);
+    if heads.prior {
+        lin(&mut v, "prior.fc0", lh, d);
+        lin(&mut v, "prior.out", 2 * st, lh);
+    }
+    v.push(("gru.weight_ih".to_string(), vec![3 * d, st + a.action as usize]));
+    v.push(("gru.weight_hh".to_string(), vec![3 * d, d]));
+    v.push(("gru.bias_ih".to_string(), vec![3 * d]));
+    v.push(("gru.bias_hh".to_string(), vec![3 * d]));
+    for head in Head::ALL {
+        if !head.present(&heads) {
+            continue;
+        }
+        let layers = a.head_layers as usize;
+        for l in 0..layers {
+            let inp = if l == 0 { a.state() } else { hh };
+            lin(&mut v, &std::format!("{}.fc{l}", head.prefix()), hh, inp);
+        }
+        let inp = if layers == 0 { a.state() } else { hh };
+        lin(&mut v, &std::format!("{}.out", head.prefix()), head.out_rows(a), inp);
+    }
+    v
+}
+
+impl ModelWriter {
+    /// A writer for `arch` with the optional `heads`; weight matrices default to f32.
+    pub fn new(arch: Arch, heads: Heads) -> Result<Self, WriteError> {
+        arch.validate().map_err(WriteError::Arch)?;
+        Ok(ModelWriter {
+            arch,
+            heads,
+            precision: Precision::F32,
+            overrides: BTreeMap::new(),
+            tensors: BTreeMap::new(),
+        })
+    }
+
+    /// A writer holding seeded random weights (uniform, variance `1 / fan_in`, biases in
+    /// `[-0.1, 0.1]`): for tests, benchmarks and the MCU demo. Same seed, same weights.
+    pub fn random(arch: Arch, heads: Heads, seed: u64) -> Result<Self, WriteError> {
+        let mut w = ModelWriter::new(arch, heads)?;
+        let mut rng = SplitMix(seed);
+        for (name, shape) in tensor_specs(&arch, heads) {
+            let n: usize = shape.iter().product();
+            let bound = if shape.len() == 1 {
+                0.1
+            } else {
+                let fan_in: usize = shape.iter().skip(1).product();
+                (3.0 / fan_in as f64).sqrt() as f32
+            };
+            let data: Vec<f32> = (0..n).map(|_| rng.uniform() * bound).collect();
+            w.insert(&name, &shape, data)?;
+        }
+        Ok(w)
+    }
+
+    /// Precision for every weight matrix without an override (biases are always f32).
+    pub fn set_precision(&mut self, p: Precision) -> &mut Self {
+        self.precision = p;
+        self
+    }
+
+    /// Precision for one weight matrix, e.g. keep `enc.conv0.weight` in f32.
+    pub fn set_tensor_precision(&mut self, name: &str, p: Precision) -> &mut Self {
+        self.overrides.insert(name.to_string(), p);
+        self
+    }
+
+    /// Adds a tensor in the PyTorch layout of `docs/tensor-names.md`.
+    pub fn insert(&mut self, name: &str, shape: &[usize], data: Vec<f32>) -> Result<(), WriteError> {
+        let specs = tensor_specs(&self.arch, self.heads);
+        let Some((_, want)) = specs.iter().find(|(n, _)| n == name) else {
+            return Err(WriteError::Unknown(name.to_string()));
+        };
+        if want.as_slice() != shape || data.len() != want.iter().product::<usize>() {
+            return Err(WriteError::Shape(name.to_string()));
+        }
+        if data.iter().any(|v| !v.is_finite()) {
+            return Err(WriteError::NonFinite(name.to_string()));
+        }
+        self.tensors.insert(name.to_string(), data);
+        Ok(())
+    }
+
+    /// A tensor as given (PyTorch layout), e.g. for a reference implementation.
+    pub fn tensor(&self, name: &str) -> Option<&[f32]> {
+        self.tensors.get(name).map(|v| v.as_slice())
+    }
+
+    /// The architecture.
+    pub fn arch(&self) -> &Arch {
+        &self.arch
+    }
+
+    /// The optional heads.
+    pub fn heads(&self) -> Heads {
+        self.heads
+    }
+
+    /// Serialises the file (layout in `docs/model-format.md`).
+    pub fn to_bytes(&self) -> Result<Vec<u8>, WriteError> {
+        let specs = tensor_specs(&self.arch, self.heads);
+        let mut payload: Vec<u8> = Vec::new();
+        let mut entries: Vec<(String, u32, u32, Precision, u32, u32, u32, u32)> = Vec::new();
+        for (name, shape) in &specs {
+            let data = self
+                .tensors
+                .get(name)
+                .ok_or_else(|| WriteError::Missing(name.clone()))?;
+            let (rows, cols, m) = self.relayout(name, shape, data);
+            let p = if shape.len() == 1 {
+                Precision::F32
+            } else {
+                self.overrides.get(name).copied().unwrap_or(self.precision)
+            };
+            let (bytes, scales) = encode(p, rows, cols, &m);
+            debug_assert_eq!(bytes.len(), data_len(p, rows, cols));
+            debug_assert_eq!(scales.len() * 4, scale_len(p, rows, cols));
+            let off = push_aligned(&mut payload, &bytes);
+            let (soff, slen) = if scales.is_empty() {
+                (0, 0)
+            } else {
+                let sb: Vec<u8> = scales.iter().flat_map(|s| s.to_le_bytes()).collect();
+                (push_aligned(&mut payload, &sb), sb.len())
+            };
+            let u = |x: usize| u32::try_from(x).map_err(|_| WriteError::TooLarge);
+            entries.push((
+                name.clone(),
+                u(rows)?,
+                u(cols)?,
+                p,
+                u(off)?,
+                u(bytes.len())?,
+                u(soff)?,
+                u(slen)?,
+            ));
+        }
+        u32::try_from(payload.len()).map_err(|_| WriteError::TooLarge)?;
+        let mut tensors = heapless::Vec::new();
+        for e in &entries {
+            tensors
+                .push(TensorEntry {
+                    name: &e.0,
+                    rows: e.1,
+                    cols: e.2,
+                    precision: e.3,
+                    offset: e.4,
+                    len: e.5,
+                    scale_offset: e.6,
+                    scale_len: e.7,
+                })
+                .map_err(|_| WriteError::TooLarge)?;
+        }
+        let header = Header {
+            arch: self.arch,
+            heads: self.heads,
+            tensors,
+        };
+        let mut hbuf = vec![0u8; 1 << 16];
+        let hlen = postcard::to_slice(&header, &mut hbuf)
+            .map_err(|_| WriteError::TooLarge)?
+            .len();
+        let mut out = Vec::with_capacity(PREAMBLE_LEN + hlen + ALIGN + payload.len() + 4);
+        out.extend_from_slice(&MAGIC);
+        out.extend_from_slice(&FORMAT_VERSION.to_le_bytes());
+        out.extend_from_slice(&(hlen as u32).to_le_bytes());
+        out.extend_from_slice(&hbuf[..hlen]);
+        out.resize(out.len().div_ceil(ALIGN) * ALIGN, 0);
+        out.extend_from_slice(&payload);
+        let crc = crc32(&out);
+        out.extend_from_slice(&crc.to_le_bytes());
+        Ok(out)
+    }
+
+    /// PyTorch layout -> runtime row-major `[rows, cols]`.
+    fn relayout(&self, name: &str, shape: &[usize], data: &[f32]) -> (usize, usize, Vec<f32>) {
+        match shape {
+            [n] => (*n, 1, data.to_vec()),
+            [out, inp, k] => {
+                // [out, in, k] -> [out, k, in]: each output position reads one window.
+                let mut m = vec![0.0; out * inp * k];
+                for o in 0..*out {
+                    for c in 0..*inp {
+                        for i in 0..*k {
+                            m[o * k * inp + i * inp + c] = data[(o * inp + c) * k + i];
+                        }
+                    }
+                }
+                (*out, inp * k, m)
+            }
+            [rows, cols] if name == "enc.fc.weight" => {
+                // Columns c * L + l (channel-major flatten) -> l * C + c (channels-last).
+                let c2 = self.arch.enc_channels[ENC_LAYERS - 1] as usize;
+                let l2 = self.arch.enc_len_out(ENC_LAYERS - 1);
+                let mut m = vec![0.0; rows * cols];
+                for r in 0..*rows {
+                    for c in 0..c2 {
+                        for l in 0..l2 {
+                            m[r * cols + l * c2 + c] = data[r * cols + c * l2 + l];
+                        }
+                    }
+                }
+                (*rows, *cols, m)
+            }
+            [rows, cols] => (*rows, *cols, data.to_vec()),
+            _ => (0, 0, Vec::new()),
+        }
+    }
+}
+
+/// Encodes a row-major matrix: `(payload bytes, f32 scales)`.
+fn encode(p: Precision, rows: usize, cols: usize, m: &[f32]) -> (Vec<u8>, Vec<f32>) {
+    match p {
+        Precision::F32 => (m.iter().flat_map(|v| v.to_le_bytes()).collect(), Vec::new()),
+        Precision::Int8 => {
+            let mut q = Vec::with_capacity(rows * cols);
+            let mut scales = Vec::with_capacity(rows);
+            for row in m.chunks_exact(cols) {
+                let amax = row.iter().fold(0.0f32, |a, v| a.max(v.abs()));
+                let s = amax / 127.0;
+                let inv = if s > 0.0 { 1.0 / s } else { 0.0 };
+                q.extend(row.iter().map(|v| (v * inv).round().clamp(-127.0, 127.0) as i8 as u8));
+                scales.push(s);
+            }
+            (q, scales)
+        }
+        Precision::Int4 => {
+            let groups = int4_groups(cols);
+            let mut q = Vec::with_capacity(rows * groups * INT4_GROUP / 2);
+            let mut scales = Vec::with_capacity(rows * groups);
+            for row in m.chunks_exact(cols) {
+                for g in 0..groups {
+                    let vals = &row[g * INT4_GROUP..((g + 1) * INT4_GROUP).min(cols)];
+                    let amax = vals.iter().fold(0.0f32, |a, v| a.max(v.abs()));
+                    let s = amax / 7.0;
+                    let inv = if s > 0.0 { 1.0 / s } else { 0.0 };
+                    let mut nib = [0u8; INT4_GROUP];
+                    for (n, v) in nib.iter_mut().zip(vals) {
+                        *n = ((v * inv).round().clamp(-7.0, 7.0) as i8 as u8) & 0x0F;
+                    }
+                    q.extend(nib.chunks_exact(2).map(|p| p[0] | (p[1] << 4)));
+                    scales.push(s);
+                }
+            }
+            (q, scales)
+        }
+    }
+}
+
+fn push_aligned(payload: &mut Vec<u8>, bytes: &[u8]) -> usize {
+    payload.resize(payload.len().div_ceil(ALIGN) * ALIGN, 0);
+    let off = payload.len();
+    payload.extend_from_slice(bytes);
+    off
+}
+
+/// SplitMix64: a tiny, well-known seeded generator, enough for test weights.
+struct SplitMix(u64);
+
+impl SplitMix {
+    fn next(&mut self) -> u64 {
+        self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
+        let mut z = self.0;
+        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+        z ^ (z >> 31)
+    }
+
+    /// Uniform in `[-1, 1)`.
+    fn uniform(&mut self) -> f32 {
+        ((self.next() >> 40) as f32 / (1u64 << 24) as f32) * 2.0 - 1.0
+    }
+}
