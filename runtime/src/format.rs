@@ -221,7 +221,10 @@ pub(crate) fn slot_of(name: &str, arch: &Arch) -> Option<usize> {
         }
         let i = rest.strip_prefix("fc")?;
         // Only canonical decimal ("fc10", never "fc010" or "fc+1").
-        if i.is_empty() || i.len() > 1 && i.starts_with('0') || !i.bytes().all(|b| b.is_ascii_digit()) {
+        if i.is_empty()
+            || i.len() > 1 && i.starts_with('0')
+            || !i.bytes().all(|b| b.is_ascii_digit())
+        {
             return None;
         }
         let i: usize = i.parse().ok()?;
@@ -262,7 +265,11 @@ pub(crate) fn slot_spec(slot: usize, arch: &Arch, heads: &Heads) -> (usize, usiz
             let layers = a.head_layers as usize;
             let needed = head.present(heads) && layer <= layers && rel / HEAD_SLOTS < 3;
             let cols = if layer == 0 { a.state() } else { hh };
-            let rows = if layer == layers { head.out_rows(a) } else { hh };
+            let rows = if layer == layers {
+                head.out_rows(a)
+            } else {
+                hh
+            };
             (rows, cols, needed)
         }
     };

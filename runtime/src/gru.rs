@@ -21,7 +21,11 @@ pub(crate) fn gru_step(
     let (gi_u, gi_n) = gi_rest.split_at(d.min(gi_rest.len()));
     let (gh_r, gh_rest) = gh.split_at(d.min(gh.len()));
     let (gh_u, gh_n) = gh_rest.split_at(d.min(gh_rest.len()));
-    let gates = gi_r.iter().zip(gi_u).zip(gi_n).zip(gh_r.iter().zip(gh_u).zip(gh_n));
+    let gates = gi_r
+        .iter()
+        .zip(gi_u)
+        .zip(gi_n)
+        .zip(gh_r.iter().zip(gh_u).zip(gh_n));
     for (hv, (((&ir, &iu), &in_), ((&hr, &hu), &hn))) in h.iter_mut().zip(gates) {
         let r = sigmoid(ir + hr);
         let u = sigmoid(iu + hu);

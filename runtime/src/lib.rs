@@ -19,8 +19,8 @@
 #[cfg(feature = "std")]
 extern crate std;
 
-pub mod arch;
 mod activation;
+pub mod arch;
 mod conv;
 mod crc;
 mod error;
@@ -45,7 +45,7 @@ pub use model::Model;
 pub use policy::{Action, Imagined, Policy, StepReport};
 pub use scan::{observe, LaserScan};
 #[cfg(feature = "std")]
-pub use writer::{ModelWriter, WriteError};
+pub use writer::{tensor_specs, AlignedBytes, ModelWriter, WriteError};
 
 /// Embeds a model file with the 16-byte alignment [`Model::from_bytes`] needs for its
 /// in-place f32 reads; evaluates to a `&'static [u8]`.

@@ -71,7 +71,14 @@ impl<'a> Linear<'a> {
         let lhs = MatRef::from_row_major_slice(w, self.rows, self.cols);
         let rhs = ColRef::from_slice(x);
         let dst = ColMut::from_slice_mut(y);
-        matmul(dst.as_mat_mut(), Accum::Add, lhs, rhs.as_mat(), 1.0f32, Par::Seq);
+        matmul(
+            dst.as_mat_mut(),
+            Accum::Add,
+            lhs,
+            rhs.as_mat(),
+            1.0f32,
+            Par::Seq,
+        );
         self.rows * self.cols
     }
 

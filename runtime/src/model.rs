@@ -13,7 +13,9 @@ use crate::linear::{Linear, Weights};
 use crate::mlp::Mlp;
 
 #[cfg(target_endian = "big")]
-compile_error!("vxs-runtime reads little-endian f32 in place; big-endian targets are not supported");
+compile_error!(
+    "vxs-runtime reads little-endian f32 in place; big-endian targets are not supported"
+);
 
 /// A validated model whose weights borrow the file's bytes (no copy).
 ///
@@ -118,7 +120,11 @@ impl<'a> Model<'a> {
         }
         let lin = |w: usize, b: usize| -> Result<Linear<'a>, Error> {
             let (rows, cols, _, _) = slot_spec(w, &arch, &heads);
-            let wt = slots.get(w).copied().flatten().ok_or(Error::MissingTensor)?;
+            let wt = slots
+                .get(w)
+                .copied()
+                .flatten()
+                .ok_or(Error::MissingTensor)?;
             let bias = match slots.get(b).copied().flatten() {
                 Some(Weights::F32(b)) => b,
                 _ => return Err(Error::MissingTensor),
@@ -147,7 +153,9 @@ impl<'a> Model<'a> {
             let mut layers = heapless::Vec::new();
             for l in 0..=arch.head_layers as usize {
                 let layer = lin(head_slot(head, l, false), head_slot(head, l, true))?;
-                layers.push(layer).map_err(|_| Error::Arch(crate::ArchError::TooLarge))?;
+                layers
+                    .push(layer)
+                    .map_err(|_| Error::Arch(crate::ArchError::TooLarge))?;
             }
             Ok(Some(Mlp { layers }))
         };

@@ -232,7 +232,8 @@ impl<'a> Policy<'a> {
             // h <- GRU(h, [z; a]).
             let x = prefix_mut(self.cat, st + 2);
             concat(x, self.iz, &a);
-            macs += crate::gru::gru_step(&m.gru_ih, &m.gru_hh, self.ih, x, self.gi, self.gh, self.q);
+            macs +=
+                crate::gru::gru_step(&m.gru_ih, &m.gru_hh, self.ih, x, self.gi, self.gh, self.q);
         }
         self.macs += macs as u64;
         Ok(())
@@ -256,7 +257,10 @@ impl<'a> Policy<'a> {
         let beams = arch.beams as usize;
         let max = arch.max_range;
         let pad = Conv::pad(arch.enc_kernels[0] as usize);
-        let mid = self.pad0.get_mut(pad..pad + beams).ok_or(Error::WorkspaceTooSmall)?;
+        let mid = self
+            .pad0
+            .get_mut(pad..pad + beams)
+            .ok_or(Error::WorkspaceTooSmall)?;
         scan.resample(mid)?;
         for o in mid.iter_mut() {
             *o = observe(*o, max);
@@ -281,7 +285,9 @@ impl<'a> Policy<'a> {
             // The next buffer is padded for the next conv (none after the last).
             let n = conv.len_out * conv.lin.rows;
             let start = next.len().saturating_sub(n) / 2;
-            let y = next.get_mut(start..start + n).ok_or(Error::WorkspaceTooSmall)?;
+            let y = next
+                .get_mut(start..start + n)
+                .ok_or(Error::WorkspaceTooSmall)?;
             macs += conv.forward(input, y, self.q);
             elu_inplace(y);
             input = next;

@@ -80,7 +80,10 @@ pub fn tensor_specs(arch: &Arch, heads: Heads) -> Vec<(String, Vec<usize>)> {
         lin(&mut v, "prior.fc0", lh, d);
         lin(&mut v, "prior.out", 2 * st, lh);
     }
-    v.push(("gru.weight_ih".to_string(), vec![3 * d, st + a.action as usize]));
+    v.push((
+        "gru.weight_ih".to_string(),
+        vec![3 * d, st + a.action as usize],
+    ));
     v.push(("gru.weight_hh".to_string(), vec![3 * d, d]));
     v.push(("gru.bias_ih".to_string(), vec![3 * d]));
     v.push(("gru.bias_hh".to_string(), vec![3 * d]));
@@ -94,7 +97,12 @@ pub fn tensor_specs(arch: &Arch, heads: Heads) -> Vec<(String, Vec<usize>)> {
             lin(&mut v, &std::format!("{}.fc{l}", head.prefix()), hh, inp);
         }
         let inp = if layers == 0 { a.state() } else { hh };
-        lin(&mut v, &std::format!("{}.out", head.prefix()), head.out_rows(a), inp);
+        lin(
+            &mut v,
+            &std::format!("{}.out", head.prefix()),
+            head.out_rows(a),
+            inp,
+        );
     }
     v
 }
@@ -144,7 +152,12 @@ impl ModelWriter {
     }
 
     /// Adds a tensor in the PyTorch layout of `docs/tensor-names.md`.
-    pub fn insert(&mut self, name: &str, shape: &[usize], data: Vec<f32>) -> Result<(), WriteError> {
+    pub fn insert(
+        &mut self,
+        name: &str,
+        shape: &[usize],
+        data: Vec<f32>,
+    ) -> Result<(), WriteError> {
         let specs = tensor_specs(&self.arch, self.heads);
         let Some((_, want)) = specs.iter().find(|(n, _)| n == name) else {
             return Err(WriteError::Unknown(name.to_string()));
@@ -296,7 +309,10 @@ fn encode(p: Precision, rows: usize, cols: usize, m: &[f32]) -> (Vec<u8>, Vec<f3
                 let amax = row.iter().fold(0.0f32, |a, v| a.max(v.abs()));
                 let s = amax / 127.0;
                 let inv = if s > 0.0 { 1.0 / s } else { 0.0 };
-                q.extend(row.iter().map(|v| (v * inv).round().clamp(-127.0, 127.0) as i8 as u8));
+                q.extend(
+                    row.iter()
+                        .map(|v| (v * inv).round().clamp(-127.0, 127.0) as i8 as u8),
+                );
                 scales.push(s);
             }
             (q, scales)
@@ -346,5 +362,56 @@ impl SplitMix {
     /// Uniform in `[-1, 1)`.
     fn uniform(&mut self) -> f32 {
         ((self.next() >> 40) as f32 / (1u64 << 24) as f32) * 2.0 - 1.0
+    }
+}
+
+/// An owned byte buffer aligned to 16 bytes, as [`crate::Model::from_bytes`] needs for its
+/// in-place f32 reads. Use it for files read from disk: `AlignedBytes::from(std::fs::read(p)?)`.
+#[derive(Clone, Debug)]
+pub struct AlignedBytes {
+    words: Vec<u128>,
+    len: usize,
+}
+
+impl AlignedBytes {
+    /// Copies `bytes` into an aligned buffer.
+    pub fn from_slice(bytes: &[u8]) -> Self {
+        let mut words = vec![0u128; bytes.len().div_ceil(16)];
+        for (w, chunk) in words.iter_mut().zip(bytes.chunks(16)) {
+            let mut b = [0u8; 16];
+            b[..chunk.len()].copy_from_slice(chunk);
+            *w = u128::from_ne_bytes(b);
+        }
+        AlignedBytes {
+            words,
+            len: bytes.len(),
+        }
+    }
+
+    /// The bytes.
+    pub fn as_bytes(&self) -> &[u8] {
+        // SAFETY: `words` owns `16 * words.len() >= len` initialised bytes; u8 has alignment 1
+        // and the slice borrows `self`.
+        unsafe { core::slice::from_raw_parts(self.words.as_ptr().cast::<u8>(), self.len) }
+    }
+}
+
+impl From<Vec<u8>> for AlignedBytes {
+    fn from(v: Vec<u8>) -> Self {
+        AlignedBytes::from_slice(&v)
+    }
+}
+
+impl core::ops::Deref for AlignedBytes {
+    type Target = [u8];
+    fn deref(&self) -> &[u8] {
+        self.as_bytes()
+    }
+}
+
+impl ModelWriter {
+    /// [`ModelWriter::to_bytes`] into an aligned buffer, ready for [`crate::Model::from_bytes`].
+    pub fn to_aligned(&self) -> Result<AlignedBytes, WriteError> {
+        self.to_bytes().map(AlignedBytes::from)
     }
 }
