@@ -2,15 +2,18 @@
 //!
 //! faer references `alloc`, so a firmware linking it needs a `#[global_allocator]`; the
 //! runtime promises never to use it. Instead of a heap that could hide an allocation, this
-//! one reports the request over semihosting and exits QEMU with a failure status.
+//! one reports the request over semihosting and refuses it (returns null); the standard
+//! allocation-error path then panics, and the panic handler exits QEMU with a failure
+//! status. (Exiting from inside `alloc` itself is not an option: LLVM assumes allocator
+//! functions return, and compiled a never-returning one into a trap.)
 
 use core::alloc::{GlobalAlloc, Layout};
 
 /// The trapping allocator (installed as the global allocator of this crate).
 pub struct TrapAlloc;
 
-// SAFETY: `alloc` never returns (it ends the program), so no pointer it "returns" is ever
-// used; `dealloc` can only be reached with a pointer from `alloc`, which cannot exist.
+// SAFETY: `alloc` always returns null, which the GlobalAlloc contract allows (allocation
+// failure); `dealloc` can only be reached with a pointer from `alloc`, which cannot exist.
 unsafe impl GlobalAlloc for TrapAlloc {
     unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
         crate::hprintln!(
@@ -18,11 +21,11 @@ unsafe impl GlobalAlloc for TrapAlloc {
             layout.size(),
             layout.align()
         );
-        crate::exit(false)
+        core::ptr::null_mut()
     }
 
     unsafe fn dealloc(&self, _ptr: *mut u8, _layout: Layout) {
-        crate::fail("heap deallocation")
+        crate::hprintln!("mcu: FAIL heap deallocation");
     }
 }
 

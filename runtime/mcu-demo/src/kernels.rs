@@ -145,11 +145,9 @@ pub fn matvec_i8_smlad(w: &[i8], xp: &[u32], out: &mut [i32]) {
 /// int4 weights, two per byte (low nibble first), times packed i16 inputs, four rows per
 /// pass. A word holds eight weights; masking the nibbles into the high half of each byte
 /// (`w & 0xF0F0F0F0`, `(w << 4) & 0xF0F0F0F0`) makes `SXTB16` yield `16 * w`, so the
-/// result is `16 * sum`; the caller folds the 16 into the scale. The input packing is
-/// per eight `[x0, x2] [x1, x3]` for the low nibbles and `[x4..]` likewise from
-/// [`pack_x_i16`] applied to the permutation `lo: 0 2 4 6 / hi: 1 3 5 7` (see the binary).
+/// result is `16 * sum` (fold the 16 into the scale). Inputs per eight columns, as four
+/// words of i16 pairs: `(x0, x4) (x2, x6) (x1, x5) (x3, x7)`.
 pub fn matvec_i4_smlad(w: &[u8], xp: &[u32], out: &mut [i32]) {
-    // xp: per 8 inputs, 4 words: lo-nibble pairs (x0,x4)(x2,x6), hi-nibble pairs (x1,x5)(x3,x7).
     let cols = xp.len() * 2;
     let row_bytes = cols / 2;
     let groups = cols / 8;
@@ -180,7 +178,12 @@ pub fn matvec_i4_smlad(w: &[u8], xp: &[u32], out: &mut [i32]) {
 /// `SUBS`/`BNE`: 24 instructions for 16 MACs). `rows` even, `cols` a multiple of 8.
 pub fn matvec_i8_asm(w: &[i8], xp: &[u32], out: &mut [i32]) {
     let cols = xp.len() * 2;
-    assert!(cols % 8 == 0 && cols > 0 && w.len() >= out.len() * cols && out.len() % 2 == 0);
+    assert!(
+        cols.is_multiple_of(8)
+            && cols > 0
+            && w.len() >= out.len() * cols
+            && out.len().is_multiple_of(2)
+    );
     for (o, rows) in out.chunks_exact_mut(2).zip(w.chunks_exact(2 * cols)) {
         let (mut a0, mut a1) = (0i32, 0i32);
         // SAFETY: the loop runs cols / 8 times; each iteration reads 16 bytes of xp (which

@@ -13,7 +13,8 @@ use vxs_mcu_demo::{counter, fail, hprintln, memory};
 use vxs_runtime::{workspace_len, Arch, Model, Policy};
 
 /// Built by `scripts/mcu-run` (host tool `host/`) into the git-ignored `gen/` folder.
-static MODEL: &[u8] = vxs_runtime::include_model!(concat!(env!("CARGO_MANIFEST_DIR"), "/gen/model.vxs"));
+static MODEL: &[u8] =
+    vxs_runtime::include_model!(concat!(env!("CARGO_MANIFEST_DIR"), "/gen/model.vxs"));
 static SCANS: &[u8] = include_bytes!(concat!(env!("CARGO_MANIFEST_DIR"), "/gen/scans.bin"));
 static ACTIONS: &[u8] = include_bytes!(concat!(env!("CARGO_MANIFEST_DIR"), "/gen/actions.bin"));
 

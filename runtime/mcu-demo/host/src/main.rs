@@ -82,14 +82,27 @@ fn scan(t: usize, beams: usize) -> Vec<f32> {
             let (dx, dy) = (ang.cos(), ang.sin());
             let mut best = f32::INFINITY;
             for &(x0, y0, x1, y1) in &boxes {
-                for &(px, py, vertical) in &[(x0, y0, true), (x1, y0, true), (x0, y0, false), (x0, y1, false)] {
+                for &(px, py, vertical) in &[
+                    (x0, y0, true),
+                    (x1, y0, true),
+                    (x0, y0, false),
+                    (x0, y1, false),
+                ] {
                     // Intersect with the line x = px (vertical) or y = py.
-                    let d = if vertical { (px - x) / dx } else { (py - y) / dy };
+                    let d = if vertical {
+                        (px - x) / dx
+                    } else {
+                        (py - y) / dy
+                    };
                     if !d.is_finite() || d <= 0.0 {
                         continue;
                     }
                     let (hx, hy) = (x + d * dx, y + d * dy);
-                    let on = if vertical { hy >= y0 && hy <= y1 } else { hx >= x0 && hx <= x1 };
+                    let on = if vertical {
+                        hy >= y0 && hy <= y1
+                    } else {
+                        hx >= x0 && hx <= x1
+                    };
                     if on {
                         best = best.min(d);
                     }
@@ -123,7 +136,9 @@ fn run() -> Result<(), String> {
     let (mut scans, mut actions) = (Vec::new(), Vec::new());
     for t in 0..a.steps {
         let s = scan(t, beams);
-        let act = policy.step(&s).map_err(|e| format!("host step {t}: {e:?}"))?;
+        let act = policy
+            .step(&s)
+            .map_err(|e| format!("host step {t}: {e:?}"))?;
         scans.extend(s.iter().flat_map(|v| v.to_le_bytes()));
         actions.extend(act.normalized.iter().flat_map(|v| v.to_le_bytes()));
     }
@@ -131,14 +146,20 @@ fn run() -> Result<(), String> {
     write("actions.bin", &actions)?;
 
     let mut sizes = String::new();
-    for (pname, p) in [("f32", Precision::F32), ("int8", Precision::Int8), ("int4", Precision::Int4)] {
+    for (pname, p) in [
+        ("f32", Precision::F32),
+        ("int8", Precision::Int8),
+        ("int4", Precision::Int4),
+    ] {
         for (hname, h) in [("policy_only", Heads::NONE), ("all_heads", Heads::ALL)] {
             let n = if p == a.precision && h == Heads::NONE {
                 bytes.len()
             } else {
                 model_bytes(p, h, a.seed)?.len()
             };
-            sizes.push_str(&format!("model_bytes precision={pname} heads={hname} bytes={n}\n"));
+            sizes.push_str(&format!(
+                "model_bytes precision={pname} heads={hname} bytes={n}\n"
+            ));
         }
     }
     sizes.push_str(&format!(

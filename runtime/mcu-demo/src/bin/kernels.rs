@@ -93,7 +93,14 @@ fn main() -> ! {
         let x = ColRef::from_slice(&xf[..]);
         let (_, n) = counter::measure(|| {
             let y = ColMut::from_slice_mut(&mut yf[..]);
-            matmul(y.as_mat_mut(), Accum::Replace, a, x.as_mat(), 1.0f32, Par::Seq);
+            matmul(
+                y.as_mat_mut(),
+                Accum::Replace,
+                a,
+                x.as_mat(),
+                1.0f32,
+                Par::Seq,
+            );
         });
         report("faer_matmul_f32_256x290", n, ROWS * COLS_F);
     }
@@ -167,8 +174,8 @@ fn main() -> ! {
             w4x8[2 * i + 1] = hi as i8;
         }
         let mut x8 = [0i8; COLS];
-        for c in 0..cols {
-            x8[c] = ((rng.next() % 255) as i32 - 127) as i8;
+        for v in x8.iter_mut() {
+            *v = ((rng.next() % 255) as i32 - 127) as i8;
         }
         // Per 8 inputs the words the kernel expects: (x0,x4) (x2,x6) (x1,x5) (x3,x7).
         let mut xp = [0u32; COLS / 2];
