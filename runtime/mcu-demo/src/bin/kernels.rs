@@ -199,8 +199,39 @@ fn main() -> ! {
         }
     }
 
+    // Activations: the encoder applies ELU to 5760 + 5760 + 11520 + 256 values per step.
+    {
+        let mut v = [0.0f32; 1024];
+        for x in v.iter_mut() {
+            *x = rng.unit() * 4.0;
+        }
+        let (_, n) = counter::measure(|| {
+            for x in v.iter_mut() {
+                let neg = libm::expm1f(x.min(0.0));
+                *x = if *x > 0.0 { *x } else { neg };
+            }
+        });
+        report_per("elu_expm1f_1024", n, v.len());
+        let (_, n) = counter::measure(|| {
+            for x in v.iter_mut() {
+                *x = libm::tanhf(*x);
+            }
+        });
+        report_per("tanhf_1024", n, v.len());
+    }
+
     hprintln!("kernels: ok");
     vxs_mcu_demo::exit(true)
+}
+
+fn report_per(name: &str, instructions: u64, elements: usize) {
+    hprintln!(
+        "kernel: {} elements={} instructions={} instr_per_element={}",
+        name,
+        elements,
+        instructions,
+        instructions / elements as u64
+    );
 }
 
 fn check_f32(a: &[f32], b: &[f32], what: &str) {
