@@ -234,3 +234,78 @@ pub fn matvec_i8_asm(w: &[i8], xp: &[u32], out: &mut [i32]) {
         o[1] = a1;
     }
 }
+
+/// int4 weights in groups of 32 inputs with one f32 scale each (the runtime's int4 layout:
+/// two weights per byte, low nibble first, `scales[row * groups + g]`), times packed i16
+/// inputs in the order of [`matvec_i4_smlad`]; two rows per pass, one group of 32 columns
+/// per assembly block (4 x: 2 `LDR`, 2 `LDRD`, 3 masks, 8 `SXTB16`, 8 `SMLAD`), the f32
+/// scale applied per group. Returns `sum_g scale_g * 16 * dot_g` like the plain twin.
+pub fn matvec_i4_asm(w: &[u8], scales: &[f32], xp: &[u32], out: &mut [f32]) {
+    let cols = xp.len() * 2;
+    let groups = cols / 32;
+    let row_bytes = cols / 2;
+    assert!(
+        cols.is_multiple_of(32)
+            && w.len() >= out.len() * row_bytes
+            && scales.len() >= out.len() * groups
+            && out.len().is_multiple_of(2)
+    );
+    for (r, o) in out.chunks_exact_mut(2).enumerate() {
+        let (mut y0, mut y1) = (0.0f32, 0.0f32);
+        let row0 = &w[2 * r * row_bytes..];
+        let row1 = &w[(2 * r + 1) * row_bytes..];
+        for g in 0..groups {
+            let (mut a0, mut a1) = (0i32, 0i32);
+            // SAFETY: reads 16 bytes of each row at 16 * g (< row_bytes) and 64 bytes of xp
+            // at 64 * g (xp holds 4 * cols bytes = 128 * groups); pointers are only read.
+            unsafe {
+                core::arch::asm!(
+                    ".rept 4",
+                    "ldr {w0}, [{p0}], #4",
+                    "ldr {w1}, [{p1}], #4",
+                    "ldrd {x0}, {x1}, [{xp}], #8",
+                    "lsl {t}, {w0}, #4",
+                    "and {t}, {t}, #0xF0F0F0F0",
+                    "sxtb16 {u}, {t}",
+                    "smlad {a0}, {u}, {x0}, {a0}",
+                    "sxtb16 {u}, {t}, ror #8",
+                    "smlad {a0}, {u}, {x1}, {a0}",
+                    "lsl {t}, {w1}, #4",
+                    "and {t}, {t}, #0xF0F0F0F0",
+                    "sxtb16 {u}, {t}",
+                    "smlad {a1}, {u}, {x0}, {a1}",
+                    "sxtb16 {u}, {t}, ror #8",
+                    "smlad {a1}, {u}, {x1}, {a1}",
+                    "ldrd {x0}, {x1}, [{xp}], #8",
+                    "and {t}, {w0}, #0xF0F0F0F0",
+                    "sxtb16 {u}, {t}",
+                    "smlad {a0}, {u}, {x0}, {a0}",
+                    "sxtb16 {u}, {t}, ror #8",
+                    "smlad {a0}, {u}, {x1}, {a0}",
+                    "and {t}, {w1}, #0xF0F0F0F0",
+                    "sxtb16 {u}, {t}",
+                    "smlad {a1}, {u}, {x0}, {a1}",
+                    "sxtb16 {u}, {t}, ror #8",
+                    "smlad {a1}, {u}, {x1}, {a1}",
+                    ".endr",
+                    p0 = inout(reg) row0.as_ptr().add(16 * g) => _,
+                    p1 = inout(reg) row1.as_ptr().add(16 * g) => _,
+                    xp = inout(reg) xp.as_ptr().add(16 * g) => _,
+                    a0 = inout(reg) a0,
+                    a1 = inout(reg) a1,
+                    w0 = out(reg) _,
+                    w1 = out(reg) _,
+                    x0 = out(reg) _,
+                    x1 = out(reg) _,
+                    t = out(reg) _,
+                    u = out(reg) _,
+                    options(nostack, readonly),
+                );
+            }
+            y0 += a0 as f32 * scales[2 * r * groups + g];
+            y1 += a1 as f32 * scales[(2 * r + 1) * groups + g];
+        }
+        o[0] = y0;
+        o[1] = y1;
+    }
+}

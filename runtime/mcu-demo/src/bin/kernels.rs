@@ -197,6 +197,65 @@ fn main() -> ! {
         if y1.iter().zip(&y2).any(|(a, b)| a * 16 != *b) {
             fail("i4_smlad differs from i8_plain");
         }
+        // Grouped scales (32 columns each) as the runtime's int4 files carry them.
+        let groups = cols / 32;
+        let mut scales = [0.0f32; ROWS * COLS / 32];
+        for v in scales.iter_mut() {
+            *v = 0.001 + 0.001 * rng.unit().abs();
+        }
+        let mut ref_y = [0.0f32; ROWS];
+        for (r, y) in ref_y.iter_mut().enumerate() {
+            for g in 0..groups {
+                let mut acc = 0i32;
+                for c in 32 * g..32 * (g + 1) {
+                    acc += i32::from(w4x8[r * cols + c]) * i32::from(x8[c]);
+                }
+                *y += (16 * acc) as f32 * scales[r * groups + g];
+            }
+        }
+        let mut yf = [0.0f32; ROWS];
+        let (_, n) = counter::measure(|| kernels::matvec_i4_asm(&w4, &scales, &xp, &mut yf));
+        report("i4_asm_rows2_grouped32_256x288", n + pack_n, ROWS * cols);
+        if ref_y != yf {
+            fail("i4_asm differs from the grouped reference");
+        }
+    }
+
+    // The second encoder convolution as the runtime runs it: 90 output positions, each a
+    // 64 x 160 product over a window of the padded channels-last input (stride 2 x 32).
+    {
+        const C_IN: usize = 32;
+        const WIN: usize = 5 * C_IN;
+        const C_OUT: usize = 64;
+        const L_OUT: usize = 90;
+        const PADDED: usize = (180 + 4) * C_IN;
+        let w = &w8[..C_OUT * WIN];
+        let mut x8 = [0i8; PADDED];
+        let mut x16 = [0i16; PADDED];
+        for (a, b) in x8.iter_mut().zip(x16.iter_mut()) {
+            let v = (rng.next() % 255) as i32 - 127;
+            *a = v as i8;
+            *b = v as i16;
+        }
+        let mut xp = [0u32; PADDED / 2];
+        let mut y1 = [0i32; L_OUT * C_OUT];
+        let mut y2 = [0i32; L_OUT * C_OUT];
+        let step = 2 * C_IN;
+        for j in 0..L_OUT {
+            let x = &x8[j * step..j * step + WIN];
+            kernels::matvec_i8_plain(w, x, &mut y1[j * C_OUT..(j + 1) * C_OUT]);
+        }
+        let (_, n) = counter::measure(|| {
+            kernels::pack_x_i16(&x16, &mut xp);
+            for j in 0..L_OUT {
+                let x = &xp[j * step / 2..(j * step + WIN) / 2];
+                kernels::matvec_i8_asm(w, x, &mut y2[j * C_OUT..(j + 1) * C_OUT]);
+            }
+        });
+        report("i8_asm_conv1_90x64x160", n, L_OUT * C_OUT * WIN);
+        if y1 != y2 {
+            fail("i8_asm conv differs from i8_plain");
+        }
     }
 
     // Activations: the encoder applies ELU to 5760 + 5760 + 11520 + 256 values per step.
