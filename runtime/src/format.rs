@@ -240,7 +240,7 @@ pub(crate) fn slot_spec(slot: usize, arch: &Arch, heads: &Heads) -> (usize, usiz
     let st = a.stoch as usize;
     let lh = a.latent_hidden as usize;
     let hh = a.head_hidden as usize;
-    let is_w = slot % 2 == 0;
+    let is_w = slot & 1 == 0;
     let (rows, cols, needed) = match slot {
         0..=5 => {
             let i = slot / 2;

@@ -252,7 +252,7 @@ fn as_f32(b: &[u8]) -> Result<&[f32], Error> {
     if b.is_empty() {
         return Ok(&[]);
     }
-    if b.as_ptr() as usize % core::mem::align_of::<f32>() != 0 || b.len() % 4 != 0 {
+    if (b.as_ptr() as usize) & (core::mem::align_of::<f32>() - 1) != 0 || b.len() & 3 != 0 {
         return Err(Error::Misaligned);
     }
     // SAFETY: the pointer is aligned for f32 and the length is a whole number of f32s (both

@@ -191,7 +191,7 @@ impl ModelWriter {
     pub fn to_bytes(&self) -> Result<Vec<u8>, WriteError> {
         let specs = tensor_specs(&self.arch, self.heads);
         let mut payload: Vec<u8> = Vec::new();
-        let mut entries: Vec<(String, u32, u32, Precision, u32, u32, u32, u32)> = Vec::new();
+        let mut entries: Vec<(String, TensorEntry<'static>)> = Vec::new();
         for (name, shape) in &specs {
             let data = self
                 .tensors
@@ -214,31 +214,23 @@ impl ModelWriter {
                 (push_aligned(&mut payload, &sb), sb.len())
             };
             let u = |x: usize| u32::try_from(x).map_err(|_| WriteError::TooLarge);
-            entries.push((
-                name.clone(),
-                u(rows)?,
-                u(cols)?,
-                p,
-                u(off)?,
-                u(bytes.len())?,
-                u(soff)?,
-                u(slen)?,
-            ));
+            let entry = TensorEntry {
+                name: "",
+                rows: u(rows)?,
+                cols: u(cols)?,
+                precision: p,
+                offset: u(off)?,
+                len: u(bytes.len())?,
+                scale_offset: u(soff)?,
+                scale_len: u(slen)?,
+            };
+            entries.push((name.clone(), entry));
         }
         u32::try_from(payload.len()).map_err(|_| WriteError::TooLarge)?;
         let mut tensors = heapless::Vec::new();
-        for e in &entries {
+        for (name, e) in &entries {
             tensors
-                .push(TensorEntry {
-                    name: &e.0,
-                    rows: e.1,
-                    cols: e.2,
-                    precision: e.3,
-                    offset: e.4,
-                    len: e.5,
-                    scale_offset: e.6,
-                    scale_len: e.7,
-                })
+                .push(TensorEntry { name, ..*e })
                 .map_err(|_| WriteError::TooLarge)?;
         }
         let header = Header {

@@ -229,7 +229,7 @@ pub fn scans(seed: u32, n: usize, beams: usize) -> Vec<Vec<f32>> {
     (0..n)
         .map(|_| {
             let base = 0.5 + 4.0 * next();
-            let phase = 6.28 * next();
+            let phase = std::f32::consts::TAU * next();
             (0..beams)
                 .map(|i| {
                     let t = i as f32 * std::f32::consts::TAU / beams as f32;
