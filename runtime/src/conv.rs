@@ -7,6 +7,7 @@
 //! with the weight matrix `[c_out, k * c_in]`.
 
 use crate::linear::{Linear, Weights};
+use crate::quant::QScratch;
 
 /// One encoder convolution.
 #[derive(Clone, Copy, Debug)]
@@ -28,7 +29,7 @@ impl Conv<'_> {
 
     /// `padded`: `(len_in + 2 * pad) * c_in` values with the pads already filled;
     /// `out`: `len_out * c_out` values, channels-last. No activation.
-    pub fn forward(&self, padded: &[f32], out: &mut [f32], qbuf: &mut [i8]) -> usize {
+    pub fn forward(&self, padded: &[f32], out: &mut [f32], qs: &mut QScratch<'_>) -> usize {
         let mut done = 0;
         let win = self.kernel * self.c_in;
         let step = self.stride * self.c_in;
@@ -43,12 +44,18 @@ impl Conv<'_> {
                 }
             }
             _ => {
-                let n = padded.len().min(qbuf.len());
-                let (q, _) = qbuf.split_at_mut(n);
-                let sx = crate::quant::quantize(padded, q);
+                let (q, p, sx) = qs.load(padded);
+                // The packed view needs windows starting on a group of four.
+                let packed = step % 4 == 0 && !p.is_empty();
+                let pw = win / 4 * 2;
                 for (j, y) in outs.enumerate() {
+                    let xp = if packed {
+                        p.get(j * step / 2..j * step / 2 + pw).unwrap_or(&[])
+                    } else {
+                        &[]
+                    };
                     if let Some(x) = q.get(j * step..j * step + win) {
-                        done += self.lin.forward_q(x, sx, y);
+                        done += self.lin.forward_q(x, xp, sx, y);
                     }
                 }
             }
@@ -69,6 +76,99 @@ pub(crate) fn wrap_pad(buf: &mut [f32], len: usize, c: usize, pad: usize) {
         let (s, d) = (src * c, j * c);
         if s + c <= buf.len() && d + c <= buf.len() {
             buf.copy_within(s..s + c, d);
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::quant::QScratch;
+
+    /// The DSP-packed int8 path gives exactly the portable path's outputs.
+    #[test]
+    fn packed_conv_equals_portable() {
+        let mut s = 3u32;
+        let mut r = || {
+            s = s.wrapping_mul(1_664_525).wrapping_add(1_013_904_223);
+            (s >> 8) as f32 / (1u32 << 24) as f32 * 2.0 - 1.0
+        };
+        for (c_in, k, stride) in [(32usize, 5usize, 2usize), (64, 3, 1), (1, 5, 2), (6, 3, 1)] {
+            let (c_out, len_in) = (8usize, 40usize);
+            let len_out = len_in.div_ceil(stride);
+            let cols = k * c_in;
+            let q: Vec<i8> = (0..c_out * cols).map(|_| (r() * 127.0) as i8).collect();
+            let scales: Vec<f32> = (0..c_out).map(|_| r().abs() * 0.01).collect();
+            let b: Vec<f32> = (0..c_out).map(|_| r()).collect();
+            let conv = Conv {
+                lin: Linear {
+                    rows: c_out,
+                    cols,
+                    w: Weights::Int8 {
+                        q: &q,
+                        scales: &scales,
+                    },
+                    b: &b,
+                },
+                kernel: k,
+                stride,
+                c_in,
+                len_in,
+                len_out,
+            };
+            let n = (len_in + 2 * (k / 2)) * c_in;
+            let x: Vec<f32> = (0..n).map(|_| r()).collect();
+            let (mut q1, mut p1) = (vec![0i8; n], vec![0u32; n / 2]);
+            let (mut q2, mut p2) = (vec![0i8; n], Vec::<u32>::new());
+            let mut y1 = vec![0.0; len_out * c_out];
+            let mut y2 = vec![0.0; len_out * c_out];
+            let m1 = conv.forward(
+                &x,
+                &mut y1,
+                &mut QScratch {
+                    q: &mut q1,
+                    p: &mut p1,
+                },
+            );
+            let m2 = conv.forward(
+                &x,
+                &mut y2,
+                &mut QScratch {
+                    q: &mut q2,
+                    p: &mut p2,
+                },
+            );
+            assert_eq!(y1, y2, "c_in {c_in} k {k} s {stride}");
+            assert_eq!(m1, m2);
+            assert_eq!(m1, len_out * c_out * cols);
+            // And a plain linear layer with a ragged tail (cols not a multiple of 4).
+            let lin = Linear {
+                rows: c_out,
+                cols: cols - 2,
+                w: Weights::Int8 {
+                    q: &q[..c_out * (cols - 2)],
+                    scales: &scales,
+                },
+                b: &b,
+            };
+            let (mut y3, mut y4) = (vec![0.0; c_out], vec![0.0; c_out]);
+            lin.forward(
+                &x[..cols - 2],
+                &mut y3,
+                &mut QScratch {
+                    q: &mut q1,
+                    p: &mut p1,
+                },
+            );
+            lin.forward(
+                &x[..cols - 2],
+                &mut y4,
+                &mut QScratch {
+                    q: &mut q2,
+                    p: &mut p2,
+                },
+            );
+            assert_eq!(y3, y4);
         }
     }
 }

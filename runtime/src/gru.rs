@@ -2,6 +2,7 @@
 
 use crate::activation::{sigmoid, tanh};
 use crate::linear::Linear;
+use crate::quant::QScratch;
 
 /// `h <- GRU(h, x)` with `gi = W_ih x + b_ih`, `gh = W_hh h + b_hh`:
 /// `r = sig(gi_r + gh_r)`, `u = sig(gi_u + gh_u)`, `n = tanh(gi_n + r * gh_n)`,
@@ -13,9 +14,9 @@ pub(crate) fn gru_step(
     x: &[f32],
     gi: &mut [f32],
     gh: &mut [f32],
-    qbuf: &mut [i8],
+    qs: &mut QScratch<'_>,
 ) -> usize {
-    let done = ih.forward(x, gi, qbuf) + hh.forward(h, gh, qbuf);
+    let done = ih.forward(x, gi, qs) + hh.forward(h, gh, qs);
     let d = h.len();
     let (gi_r, gi_rest) = gi.split_at(d.min(gi.len()));
     let (gi_u, gi_n) = gi_rest.split_at(d.min(gi_rest.len()));

@@ -26,6 +26,8 @@ pub(crate) struct Layout {
     pub q_slots: usize,
     /// Length of the int8 activation buffer.
     pub q_len: usize,
+    /// f32 slots reserved for the packed 16-bit activation pairs (one pair per slot).
+    pub p_slots: usize,
     pub total: usize,
 }
 
@@ -52,7 +54,7 @@ impl Layout {
         qmax = max(max(qmax, flat), max(max(cat, hidden), deter));
         let q_slots = qmax.div_ceil(4);
         // h, z, imagined h, imagined z, three padded inputs, flat, e, cat, two hidden, out,
-        // posterior stats, prior stats, two gate vectors, int8 activations.
+        // posterior stats, prior stats, two gate vectors, int8 activations, packed pairs.
         let total = 2 * (deter + stoch)
             + padded[0]
             + padded[1]
@@ -64,7 +66,8 @@ impl Layout {
             + out
             + 4 * stoch
             + 2 * gate
-            + q_slots;
+            + q_slots
+            + 2 * q_slots;
         Layout {
             deter,
             stoch,
@@ -77,6 +80,7 @@ impl Layout {
             gate,
             q_slots,
             q_len: q_slots * 4,
+            p_slots: 2 * q_slots,
             total,
         }
     }

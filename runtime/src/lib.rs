@@ -23,6 +23,7 @@ mod activation;
 pub mod arch;
 mod conv;
 mod crc;
+mod dsp;
 mod error;
 pub mod format;
 mod gru;

@@ -7,6 +7,7 @@ use faer::linalg::matmul::matmul;
 use faer::{Accum, ColMut, ColRef, MatRef, Par};
 
 use crate::format::INT4_GROUP;
+use crate::quant::QScratch;
 
 /// A weight matrix in one of the file's precisions, rows contiguous.
 #[derive(Clone, Copy, Debug)]
@@ -39,19 +40,17 @@ impl<'a> Linear<'a> {
         }
     }
 
-    /// `y = W x + b` for f32 `x`; quantises `x` into `qbuf` first when the weights are integer.
+    /// `y = W x + b` for f32 `x`; quantises `x` into `qs` first when the weights are integer.
     ///
-    /// `x.len() == cols`, `y.len() == rows`, `qbuf.len() >= cols` (guaranteed by the callers,
+    /// `x.len() == cols`, `y.len() == rows`, `qs` holds at least `cols` values (guaranteed by the callers,
     /// which size every buffer from the same `Arch`).
     /// Returns the multiply-accumulates done (for the fixed-work tests).
-    pub fn forward(&self, x: &[f32], y: &mut [f32], qbuf: &mut [i8]) -> usize {
+    pub fn forward(&self, x: &[f32], y: &mut [f32], qs: &mut QScratch<'_>) -> usize {
         match self.w {
             Weights::F32(w) => self.forward_f32(w, x, y),
             _ => {
-                let n = x.len().min(qbuf.len());
-                let (q, _) = qbuf.split_at_mut(n);
-                let sx = crate::quant::quantize(x, q);
-                self.forward_q(q, sx, y)
+                let (q, p, sx) = qs.load(x);
+                self.forward_q(q, p, sx, y)
             }
         }
     }
@@ -82,8 +81,9 @@ impl<'a> Linear<'a> {
         self.rows * self.cols
     }
 
-    /// Integer product on an already quantised input `xq` (scale `sx`).
-    pub fn forward_q(&self, xq: &[i8], sx: f32, y: &mut [f32]) -> usize {
+    /// Integer product on an already quantised input `xq` (scale `sx`); `xp` is its SMLAD
+    /// packing (used on ARM when it covers every whole group of four inputs, else empty).
+    pub fn forward_q(&self, xq: &[i8], xp: &[u32], sx: f32, y: &mut [f32]) -> usize {
         if xq.len() != self.cols || y.len() != self.rows {
             debug_assert!(false, "linear shape mismatch");
             return 0;
@@ -93,8 +93,17 @@ impl<'a> Linear<'a> {
             Weights::F32(_) => {}
             Weights::Int8 { q, scales } => {
                 let rows = q.chunks_exact(self.cols.max(1));
+                let n4 = self.cols / 4 * 4;
+                let packed = xp.len() == n4 / 2 && n4 > 0;
+                let (_, xtail) = xq.split_at(n4.min(xq.len()));
                 for (((yo, row), &s), &b) in y.iter_mut().zip(rows).zip(scales).zip(self.b) {
-                    *yo = dot_i8(row, xq) as f32 * (s * sx) + b;
+                    let dot = if packed {
+                        let (wh, wt) = row.split_at(n4.min(row.len()));
+                        crate::dsp::dot_packed(wh, xp) + dot_i8(wt, xtail)
+                    } else {
+                        dot_i8(row, xq)
+                    };
+                    *yo = dot as f32 * (s * sx) + b;
                     done += self.cols;
                 }
             }

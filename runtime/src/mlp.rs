@@ -3,6 +3,7 @@
 use crate::activation::elu_inplace;
 use crate::format::MAX_HEAD_LAYERS;
 use crate::linear::Linear;
+use crate::quant::QScratch;
 
 /// Layers in order; the last one is the `out` layer.
 #[derive(Clone, Debug)]
@@ -19,7 +20,7 @@ impl Mlp<'_> {
         a: &mut [f32],
         b: &mut [f32],
         out: &mut [f32],
-        qbuf: &mut [i8],
+        qs: &mut QScratch<'_>,
     ) -> usize {
         let Some((last, hidden)) = self.layers.split_last() else {
             return 0;
@@ -30,9 +31,9 @@ impl Mlp<'_> {
         for (i, l) in hidden.iter().enumerate() {
             let y = prefix_mut(dst, l.rows);
             if i == 0 {
-                done += l.forward(x, y, qbuf);
+                done += l.forward(x, y, qs);
             } else {
-                done += l.forward(prefix(src, l.cols), y, qbuf);
+                done += l.forward(prefix(src, l.cols), y, qs);
             }
             elu_inplace(y);
             core::mem::swap(&mut src, &mut dst);
@@ -42,7 +43,7 @@ impl Mlp<'_> {
         } else {
             prefix(src, last.cols)
         };
-        done + last.forward(input, prefix_mut(out, last.rows), qbuf)
+        done + last.forward(input, prefix_mut(out, last.rows), qs)
     }
 }
 

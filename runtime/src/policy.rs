@@ -6,6 +6,7 @@ use crate::error::Error;
 use crate::layout::Layout;
 use crate::mlp::{prefix, prefix_mut};
 use crate::model::Model;
+use crate::quant::QScratch;
 use crate::scan::{observe, LaserScan};
 
 /// A command for the robot, plus the network's normalised action.
@@ -66,7 +67,7 @@ pub struct Policy<'a> {
     prior: &'a mut [f32],
     gi: &'a mut [f32],
     gh: &'a mut [f32],
-    q: &'a mut [i8],
+    qs: QScratch<'a>,
     macs: u64,
 }
 
@@ -111,6 +112,12 @@ impl<'a> Policy<'a> {
         // bytes; i8 has alignment 1 and every bit pattern is valid in both directions, and
         // the new slice takes over the exclusive borrow for the same lifetime.
         let q = unsafe { core::slice::from_raw_parts_mut(qf.as_mut_ptr().cast::<i8>(), l.q_len) };
+        let pf = take(r, l.p_slots)?;
+        // SAFETY: f32 and u32 have the same size and alignment, every bit pattern is valid
+        // for both, and the exclusive borrow moves to the new slice.
+        let pw =
+            unsafe { core::slice::from_raw_parts_mut(pf.as_mut_ptr().cast::<u32>(), pf.len()) };
+        let qs = QScratch { q, p: pw };
         let mut p = Policy {
             model,
             h,
@@ -130,7 +137,7 @@ impl<'a> Policy<'a> {
             prior,
             gi,
             gh,
-            q,
+            qs,
             macs: 0,
         };
         p.reset();
@@ -211,29 +218,38 @@ impl<'a> Policy<'a> {
         let mut macs = 0;
         for step in out.iter_mut() {
             // z = prior mean(h).
-            macs += prior[0].forward(self.ih, prefix_mut(self.hid_a, prior[0].rows), self.q);
+            macs += prior[0].forward(self.ih, prefix_mut(self.hid_a, prior[0].rows), &mut self.qs);
             elu_inplace(prefix_mut(self.hid_a, prior[0].rows));
             macs += prior[1].forward(
                 prefix(self.hid_a, prior[1].cols),
                 prefix_mut(self.prior, 2 * st),
-                self.q,
+                &mut self.qs,
             );
             self.iz.copy_from_slice(prefix(self.prior, st));
             // s = [h; z] -> reward, continue, actor.
             let s = prefix_mut(self.cat, d + st);
             concat(s, self.ih, self.iz);
-            macs += reward.forward(s, self.hid_a, self.hid_b, self.out, self.q);
+            macs += reward.forward(s, self.hid_a, self.hid_b, self.out, &mut self.qs);
             step.reward = self.out.first().copied().unwrap_or(0.0);
-            macs += cont.forward(s, self.hid_a, self.hid_b, self.out, self.q);
+            macs += cont.forward(s, self.hid_a, self.hid_b, self.out, &mut self.qs);
             step.cont = sigmoid(self.out.first().copied().unwrap_or(0.0));
-            macs += m.actor.forward(s, self.hid_a, self.hid_b, self.out, self.q);
+            macs += m
+                .actor
+                .forward(s, self.hid_a, self.hid_b, self.out, &mut self.qs);
             let a = [tanh(get(self.out, 0)), tanh(get(self.out, 1))];
             step.action = a;
             // h <- GRU(h, [z; a]).
             let x = prefix_mut(self.cat, st + 2);
             concat(x, self.iz, &a);
-            macs +=
-                crate::gru::gru_step(&m.gru_ih, &m.gru_hh, self.ih, x, self.gi, self.gh, self.q);
+            macs += crate::gru::gru_step(
+                &m.gru_ih,
+                &m.gru_hh,
+                self.ih,
+                x,
+                self.gi,
+                self.gh,
+                &mut self.qs,
+            );
         }
         self.macs += macs as u64;
         Ok(())
@@ -288,11 +304,11 @@ impl<'a> Policy<'a> {
             let y = next
                 .get_mut(start..start + n)
                 .ok_or(Error::WorkspaceTooSmall)?;
-            macs += conv.forward(input, y, self.q);
+            macs += conv.forward(input, y, &mut self.qs);
             elu_inplace(y);
             input = next;
         }
-        macs += m.enc_fc.forward(self.flat, self.e, self.q);
+        macs += m.enc_fc.forward(self.flat, self.e, &mut self.qs);
         elu_inplace(self.e);
 
         // Posterior mean from [h; e].
@@ -300,16 +316,18 @@ impl<'a> Policy<'a> {
         concat(he, self.h, self.e);
         let [p0, p1] = &m.post;
         let hid = prefix_mut(self.hid_a, p0.rows);
-        macs += p0.forward(he, hid, self.q);
+        macs += p0.forward(he, hid, &mut self.qs);
         elu_inplace(hid);
-        macs += p1.forward(hid, self.post, self.q);
+        macs += p1.forward(hid, self.post, &mut self.qs);
         std_from_pre(self.post, st, arch.latent_min_std);
         self.z.copy_from_slice(prefix(self.post, st));
 
         // Actor mean on s = [h; z].
         let s = prefix_mut(self.cat, d + st);
         concat(s, self.h, self.z);
-        macs += m.actor.forward(s, self.hid_a, self.hid_b, self.out, self.q);
+        macs += m
+            .actor
+            .forward(s, self.hid_a, self.hid_b, self.out, &mut self.qs);
         let a = [tanh(get(self.out, 0)), tanh(get(self.out, 1))];
 
         let mut rep = StepReport {
@@ -325,18 +343,18 @@ impl<'a> Policy<'a> {
         if report {
             if let Some([q0, q1]) = &m.prior {
                 let hid = prefix_mut(self.hid_a, q0.rows);
-                macs += q0.forward(self.h, hid, self.q);
+                macs += q0.forward(self.h, hid, &mut self.qs);
                 elu_inplace(hid);
-                macs += q1.forward(hid, self.prior, self.q);
+                macs += q1.forward(hid, self.prior, &mut self.qs);
                 std_from_pre(self.prior, st, arch.latent_min_std);
                 rep.surprise = Some(kl(self.post, self.prior, st));
             }
             if let Some(r) = &m.reward {
-                macs += r.forward(s, self.hid_a, self.hid_b, self.out, self.q);
+                macs += r.forward(s, self.hid_a, self.hid_b, self.out, &mut self.qs);
                 rep.reward = Some(get(self.out, 0));
             }
             if let Some(c) = &m.cont {
-                macs += c.forward(s, self.hid_a, self.hid_b, self.out, self.q);
+                macs += c.forward(s, self.hid_a, self.hid_b, self.out, &mut self.qs);
                 rep.cont = Some(sigmoid(get(self.out, 0)));
             }
         }
@@ -344,7 +362,15 @@ impl<'a> Policy<'a> {
         // h <- GRU(h, [z; a]).
         let x = prefix_mut(self.cat, st + 2);
         concat(x, self.z, &a);
-        macs += crate::gru::gru_step(&m.gru_ih, &m.gru_hh, self.h, x, self.gi, self.gh, self.q);
+        macs += crate::gru::gru_step(
+            &m.gru_ih,
+            &m.gru_hh,
+            self.h,
+            x,
+            self.gi,
+            self.gh,
+            &mut self.qs,
+        );
         self.macs += macs as u64;
 
         let finite = a.iter().all(|v| v.is_finite()) && self.h.iter().all(|v| v.is_finite());

@@ -21,3 +21,30 @@ pub fn quantize(x: &[f32], q: &mut [i8]) -> f32 {
     }
     scale
 }
+
+/// Scratch for quantised activations: int8 values and, on ARM, their SMLAD packing.
+pub struct QScratch<'s> {
+    /// One int8 per input value.
+    pub q: &'s mut [i8],
+    /// Two 16-bit values per word (see `dsp::pack_pairs`); half as many words as `q` values.
+    pub p: &'s mut [u32],
+}
+
+impl QScratch<'_> {
+    /// Quantises `x`; returns `(q, packed, scale)` views of the first `x.len()` values.
+    /// The packing is only done where the DSP kernel uses it (ARM); elsewhere it is empty.
+    pub fn load(&mut self, x: &[f32]) -> (&[i8], &[u32], f32) {
+        let n = x.len().min(self.q.len());
+        let (q, _) = self.q.split_at_mut(n);
+        let sx = quantize(x, q);
+        // Unit tests pack on the host too so the DSP path is checked against the portable one.
+        let words = if cfg!(any(target_arch = "arm", test)) {
+            (n / 4 * 2).min(self.p.len())
+        } else {
+            0
+        };
+        let (p, _) = self.p.split_at_mut(words);
+        crate::dsp::pack_pairs(q, p);
+        (q, p, sx)
+    }
+}
