@@ -46,7 +46,7 @@ impl Conv<'_> {
             _ => {
                 let (q, p, sx) = qs.load(padded);
                 // The packed view needs windows starting on a group of four.
-                let packed = step % 4 == 0 && !p.is_empty();
+                let packed = step & 3 == 0 && !p.is_empty();
                 let pw = win / 4 * 2;
                 for (j, y) in outs.enumerate() {
                     let xp = if packed {
