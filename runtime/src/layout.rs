@@ -93,3 +93,15 @@ impl Layout {
 pub const fn workspace_len(arch: &Arch) -> usize {
     Layout::new(arch).total
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn paper_workspace_matches_docs() {
+        // docs/runtime.md: 576 + 364 + 5888 + 5888 + 11520 + 256 + 512 + 512 + 64 + 128
+        // + 1536 + 2880 + 5760 = 35,884 f32.
+        assert_eq!(workspace_len(&Arch::PAPER), 35_884);
+    }
+}
