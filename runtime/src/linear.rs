@@ -84,6 +84,24 @@ impl<'a> Linear<'a> {
     /// Integer product on an already quantised input `xq` (scale `sx`); `xp` is its SMLAD
     /// packing (used on ARM when it covers every whole group of four inputs, else empty).
     pub fn forward_q(&self, xq: &[i8], xp: &[u32], sx: f32, y: &mut [f32]) -> usize {
+        // Hosts built with `std` pick an AVX2 copy of the same loops at run time (integer
+        // sums are exact, so the result is bit-identical).
+        #[cfg(all(feature = "std", target_arch = "x86_64"))]
+        if std::is_x86_feature_detected!("avx2") {
+            // SAFETY: the CPU supports AVX2, checked just above.
+            return unsafe { self.forward_q_avx2(xq, xp, sx, y) };
+        }
+        self.forward_q_impl(xq, xp, sx, y)
+    }
+
+    #[cfg(all(feature = "std", target_arch = "x86_64"))]
+    #[target_feature(enable = "avx2")]
+    unsafe fn forward_q_avx2(&self, xq: &[i8], xp: &[u32], sx: f32, y: &mut [f32]) -> usize {
+        self.forward_q_impl(xq, xp, sx, y)
+    }
+
+    #[inline(always)]
+    fn forward_q_impl(&self, xq: &[i8], xp: &[u32], sx: f32, y: &mut [f32]) -> usize {
         if xq.len() != self.cols || y.len() != self.rows {
             debug_assert!(false, "linear shape mismatch");
             return 0;
@@ -123,7 +141,7 @@ impl<'a> Linear<'a> {
 }
 
 /// Integer dot product; fixed-width chunks let LLVM vectorise it on the host.
-#[inline]
+#[inline(always)]
 fn dot_i8(w: &[i8], x: &[i8]) -> i32 {
     let mut acc = [0i32; 16];
     let wc = w.chunks_exact(16);
@@ -142,7 +160,7 @@ fn dot_i8(w: &[i8], x: &[i8]) -> i32 {
 }
 
 /// Grouped int4 dot product: integer sum per group of 32, then one f32 multiply per group.
-#[inline]
+#[inline(always)]
 fn dot_i4(w: &[u8], scales: &[f32], x: &[i8]) -> f32 {
     let mut total = 0.0f32;
     let half = INT4_GROUP / 2;
