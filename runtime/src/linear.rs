@@ -7,6 +7,7 @@ use faer::linalg::matmul::matmul;
 use faer::{Accum, ColMut, ColRef, MatRef, Par};
 
 use crate::format::INT4_GROUP;
+use crate::quant::QScratch;
 
 /// A weight matrix in one of the file's precisions, rows contiguous.
 #[derive(Clone, Copy, Debug)]
@@ -39,19 +40,17 @@ impl<'a> Linear<'a> {
         }
     }
 
-    /// `y = W x + b` for f32 `x`; quantises `x` into `qbuf` first when the weights are integer.
+    /// `y = W x + b` for f32 `x`; quantises `x` into `qs` first when the weights are integer.
     ///
-    /// `x.len() == cols`, `y.len() == rows`, `qbuf.len() >= cols` (guaranteed by the callers,
+    /// `x.len() == cols`, `y.len() == rows`, `qs` holds at least `cols` values (guaranteed by the callers,
     /// which size every buffer from the same `Arch`).
     /// Returns the multiply-accumulates done (for the fixed-work tests).
-    pub fn forward(&self, x: &[f32], y: &mut [f32], qbuf: &mut [i8]) -> usize {
+    pub fn forward(&self, x: &[f32], y: &mut [f32], qs: &mut QScratch<'_>) -> usize {
         match self.w {
             Weights::F32(w) => self.forward_f32(w, x, y),
             _ => {
-                let n = x.len().min(qbuf.len());
-                let (q, _) = qbuf.split_at_mut(n);
-                let sx = crate::quant::quantize(x, q);
-                self.forward_q(q, sx, y)
+                let (q, p, sx) = qs.load(x);
+                self.forward_q(q, p, sx, y)
             }
         }
     }
@@ -82,8 +81,27 @@ impl<'a> Linear<'a> {
         self.rows * self.cols
     }
 
-    /// Integer product on an already quantised input `xq` (scale `sx`).
-    pub fn forward_q(&self, xq: &[i8], sx: f32, y: &mut [f32]) -> usize {
+    /// Integer product on an already quantised input `xq` (scale `sx`); `xp` is its SMLAD
+    /// packing (used on ARM when it covers every whole group of four inputs, else empty).
+    pub fn forward_q(&self, xq: &[i8], xp: &[u32], sx: f32, y: &mut [f32]) -> usize {
+        // Hosts built with `std` pick an AVX2 copy of the same loops at run time (integer
+        // sums are exact, so the result is bit-identical).
+        #[cfg(all(feature = "std", target_arch = "x86_64"))]
+        if std::is_x86_feature_detected!("avx2") {
+            // SAFETY: the CPU supports AVX2, checked just above.
+            return unsafe { self.forward_q_avx2(xq, xp, sx, y) };
+        }
+        self.forward_q_impl(xq, xp, sx, y)
+    }
+
+    #[cfg(all(feature = "std", target_arch = "x86_64"))]
+    #[target_feature(enable = "avx2")]
+    unsafe fn forward_q_avx2(&self, xq: &[i8], xp: &[u32], sx: f32, y: &mut [f32]) -> usize {
+        self.forward_q_impl(xq, xp, sx, y)
+    }
+
+    #[inline(always)]
+    fn forward_q_impl(&self, xq: &[i8], xp: &[u32], sx: f32, y: &mut [f32]) -> usize {
         if xq.len() != self.cols || y.len() != self.rows {
             debug_assert!(false, "linear shape mismatch");
             return 0;
@@ -93,8 +111,17 @@ impl<'a> Linear<'a> {
             Weights::F32(_) => {}
             Weights::Int8 { q, scales } => {
                 let rows = q.chunks_exact(self.cols.max(1));
+                let n4 = self.cols / 4 * 4;
+                let packed = xp.len() == n4 / 2 && n4 > 0;
+                let (_, xtail) = xq.split_at(n4.min(xq.len()));
                 for (((yo, row), &s), &b) in y.iter_mut().zip(rows).zip(scales).zip(self.b) {
-                    *yo = dot_i8(row, xq) as f32 * (s * sx) + b;
+                    let dot = if packed {
+                        let (wh, wt) = row.split_at(n4.min(row.len()));
+                        crate::dsp::dot_packed(wh, xp) + dot_i8(wt, xtail)
+                    } else {
+                        dot_i8(row, xq)
+                    };
+                    *yo = dot as f32 * (s * sx) + b;
                     done += self.cols;
                 }
             }
@@ -114,7 +141,7 @@ impl<'a> Linear<'a> {
 }
 
 /// Integer dot product; fixed-width chunks let LLVM vectorise it on the host.
-#[inline]
+#[inline(always)]
 fn dot_i8(w: &[i8], x: &[i8]) -> i32 {
     let mut acc = [0i32; 16];
     let wc = w.chunks_exact(16);
@@ -133,7 +160,7 @@ fn dot_i8(w: &[i8], x: &[i8]) -> i32 {
 }
 
 /// Grouped int4 dot product: integer sum per group of 32, then one f32 multiply per group.
-#[inline]
+#[inline(always)]
 fn dot_i4(w: &[u8], scales: &[f32], x: &[i8]) -> f32 {
     let mut total = 0.0f32;
     let half = INT4_GROUP / 2;
