@@ -7,7 +7,9 @@
 //! The int8 design: the input vector is quantised once per matrix-vector product to i16
 //! and stored as packed pairs in the order `SXTB16` produces from a word of four weights
 //! (`[x0, x2]`, `[x1, x3]`), so each 32-bit weight load feeds two `SXTB16` and two `SMLAD`
-//! (two MACs each), and four rows share every activation load.
+//! (two MACs each), and several rows share every activation load. [`matvec_i8_asm`] (two
+//! rows, asm inner loop, ~1.55 instructions per MAC) and [`matvec_i4_asm`] (~1.87) are the
+//! ones below 2; the Rust-intrinsics versions spill registers. Figures: `docs/mcu.md`.
 
 /// `out[r] = sum_c w[r, c] * x[c]` in f32, plain loops (what the compiler makes of them).
 pub fn matvec_f32_plain(w: &[f32], x: &[f32], out: &mut [f32]) {
