@@ -217,4 +217,11 @@ fn vec_env_auto_resets_with_the_documented_seeds() {
     }
     let s = v.step(&acts).unwrap();
     assert!(s.finished.iter().all(|f| f.is_none()));
+    assert_eq!(
+        v.step(&acts[..3]).unwrap_err(),
+        EnvError::BatchSize {
+            expected: 4,
+            got: 3
+        }
+    );
 }

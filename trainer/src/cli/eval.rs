@@ -21,9 +21,9 @@ pub struct EvalArgs {
     /// Policy: random (random walk), wall (wall follower) or frontier (frontier exploration).
     #[arg(long, default_value = "frontier")]
     pub policy: String,
-    /// Number of episodes; episode i uses seed S + i.
-    #[arg(long, default_value_t = 10)]
-    pub episodes: usize,
+    /// Number of episodes (>= 1); episode i uses seed S + i.
+    #[arg(long, default_value_t = 10, value_parser = clap::value_parser!(u64).range(1..))]
+    pub episodes: u64,
     /// Seed S of the first episode.
     #[arg(long, default_value_t = 0)]
     pub seed: u64,
@@ -62,7 +62,7 @@ pub fn run_episode(
 pub fn run(a: &EvalArgs) -> Result<(), CliError> {
     let mut env = a.env.build()?;
     let mut policy = policy_from_spec(&a.policy)?;
-    let n = a.episodes.max(1);
+    let n = a.episodes as usize;
     let bar = ProgressBar::new(n as u64).with_style(
         ProgressStyle::with_template("{msg} [{bar:30}] {pos}/{len} episodes, eta {eta}")
             .expect("static template")

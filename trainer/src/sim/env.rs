@@ -69,6 +69,14 @@ pub enum EnvError {
     /// No start pose with the required clearance was found.
     #[error("{0}: found no start pose with {START_CLEARANCE} m clearance")]
     NoStart(String),
+    /// A batched step got a different number of actions than there are envs.
+    #[error("got {got} actions for {expected} envs")]
+    BatchSize {
+        /// Number of envs.
+        expected: usize,
+        /// Number of actions given.
+        got: usize,
+    },
     /// The configuration is out of range.
     #[error("invalid env config: {0}")]
     BadConfig(String),

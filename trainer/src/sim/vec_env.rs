@@ -109,9 +109,16 @@ impl VecEnv {
         Ok(&self.out.obs)
     }
 
-    /// Steps env `i` with `actions[i]`, in parallel; auto-resets finished envs.
+    /// Steps env `i` with `actions[i]`, in parallel; auto-resets finished envs. A wrong
+    /// number of actions or a non-finite action is an error (envs before the bad one in
+    /// rayon's order may already have stepped).
     pub fn step(&mut self, actions: &[[f32; 2]]) -> Result<&VecStep, EnvError> {
-        assert_eq!(actions.len(), self.envs.len(), "one action per env");
+        if actions.len() != self.envs.len() {
+            return Err(EnvError::BatchSize {
+                expected: self.envs.len(),
+                got: actions.len(),
+            });
+        }
         let seed = self.seed;
         let out = &mut self.out;
         self.envs
