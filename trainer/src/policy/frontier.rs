@@ -4,7 +4,8 @@
 //! Frontier cells are grouped (8-connected); groups smaller than `min_frontier` cells are
 //! ignored. Dijkstra over explored free cells with enough clearance (8-connected, no corner
 //! cutting, a cost that grows near walls) finds the nearest cell within two cells of a
-//! frontier; pure pursuit follows the path within the robot's limits. Goals reached
+//! frontier; pure pursuit follows the path within the robot's limits, yielding to moving
+//! obstacles (privileged: their positions come from the context). Goals reached
 //! without the frontier clearing are blacklisted, so the planner cannot get stuck on them.
 
 use std::cmp::Ordering;
@@ -304,6 +305,26 @@ impl FrontierExplorer {
             v = 0.0;
         } else if front < 0.8 {
             v = v.min(0.15);
+        }
+        // Moving obstacles do not give way: wait and turn from one closing in ahead,
+        // drive on at full speed from one behind (they are slower than the robot).
+        let mut w = w;
+        for o in ctx.obstacles {
+            let gap = (o.x - p.x).hypot(o.y - p.y) - o.r - ctx.robot.radius;
+            if gap > 0.7 {
+                continue;
+            }
+            let bearing = wrap_angle((o.y - p.y).atan2(o.x - p.x) - p.theta);
+            if bearing.abs() < 1.2 {
+                v = 0.0;
+                w = if bearing > 0.0 {
+                    -ctx.robot.w_max
+                } else {
+                    ctx.robot.w_max
+                };
+            } else if front > 0.8 {
+                v = ctx.robot.v_max;
+            }
         }
         [v as f32, w as f32]
     }

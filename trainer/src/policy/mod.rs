@@ -9,7 +9,7 @@ pub use frontier::FrontierExplorer;
 pub use random_walk::RandomWalk;
 pub use wall_follower::WallFollower;
 
-use crate::sim::{Env, ExploredGrid, Pose, RobotConfig, Scan, World};
+use crate::sim::{Circle, Env, ExploredGrid, Pose, RobotConfig, Scan, World};
 
 /// What a policy may look at besides the scan. Learned policies use only the scan; the
 /// classical planners use the privileged pose, explored grid and map.
@@ -21,6 +21,8 @@ pub struct PolicyContext<'a> {
     pub explored: &'a ExploredGrid,
     /// The map and its precomputed clearance field.
     pub world: &'a World,
+    /// Moving obstacles (disks) right now.
+    pub obstacles: &'a [Circle],
     /// Robot limits.
     pub robot: RobotConfig,
     /// Steps taken in the episode.
@@ -34,6 +36,7 @@ impl<'a> PolicyContext<'a> {
             pose: env.pose(),
             explored: env.explored(),
             world: env.world(),
+            obstacles: env.obstacles(),
             robot: env.config().robot,
             step: env.info().step,
         }
