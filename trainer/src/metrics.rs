@@ -199,10 +199,6 @@ impl EpisodeRecorder {
             .sum();
         h / (k as f64).ln()
     }
-    /// The metrics so far (the `env` argument is kept for symmetry with `start`).
-    pub fn finish(&self, _env: &Env) -> EpisodeMetrics {
-        self.metrics()
-    }
     /// The metrics so far.
     pub fn metrics(&self) -> EpisodeMetrics {
         EpisodeMetrics {

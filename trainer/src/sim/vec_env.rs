@@ -144,7 +144,7 @@ impl VecEnv {
                     *done = None;
                     if s.terminated || s.truncated {
                         *fin = s.obs;
-                        *done = Some(rec.finish(env));
+                        *done = Some(rec.metrics());
                         *ep += 1;
                         *obs = env.reset(episode_seed(seed, i, *ep))?;
                         rec.start(env);
