@@ -1,0 +1,136 @@
+//! ELU as one fused candle custom op (candle's own `Tensor::elu` backward builds about six
+//! full-size temporaries: masks, products, sums).
+
+use candle_core::{CpuStorage, CustomOp1, CustomOp2, DType, Layout, Result, Shape, Tensor};
+use rayon::prelude::*;
+
+/// Elements per parallel chunk (large enough to amortise rayon's overhead).
+const CHUNK: usize = 1 << 15;
+
+/// `elu(x) = x` for `x > 0`, `alpha * (exp(x) - 1)` otherwise; f32 CPU tensors, any shape.
+/// The backward pass reuses the output: `d/dx = 1` if `x > 0`, else `y + alpha`.
+pub fn elu(x: &Tensor, alpha: f32) -> Result<Tensor> {
+    if x.dtype() != DType::F32 || !x.device().is_cpu() {
+        candle_core::bail!("fast elu supports f32 CPU tensors only");
+    }
+    if !(alpha > 0.0 && alpha.is_finite()) {
+        // With alpha <= 0 the sign of y no longer tells which branch x took.
+        candle_core::bail!("fast elu needs a finite alpha > 0, got {alpha}");
+    }
+    x.contiguous()?.apply_op1(Elu { alpha })
+}
+
+/// Plain candle reference for [`elu`].
+pub fn elu_plain(x: &Tensor, alpha: f32) -> Result<Tensor> {
+    x.elu(alpha as f64)
+}
+
+struct Elu {
+    alpha: f32,
+}
+
+/// `(dy, y) -> dx`.
+struct EluBwd {
+    alpha: f32,
+}
+
+fn slice<'a>(s: &'a CpuStorage, l: &Layout) -> Result<&'a [f32]> {
+    let CpuStorage::F32(v) = s else {
+        candle_core::bail!("fast elu supports f32 only");
+    };
+    match l.contiguous_offsets() {
+        Some((a, b)) => Ok(&v[a..b]),
+        None => candle_core::bail!("fast elu needs a contiguous input"),
+    }
+}
+
+impl CustomOp1 for Elu {
+    fn name(&self) -> &'static str {
+        "elu-fused"
+    }
+
+    fn cpu_fwd(&self, s: &CpuStorage, l: &Layout) -> Result<(CpuStorage, Shape)> {
+        let x = slice(s, l)?;
+        let a = self.alpha;
+        let mut y = vec![0f32; x.len()];
+        y.par_chunks_mut(CHUNK)
+            .zip(x.par_chunks(CHUNK))
+            .for_each(|(y, x)| {
+                for (y, &x) in y.iter_mut().zip(x) {
+                    *y = if x > 0.0 { x } else { a * x.exp_m1() };
+                }
+            });
+        Ok((CpuStorage::F32(y), l.shape().clone()))
+    }
+
+    fn bwd(&self, _x: &Tensor, y: &Tensor, dy: &Tensor) -> Result<Option<Tensor>> {
+        let dy = dy.contiguous()?;
+        Ok(Some(dy.apply_op2_no_bwd(y, &EluBwd { alpha: self.alpha })?))
+    }
+}
+
+impl CustomOp2 for EluBwd {
+    fn name(&self) -> &'static str {
+        "elu-fused-bwd"
+    }
+
+    fn cpu_fwd(
+        &self,
+        s1: &CpuStorage,
+        l1: &Layout,
+        s2: &CpuStorage,
+        l2: &Layout,
+    ) -> Result<(CpuStorage, Shape)> {
+        let (dy, y) = (slice(s1, l1)?, slice(s2, l2)?);
+        if dy.len() != y.len() {
+            candle_core::bail!("elu backward: {} gradients for {} outputs", dy.len(), y.len());
+        }
+        let a = self.alpha;
+        let mut dx = vec![0f32; y.len()];
+        dx.par_chunks_mut(CHUNK)
+            .zip(dy.par_chunks(CHUNK).zip(y.par_chunks(CHUNK)))
+            .for_each(|(dx, (dy, y))| {
+                for ((dx, &dy), &y) in dx.iter_mut().zip(dy).zip(y) {
+                    *dx = if y > 0.0 { dy } else { dy * (y + a) };
+                }
+            });
+        Ok((CpuStorage::F32(dx), l1.shape().clone()))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use candle_core::{Device, Var};
+
+    #[test]
+    fn matches_plain_forward_and_gradient() {
+        let v: Vec<f32> = (0..2001).map(|i| ((i * 37 % 101) as f32 - 50.0) / 9.0).collect();
+        let x = Var::from_tensor(&Tensor::from_vec(v, (3, 667), &Device::Cpu).unwrap()).unwrap();
+        let r = Tensor::from_vec(
+            (0..2001).map(|i| (i % 7) as f32 - 3.0).collect::<Vec<_>>(),
+            (3, 667),
+            &Device::Cpu,
+        )
+        .unwrap();
+        for alpha in [1.0f32, 0.5] {
+            let yf = elu(x.as_tensor(), alpha).unwrap();
+            let yp = elu_plain(x.as_tensor(), alpha).unwrap();
+            let d = (&yf - &yp).unwrap().abs().unwrap().max_all().unwrap();
+            assert!(d.to_scalar::<f32>().unwrap() < 1e-6);
+            let gf = (yf * &r).unwrap().sum_all().unwrap().backward().unwrap();
+            let gp = (yp * &r).unwrap().sum_all().unwrap().backward().unwrap();
+            let (gf, gp) = (gf.get(x.as_tensor()).unwrap(), gp.get(x.as_tensor()).unwrap());
+            let d = (gf - gp).unwrap().abs().unwrap().max_all().unwrap();
+            assert!(d.to_scalar::<f32>().unwrap() < 1e-5);
+        }
+    }
+
+    #[test]
+    fn rejects_bad_alpha_and_dtype() {
+        let x = Tensor::zeros(4, DType::F32, &Device::Cpu).unwrap();
+        assert!(elu(&x, 0.0).is_err());
+        assert!(elu(&x, f32::NAN).is_err());
+        assert!(elu(&x.to_dtype(DType::F64).unwrap(), 1.0).is_err());
+    }
+}

@@ -1,0 +1,13 @@
+//! Fast CPU training ops: candle `CustomOp`s whose forward and backward run as faer matmuls
+//! or fused loops on both cores, each with a plain-candle reference (`*_plain`) that the
+//! tests compare against. See `docs/training-speed.md`.
+
+pub mod conv1d;
+pub mod conv_vae;
+pub mod elu;
+
+pub use conv1d::{
+    conv1d_circular, conv1d_circular_plain, upsample_conv1d_circular,
+    upsample_conv1d_circular_plain,
+};
+pub use elu::{elu, elu_plain};
