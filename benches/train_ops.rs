@@ -43,7 +43,9 @@ fn rand_var(shape: &[usize], seed: u64) -> Var {
     let mut s = seed;
     let v: Vec<f32> = (0..n)
         .map(|_| {
-            s = s.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+            s = s
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
             ((s >> 40) as f32 / (1u64 << 24) as f32) - 0.5
         })
         .collect();
@@ -133,7 +135,10 @@ fn summary() {
     }
     println!("per-layer forward+backward at batch 2500 (plain -> fast):");
     for layer in &LAYERS {
-        let (tp, tf) = (time_layer(2500, layer, false), time_layer(2500, layer, true));
+        let (tp, tf) = (
+            time_layer(2500, layer, false),
+            time_layer(2500, layer, true),
+        );
         println!(
             "  {:<26} {tp:7.3} s -> {tf:7.3} s ({:.1}x)",
             layer.0,

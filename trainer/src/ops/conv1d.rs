@@ -202,6 +202,13 @@ impl Geom {
     }
 }
 
+/// Row-major `[nrows, ncols]` view with row stride `rs`. Built as a transposed column-major
+/// view because faer 0.24.4's `MatMut::from_row_major_slice_with_stride_mut` swaps the two
+/// strides (it yields a column-major view that writes out of bounds).
+fn row_major_mut(s: &mut [f32], nrows: usize, ncols: usize, rs: usize) -> MatMut<'_, f32> {
+    MatMut::from_column_major_slice_with_stride_mut(s, ncols, nrows, rs).transpose_mut()
+}
+
 /// Contiguous f32 slice of a storage, or an error.
 fn slice<'a>(s: &'a CpuStorage, l: &Layout) -> Result<&'a [f32]> {
     let CpuStorage::F32(v) = s else {
@@ -254,7 +261,7 @@ fn forward(g: &Geom, x: &[f32], w: &[f32], b: Option<&[f32]>) -> Result<Vec<f32>
                 im2col(g, &taps, xn, &mut cols, rs, s * lo);
             }
             let cm = MatRef::from_row_major_slice_with_stride(&cols, ck, nb * lo, rs);
-            let om = MatMut::from_row_major_slice_with_stride_mut(&mut out, o, nb * lo, rs);
+            let om = row_major_mut(&mut out, o, nb * lo, rs);
             matmul(om, Accum::Replace, wm, cm, 1.0, Par::Seq);
             for (s, yn) in yb.chunks_exact_mut(o * lo).enumerate() {
                 for (oi, yr) in yn.chunks_exact_mut(lo).enumerate() {
@@ -293,7 +300,7 @@ fn input_grad(g: &Geom, dy: &[f32], w: &[f32]) -> Result<Vec<f32>> {
             let mut dcols = vec![0f32; ck * rs];
             gather_dy(g, dyb, &mut dyc, rs);
             let dm = MatRef::from_row_major_slice_with_stride(&dyc, o, nb * lo, rs);
-            let cm = MatMut::from_row_major_slice_with_stride_mut(&mut dcols, ck, nb * lo, rs);
+            let cm = row_major_mut(&mut dcols, ck, nb * lo, rs);
             matmul(cm, Accum::Replace, wt, dm, 1.0, Par::Seq);
             for (s, dxn) in dxb.chunks_exact_mut(g.c * g.l).enumerate() {
                 col2im(g, &taps, &dcols, rs, s * lo, dxn);

@@ -83,7 +83,11 @@ impl CustomOp2 for EluBwd {
     ) -> Result<(CpuStorage, Shape)> {
         let (dy, y) = (slice(s1, l1)?, slice(s2, l2)?);
         if dy.len() != y.len() {
-            candle_core::bail!("elu backward: {} gradients for {} outputs", dy.len(), y.len());
+            candle_core::bail!(
+                "elu backward: {} gradients for {} outputs",
+                dy.len(),
+                y.len()
+            );
         }
         let a = self.alpha;
         let mut dx = vec![0f32; y.len()];
@@ -105,7 +109,9 @@ mod tests {
 
     #[test]
     fn matches_plain_forward_and_gradient() {
-        let v: Vec<f32> = (0..2001).map(|i| ((i * 37 % 101) as f32 - 50.0) / 9.0).collect();
+        let v: Vec<f32> = (0..2001)
+            .map(|i| ((i * 37 % 101) as f32 - 50.0) / 9.0)
+            .collect();
         let x = Var::from_tensor(&Tensor::from_vec(v, (3, 667), &Device::Cpu).unwrap()).unwrap();
         let r = Tensor::from_vec(
             (0..2001).map(|i| (i % 7) as f32 - 3.0).collect::<Vec<_>>(),
@@ -120,7 +126,10 @@ mod tests {
             assert!(d.to_scalar::<f32>().unwrap() < 1e-6);
             let gf = (yf * &r).unwrap().sum_all().unwrap().backward().unwrap();
             let gp = (yp * &r).unwrap().sum_all().unwrap().backward().unwrap();
-            let (gf, gp) = (gf.get(x.as_tensor()).unwrap(), gp.get(x.as_tensor()).unwrap());
+            let (gf, gp) = (
+                gf.get(x.as_tensor()).unwrap(),
+                gp.get(x.as_tensor()).unwrap(),
+            );
             let d = (gf - gp).unwrap().abs().unwrap().max_all().unwrap();
             assert!(d.to_scalar::<f32>().unwrap() < 1e-5);
         }

@@ -35,8 +35,10 @@ fn max_abs_diff(a: &Tensor, b: &Tensor) -> f32 {
 
 type ConvFn = fn(&Tensor, &Tensor, Option<&Tensor>, usize) -> Result<Tensor>;
 
-/// Compares forward and the gradients of x, w, b between `fast` and `plain` on
-/// `loss = sum(y * r)` for a random `r`.
+/// Compares the forward pass between `fast` and `plain`, and for batch 1 also the gradients
+/// of x, w, b on `loss = sum(y * r)` for a random `r`. (candle 0.11.1's own conv1d weight and
+/// input gradients are wrong for batch > 1, see docs/training-speed.md; larger batches are
+/// checked against the definition in `gradients_match_definition`.)
 fn compare(
     fast: ConvFn,
     plain: ConvFn,
@@ -55,16 +57,35 @@ fn compare(
     assert_eq!(yf.dims(), yp.dims(), "{ctx}");
     let tol = 1e-4 * (c * k) as f32;
     assert!(max_abs_diff(&yf, &yp) < tol, "forward {ctx}");
+    if n > 1 {
+        return;
+    }
     let r = var(yf.dims(), seed + 3);
-    let gf = (yf * r.as_tensor()).unwrap().sum_all().unwrap().backward().unwrap();
-    let gp = (yp * r.as_tensor()).unwrap().sum_all().unwrap().backward().unwrap();
+    let gf = (yf * r.as_tensor())
+        .unwrap()
+        .sum_all()
+        .unwrap()
+        .backward()
+        .unwrap();
+    let gp = (yp * r.as_tensor())
+        .unwrap()
+        .sum_all()
+        .unwrap()
+        .backward()
+        .unwrap();
     let mut checked = vec![x.as_tensor(), w.as_tensor()];
     if bias {
         checked.push(b.as_tensor());
     }
     for (name, t) in ["x", "w", "b"].iter().zip(checked) {
         let (a, p) = (gf.get(t).unwrap(), gp.get(t).unwrap());
-        let scale = 1.0 + p.abs().unwrap().max_all().unwrap().to_scalar::<f32>().unwrap();
+        let scale = 1.0
+            + p.abs()
+                .unwrap()
+                .max_all()
+                .unwrap()
+                .to_scalar::<f32>()
+                .unwrap();
         assert!(max_abs_diff(a, p) < tol * scale, "grad {name} {ctx}");
     }
     if !bias {
@@ -83,6 +104,10 @@ fn conv_matches_plain_candle() {
         ((19, 1, 11, 2, 5), 2),
         ((1, 2, 7, 2, 1), 1),
         ((2, 2, 10, 3, 5), 3),
+        ((1, 1, 20, 4, 5), 2),
+        ((1, 3, 17, 5, 3), 1),
+        ((1, 4, 9, 3, 5), 2),
+        ((1, 2, 12, 3, 3), 3),
     ];
     for (shape, stride) in cases {
         for bias in [true, false] {
@@ -98,6 +123,8 @@ fn upsample_conv_matches_plain_candle() {
         ((2, 1, 9, 3, 3), 2),
         ((17, 3, 6, 1, 5), 2),
         ((2, 2, 5, 2, 3), 3),
+        ((1, 4, 10, 2, 5), 2),
+        ((1, 1, 9, 3, 3), 2),
     ];
     for (shape, up) in cases {
         for bias in [true, false] {
@@ -172,9 +199,15 @@ fn gradients_match_finite_differences() {
     for which in 0..3 {
         let t = [x.as_tensor(), w.as_tensor(), b.as_tensor()][which];
         let base = t.flatten_all().unwrap().to_vec1::<f32>().unwrap();
-        let g = grads.get(t).unwrap().flatten_all().unwrap().to_vec1::<f32>().unwrap();
+        let g = grads
+            .get(t)
+            .unwrap()
+            .flatten_all()
+            .unwrap()
+            .to_vec1::<f32>()
+            .unwrap();
         for idx in 0..base.len() {
-            let mut eval = |d: f32| {
+            let eval = |d: f32| {
                 let mut v = base.clone();
                 v[idx] += d;
                 let p = Tensor::from_vec(v, t.dims(), &Device::Cpu).unwrap();
@@ -202,8 +235,14 @@ fn deterministic_across_runs() {
     let run = || {
         let y = conv1d_circular(x.as_tensor(), w.as_tensor(), Some(b.as_tensor()), 2).unwrap();
         let g = y.sqr().unwrap().sum_all().unwrap().backward().unwrap();
-        [x.as_tensor(), w.as_tensor(), b.as_tensor()]
-            .map(|t| g.get(t).unwrap().flatten_all().unwrap().to_vec1::<f32>().unwrap())
+        [x.as_tensor(), w.as_tensor(), b.as_tensor()].map(|t| {
+            g.get(t)
+                .unwrap()
+                .flatten_all()
+                .unwrap()
+                .to_vec1::<f32>()
+                .unwrap()
+        })
     };
     assert_eq!(run(), run());
 }
@@ -240,7 +279,105 @@ fn non_contiguous_input_is_handled() {
     let yp = conv1d_circular_plain(&x, w.as_tensor(), None, 2).unwrap();
     assert!(max_abs_diff(&yf, &yp) < 1e-4);
     let gf = yf.sqr().unwrap().sum_all().unwrap().backward().unwrap();
-    let gp = yp.sqr().unwrap().sum_all().unwrap().backward().unwrap();
-    let (a, b) = (gf.get(xt.as_tensor()).unwrap(), gp.get(xt.as_tensor()).unwrap());
-    assert!(max_abs_diff(a, b) < 1e-3);
+    let a = gf.get(xt.as_tensor()).unwrap();
+    // Batch 3: candle's own gradient is unreliable here, so compare with the definition.
+    let flat = |t: &Tensor| t.flatten_all().unwrap().to_vec1::<f32>().unwrap();
+    let x = x.contiguous().unwrap();
+    let (rx, _, _) = reference_grads(
+        &flat(&x),
+        &flat(w.as_tensor()),
+        &flat(&(yf.clone() * 2.0).unwrap()),
+        (3, 4, 11, 2, 3),
+        2,
+        1,
+    );
+    // `a` is laid out [3, 11, 4] (the Var's storage); the reference is [3, 4, 11].
+    let a = flat(&a.transpose(1, 2).unwrap().contiguous().unwrap());
+    for (g, e) in a.iter().zip(&rx) {
+        assert!((*g as f64 - e).abs() < 1e-3 * (1.0 + e.abs()), "{g} vs {e}");
+    }
+}
+
+/// Gradients of `sum(y * r)` straight from the definition, in f64:
+/// returns (dx, dw, db) for `y = conv(x, w, b)` with stride `s` and upsample `up`.
+#[allow(clippy::too_many_arguments)]
+fn reference_grads(
+    x: &[f32],
+    w: &[f32],
+    r: &[f32],
+    (n, c, l, o, k): (usize, usize, usize, usize, usize),
+    s: usize,
+    up: usize,
+) -> (Vec<f64>, Vec<f64>, Vec<f64>) {
+    let lu = l * up;
+    let lo = lu.div_ceil(s);
+    let (mut dx, mut dw, mut db) = (vec![0f64; n * c * l], vec![0f64; o * c * k], vec![0f64; o]);
+    for ni in 0..n {
+        for oi in 0..o {
+            for j in 0..lo {
+                let g = r[(ni * o + oi) * lo + j] as f64;
+                db[oi] += g;
+                for ci in 0..c {
+                    for i in 0..k {
+                        let q = ((j * s + i + lu * k) - k / 2) % lu / up;
+                        let xi = (ni * c + ci) * l + q;
+                        let wi = (oi * c + ci) * k + i;
+                        dx[xi] += g * w[wi] as f64;
+                        dw[wi] += g * x[xi] as f64;
+                    }
+                }
+            }
+        }
+    }
+    (dx, dw, db)
+}
+
+#[test]
+fn gradients_match_definition() {
+    let cases = [
+        ((3, 1, 20, 4, 5), 2, 1),
+        ((2, 3, 17, 5, 3), 1, 1),
+        ((37, 2, 12, 3, 3), 1, 1),
+        ((19, 1, 11, 2, 5), 2, 1),
+        ((2, 2, 10, 3, 5), 3, 1),
+        ((3, 4, 10, 2, 5), 1, 2),
+        ((17, 3, 6, 1, 5), 1, 2),
+    ];
+    for (shape, s, up) in cases {
+        let (n, c, l, o, k) = shape;
+        let x = var(&[n, c, l], 41);
+        let w = var(&[o, c, k], 42);
+        let b = var(&[o], 43);
+        let y = if up == 1 {
+            conv1d_circular(x.as_tensor(), w.as_tensor(), Some(b.as_tensor()), s)
+        } else {
+            upsample_conv1d_circular(x.as_tensor(), w.as_tensor(), Some(b.as_tensor()), up)
+        }
+        .unwrap();
+        let r = var(y.dims(), 44);
+        let g = (y * r.as_tensor())
+            .unwrap()
+            .sum_all()
+            .unwrap()
+            .backward()
+            .unwrap();
+        let flat = |t: &Tensor| t.flatten_all().unwrap().to_vec1::<f32>().unwrap();
+        let (rx, rw, rb) = reference_grads(
+            &flat(x.as_tensor()),
+            &flat(w.as_tensor()),
+            &flat(r.as_tensor()),
+            shape,
+            s,
+            up,
+        );
+        for (name, t, want) in [("x", &x, rx), ("w", &w, rw), ("b", &b, rb)] {
+            let got = flat(g.get(t.as_tensor()).unwrap());
+            for (a, e) in got.iter().zip(&want) {
+                assert!(
+                    (*a as f64 - e).abs() < 1e-4 * (1.0 + e.abs()),
+                    "grad {name} {shape:?} s{s} up{up}: {a} vs {e}"
+                );
+            }
+        }
+    }
 }
