@@ -99,7 +99,7 @@ pub fn upsample_conv1d_circular_plain(
 }
 
 fn check_kernel(k: usize, l: usize, stride: usize, up: usize) -> Result<()> {
-    if k % 2 == 0 {
+    if k % 2 != 1 {
         candle_core::bail!("circular conv1d needs an odd kernel size, got {k}");
     }
     if stride == 0 || up == 0 {
