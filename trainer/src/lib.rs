@@ -2,6 +2,7 @@
 
 pub mod cli;
 pub mod metrics;
+pub mod ops;
 pub mod policy;
 pub mod render;
 pub mod sim;
