@@ -136,6 +136,12 @@ impl Lidar {
 
     /// A full scan that also marks explored cells; beams with `skip[i]` set (occluded) are
     /// still measured but explore nothing. Returns the newly explored free area (m^2).
+    ///
+    /// Ranges come from the distance-field march (same as [`Lidar::scan`]); the explored
+    /// cells are then marked by a second, coarse cell walk on the 0.1 m grid up to the
+    /// range, plus the explored cell of the blocked cell that stopped the beam. That is the
+    /// same set of cells as marking every map cell of the fine walk (a 0.1 m cell is the
+    /// union of its map cells), with `k^2`-fold fewer cells to visit.
     pub fn scan_explore(
         &self,
         pose: &Pose,
@@ -147,17 +153,90 @@ impl Lidar {
         let (x, y) = (pose.x, pose.y);
         let (ch, sh) = (pose.theta.cos(), pose.theta.sin());
         let before = explored.explored_m2();
+        let inv = 1.0 / self.res;
+        let px = (x - self.origin[0]) * inv + 1.0;
+        let py = (y - self.origin[1]) * inv + 1.0;
+        let (fx, fy) = (px.floor() as isize, py.floor() as isize);
+        let h = (self.grid.len() / self.stride) as isize;
+        let start_free = fx >= 0
+            && fy >= 0
+            && fx < self.stride as isize
+            && fy < h
+            && self.grid[fy as usize * self.stride + fx as usize] == 0;
         for (i, o) in out.iter_mut().enumerate() {
             let dx = ch * self.cos[i] - sh * self.sin[i];
             let dy = sh * self.cos[i] + ch * self.sin[i];
             let t = self.circles_limit(x, y, dx, dy, circles);
-            *o = if skip[i] {
-                self.traverse::<false>(x, y, dx, dy, t, None)
-            } else {
-                self.traverse::<true>(x, y, dx, dy, t, Some(explored))
-            };
+            let (r, hit) = self.march_hit(x, y, dx, dy, t);
+            *o = r;
+            if start_free && !skip[i] {
+                // The fine walk stops at the blocked cell's entry or at the limit.
+                let end = if hit != usize::MAX { r } else { t };
+                self.mark_coarse(px, py, fx, fy, dx, dy, end * inv, explored);
+                if hit != usize::MAX {
+                    let c = self.col_ex[hit % self.stride] + self.row_ex[hit / self.stride];
+                    explored.mark(c as usize);
+                }
+            }
         }
         explored.explored_m2() - before
+    }
+
+    /// Marks the explored cells the ray from padded-cell position `(px, py)` (in padded
+    /// cell `(fx, fy)`, free) enters before `limit` (cell units).
+    #[allow(clippy::too_many_arguments)]
+    #[inline(always)]
+    fn mark_coarse(
+        &self,
+        px: f64,
+        py: f64,
+        fx: isize,
+        fy: isize,
+        dx: f64,
+        dy: f64,
+        limit: f64,
+        explored: &mut ExploredGrid,
+    ) {
+        let k = explored.k();
+        let (cw, chh) = (explored.width(), explored.height());
+        // Start cell from the same tables the fine walk used.
+        let mut cx = self.col_ex[fx as usize] as usize;
+        let mut cy = self.row_ex[fy as usize] as usize / cw;
+        let kf = k as f64;
+        // Boundaries of explored cell cx are padded-cell coordinates cx*k+1 and (cx+1)*k+1.
+        let axis_c = |p: f64, d: f64, c: usize| -> (isize, f64, f64) {
+            let lo = (c * k + 1) as f64;
+            if d > 0.0 {
+                (1, kf / d, (lo + kf - p) / d)
+            } else if d < 0.0 {
+                (-1, -kf / d, (p - lo) / -d)
+            } else {
+                (0, f64::INFINITY, f64::INFINITY)
+            }
+        };
+        let (sx, tdx, mut tmx) = axis_c(px, dx, cx);
+        let (sy, tdy, mut tmy) = axis_c(py, dy, cy);
+        let step_y = sy.wrapping_mul(cw as isize);
+        let mut c = cy * cw + cx;
+        explored.mark(c);
+        loop {
+            let along_x = tmx < tmy;
+            let t = if along_x { tmx } else { tmy };
+            if t >= limit {
+                return;
+            }
+            tmx += if along_x { tdx } else { 0.0 };
+            tmy += if along_x { 0.0 } else { tdy };
+            cx = cx.wrapping_add_signed(if along_x { sx } else { 0 });
+            cy = cy.wrapping_add_signed(if along_x { 0 } else { sy });
+            c = c.wrapping_add_signed(if along_x { sx } else { step_y });
+            // Only float rounding at the map edge could step outside (the padding ring
+            // stops the beam first); wrapping makes negatives huge.
+            if cx >= cw || cy >= chh {
+                return;
+            }
+            explored.mark(c);
+        }
     }
 
     #[inline]
@@ -175,6 +254,13 @@ impl Lidar {
     /// while it is at least 2 cells, walk cells (DDA) near obstacles.
     #[inline(always)]
     fn march(&self, x: f64, y: f64, dx: f64, dy: f64, t_max: f64) -> f64 {
+        self.march_hit(x, y, dx, dy, t_max).0
+    }
+
+    /// [`Self::march`] plus the padded index of the blocked cell hit (`usize::MAX`: none,
+    /// or the ray starts in a blocked cell).
+    #[inline(always)]
+    fn march_hit(&self, x: f64, y: f64, dx: f64, dy: f64, t_max: f64) -> (f64, usize) {
         let inv = 1.0 / self.res;
         let px0 = (x - self.origin[0]) * inv + 1.0;
         let py0 = (y - self.origin[1]) * inv + 1.0;
@@ -186,45 +272,52 @@ impl Lidar {
         };
         let w = self.stride as isize;
         let h = (self.grid.len() / self.stride) as isize;
-        let (fx, fy) = (px0.floor() as isize, py0.floor() as isize);
-        if fx < 0 || fy < 0 || fx >= w || fy >= h || self.grid[(fy * w + fx) as usize] != 0 {
-            return 0.0;
+        if !(px0 >= 0.0 && py0 >= 0.0) {
+            return (0.0, usize::MAX);
+        }
+        // Non-negative, so truncation is floor (and avoids a libm call).
+        let (fx, fy) = (px0 as isize, py0 as isize);
+        if fx >= w || fy >= h || self.grid[(fy * w + fx) as usize] != 0 {
+            return (0.0, usize::MAX);
         }
         let grid = &self.grid[..];
         let safe = &self.safe[..];
         let mut t0 = 0.0;
         loop {
             let (px, py) = (px0 + t0 * dx, py0 + t0 * dy);
-            let mut idx = (py.floor() as isize * w + px.floor() as isize) as usize;
+            // Every point marched to is in a free cell inside the padding ring: px, py >= 1.
+            let mut idx = (py as usize)
+                .wrapping_mul(w as usize)
+                .wrapping_add(px as usize);
             let s = safe[idx] as f64;
             if s >= 2.0 {
                 t0 += s;
                 if t0 >= limit {
-                    return no_hit;
+                    return (no_hit, usize::MAX);
                 }
                 continue;
             }
-            let (sx, tdx, mut tmx) = axis(px, dx);
-            let (sy, tdy, mut tmy) = axis(py, dy);
-            let (step_x, step_y) = (sx, sy * w);
+            let (sx, tdx, mut tmx) = axis_pos(px, dx);
+            let (sy, tdy, mut tmy) = axis_pos(py, dy);
+            let (step_x, step_y) = (sx, sy.wrapping_mul(w));
             loop {
                 let along_x = tmx < tmy;
                 let t = if along_x { tmx } else { tmy };
                 tmx += if along_x { tdx } else { 0.0 };
                 tmy += if along_x { 0.0 } else { tdy };
-                idx = (idx as isize + if along_x { step_x } else { step_y }) as usize;
+                idx = idx.wrapping_add_signed(if along_x { step_x } else { step_y });
                 if t0 + t >= limit {
-                    return no_hit;
+                    return (no_hit, usize::MAX);
                 }
                 if grid[idx] != 0 {
-                    return (t0 + t) * self.res;
+                    return ((t0 + t) * self.res, idx);
                 }
                 let s = safe[idx] as f64;
                 if s >= 4.0 {
                     // The entry point lies in this cell, so its safe distance holds there.
                     t0 += t + s;
                     if t0 >= limit {
-                        return no_hit;
+                        return (no_hit, usize::MAX);
                     }
                     break;
                 }
@@ -235,6 +328,8 @@ impl Lidar {
     /// Walks the cells of the ray up to `t_max` metres; returns the range to the first
     /// blocked cell or `MAX_RANGE` when the ray ends in free space before `max_range`
     /// (a circle hit before that returns `t_max`).
+    /// Kept as the reference the fast paths are tested against.
+    #[cfg(test)]
     #[inline(always)]
     fn traverse<const MARK: bool>(
         &self,
@@ -303,8 +398,22 @@ impl Lidar {
     }
 }
 
+/// [`axis`] for `p >= 0` without the libm `floor` call (truncation is floor there).
+#[inline(always)]
+fn axis_pos(p: f64, d: f64) -> (isize, f64, f64) {
+    let f = (p as u64) as f64;
+    if d > 0.0 {
+        (1, 1.0 / d, (f + 1.0 - p) / d)
+    } else if d < 0.0 {
+        (-1, -1.0 / d, (p - f) / -d)
+    } else {
+        (0, f64::INFINITY, f64::INFINITY)
+    }
+}
+
 /// Step sign, t per cell and t to the first boundary along one axis (cell units).
 #[inline(always)]
+#[cfg(test)]
 fn axis(p: f64, d: f64) -> (isize, f64, f64) {
     if d > 0.0 {
         (1, 1.0 / d, (p.floor() + 1.0 - p) / d)
@@ -312,5 +421,67 @@ fn axis(p: f64, d: f64) -> (isize, f64, f64) {
         (-1, -1.0 / d, (p - p.floor()) / -d)
     } else {
         (0, f64::INFINITY, f64::INFINITY)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::sim::{BuiltinEnv, Env, EnvConfig, World};
+    use std::sync::Arc;
+
+    /// The march plus coarse marking must give the fine walk's ranges and exactly its set
+    /// of explored cells, from many poses on the maps with walls at all angles.
+    #[test]
+    fn scan_explore_matches_the_fine_walk() {
+        for b in [BuiltinEnv::Complex, BuiltinEnv::Maze] {
+            let world = Arc::new(World::new(Arc::new(b.load_map().unwrap()), 0.5).unwrap());
+            let lidar = world.lidar();
+            let mut env = Env::new(Arc::clone(&world), EnvConfig::default()).unwrap();
+            let circles = [Circle {
+                x: 0.0,
+                y: 0.0,
+                r: 0.3,
+            }];
+            for seed in 0..40u64 {
+                env.reset(seed).unwrap();
+                let mut p = env.pose();
+                // Odd headings so beams are not axis-aligned; some with a circle nearby.
+                p.theta += seed as f64 * 0.137;
+                let cs: &[Circle] = if seed % 3 == 0 { &[] } else { &circles };
+                let cs: Vec<Circle> = cs
+                    .iter()
+                    .map(|c| Circle {
+                        x: p.x + 0.8 + 0.1 * (seed % 5) as f64,
+                        y: p.y - 0.4,
+                        ..*c
+                    })
+                    .collect();
+                let mut fast = world.new_explored();
+                let mut slow = world.new_explored();
+                let mut out = [0.0; NUM_BEAMS];
+                let skip: [bool; NUM_BEAMS] = std::array::from_fn(|i| i % 17 == seed as usize % 17);
+                let d = lidar.scan_explore(&p, &cs, &skip, &mut fast, &mut out);
+                for i in 0..NUM_BEAMS {
+                    let a = p.theta + (i as f64).to_radians();
+                    let (ch, sh) = (p.theta.cos(), p.theta.sin());
+                    let dx = ch * lidar.cos[i] - sh * lidar.sin[i];
+                    let dy = sh * lidar.cos[i] + ch * lidar.sin[i];
+                    let t = lidar.circles_limit(p.x, p.y, dx, dy, &cs);
+                    let r = if skip[i] {
+                        lidar.traverse::<false>(p.x, p.y, dx, dy, t, None)
+                    } else {
+                        lidar.traverse::<true>(p.x, p.y, dx, dy, t, Some(&mut slow))
+                    };
+                    assert!(
+                        (r - out[i]).abs() < 1e-9,
+                        "{b:?} seed {seed} beam {i} (angle {a}): {r} vs {}",
+                        out[i]
+                    );
+                }
+                assert_eq!(fast.explored(), slow.explored(), "{b:?} seed {seed}");
+                assert!((d - slow.explored_m2()).abs() < 1e-9);
+            }
+        }
     }
 }
