@@ -14,6 +14,9 @@ pub const NUM_BEAMS: usize = 360;
 /// Maximum range (m); a beam without a return reads exactly this.
 pub const MAX_RANGE: f32 = 5.0;
 
+/// Cell value of a blocked cell in the caster's grid.
+const BLOCKED: u8 = u8::MAX;
+
 /// One scan: the ranges in metres.
 pub type Scan = [f32; NUM_BEAMS];
 
@@ -53,11 +56,11 @@ pub fn ray_circle(px: f64, py: f64, dx: f64, dy: f64, c: &Circle) -> Option<f64>
 pub struct Lidar {
     cos: [f64; NUM_BEAMS],
     sin: [f64; NUM_BEAMS],
-    /// Padded grid, 1 = blocked; `(w + 2) x (h + 2)`, padding ring blocked.
-    grid: Vec<u8>,
-    /// Padded, in cells: a lower bound on the distance from any point of the cell to any
-    /// blocked cell (0 on and next to blocked cells). Lets `scan` jump through open space.
-    safe: Vec<f32>,
+    /// Padded grid, `(w + 2) x (h + 2)`, padding ring blocked. [`BLOCKED`] marks a blocked
+    /// cell; a free cell holds a lower bound (whole cells, at most 254) on the distance from
+    /// any point of the cell to any blocked cell, which lets the march jump through open
+    /// space. One byte per cell keeps the Complex grid (360 KB) in L2.
+    cells: Vec<u8>,
     stride: usize,
     res: f64,
     origin: [f64; 2],
@@ -74,17 +77,19 @@ impl Lidar {
     pub fn new(map: &OccupancyMap, explored: &ExploredGrid, clearance: &[f32]) -> Self {
         let (w, h) = (map.width(), map.height());
         let stride = w + 2;
-        let mut grid = vec![1u8; stride * (h + 2)];
-        let mut safe = vec![0f32; stride * (h + 2)];
+        let mut cells = vec![BLOCKED; stride * (h + 2)];
         let inv = 1.0 / map.resolution() as f32;
         for iy in 0..h {
             for ix in 0..w {
-                grid[(iy + 1) * stride + ix + 1] = map.cells()[iy * w + ix] as u8;
+                if map.cells()[iy * w + ix] {
+                    continue;
+                }
                 // The chamfer overestimates Euclidean distance by at most 8.24%; a point in
                 // the cell and a point of the blocked cell are at most sqrt(2)/2 cell from
                 // their centres each.
                 let c = clearance[iy * w + ix] * inv / 1.0824 - std::f32::consts::SQRT_2;
-                safe[(iy + 1) * stride + ix + 1] = c.max(0.0);
+                // Flooring keeps it a lower bound.
+                cells[(iy + 1) * stride + ix + 1] = c.clamp(0.0, 254.0) as u8;
             }
         }
         let k = explored.k();
@@ -104,8 +109,7 @@ impl Lidar {
         Self {
             cos,
             sin,
-            grid,
-            safe,
+            cells,
             stride,
             res: map.resolution(),
             origin: map.origin(),
@@ -157,12 +161,12 @@ impl Lidar {
         let px = (x - self.origin[0]) * inv + 1.0;
         let py = (y - self.origin[1]) * inv + 1.0;
         let (fx, fy) = (px.floor() as isize, py.floor() as isize);
-        let h = (self.grid.len() / self.stride) as isize;
+        let h = (self.cells.len() / self.stride) as isize;
         let start_free = fx >= 0
             && fy >= 0
             && fx < self.stride as isize
             && fy < h
-            && self.grid[fy as usize * self.stride + fx as usize] == 0;
+            && self.cells[fy as usize * self.stride + fx as usize] != BLOCKED;
         for (i, o) in out.iter_mut().enumerate() {
             let dx = ch * self.cos[i] - sh * self.sin[i];
             let dy = sh * self.cos[i] + ch * self.sin[i];
@@ -271,17 +275,16 @@ impl Lidar {
             MAX_RANGE as f64
         };
         let w = self.stride as isize;
-        let h = (self.grid.len() / self.stride) as isize;
+        let h = (self.cells.len() / self.stride) as isize;
         if !(px0 >= 0.0 && py0 >= 0.0) {
             return (0.0, usize::MAX);
         }
         // Non-negative, so truncation is floor (and avoids a libm call).
         let (fx, fy) = (px0 as isize, py0 as isize);
-        if fx >= w || fy >= h || self.grid[(fy * w + fx) as usize] != 0 {
+        if fx >= w || fy >= h || self.cells[(fy * w + fx) as usize] == BLOCKED {
             return (0.0, usize::MAX);
         }
-        let grid = &self.grid[..];
-        let safe = &self.safe[..];
+        let cells = &self.cells[..];
         let mut t0 = 0.0;
         loop {
             let (px, py) = (px0 + t0 * dx, py0 + t0 * dy);
@@ -289,7 +292,7 @@ impl Lidar {
             let mut idx = (py as usize)
                 .wrapping_mul(w as usize)
                 .wrapping_add(px as usize);
-            let s = safe[idx] as f64;
+            let s = cells[idx] as f64;
             if s >= 2.0 {
                 t0 += s;
                 if t0 >= limit {
@@ -309,10 +312,11 @@ impl Lidar {
                 if t0 + t >= limit {
                     return (no_hit, usize::MAX);
                 }
-                if grid[idx] != 0 {
+                let b = cells[idx];
+                if b == BLOCKED {
                     return ((t0 + t) * self.res, idx);
                 }
-                let s = safe[idx] as f64;
+                let s = b as f64;
                 if s >= 4.0 {
                     // The entry point lies in this cell, so its safe distance holds there.
                     t0 += t + s;
@@ -348,13 +352,13 @@ impl Lidar {
         let mut ix = px.floor() as isize;
         let mut iy = py.floor() as isize;
         let w = self.stride as isize;
-        let h = (self.grid.len() / self.stride) as isize;
+        let h = (self.cells.len() / self.stride) as isize;
         if ix < 0 || iy < 0 || ix >= w || iy >= h {
             return 0.0;
         }
         let mut idx = (iy * w + ix) as usize;
-        let grid = &self.grid[..];
-        if grid[idx] != 0 {
+        let cells = &self.cells[..];
+        if cells[idx] == BLOCKED {
             return 0.0;
         }
         let (sx, tdx, mut tmx) = axis(px, dx);
@@ -385,7 +389,7 @@ impl Lidar {
                 };
             }
             // The padding ring is blocked, so idx never leaves the grid.
-            if grid[idx] != 0 {
+            if cells[idx] == BLOCKED {
                 if MARK {
                     if let Some(e) = explored.as_deref_mut() {
                         let c = self.col_ex[ix as usize] + self.row_ex[iy as usize];
