@@ -1,9 +1,11 @@
 //! The 360-beam LiDAR: Amanatides-Woo grid traversal on the occupancy grid plus exact
-//! ray-circle intersection for moving obstacles. The same traversal marks explored cells.
+//! ray-circle intersection for moving obstacles; explored cells are marked by a second walk
+//! on the 0.1 m explored grid that visits exactly the explored cells of the fine walk.
 //!
-//! Why it is fast: beam directions are precomputed, the grid is padded with one ring of
-//! blocked cells (so the inner loop needs no bounds checks), explored-cell indices come from
-//! two small per-column / per-row tables, and nothing is allocated per scan.
+//! Why it is fast: beam directions are precomputed, the ray jumps through open space by a
+//! distance-field bound and walks cells only near walls, the grid is padded with one ring of
+//! blocked cells (so the inner loop needs no bounds checks) and holds one byte per cell, the
+//! explored walk takes 0.1 m steps, and nothing is allocated per scan.
 
 use super::explored::ExploredGrid;
 use super::map::OccupancyMap;
