@@ -72,7 +72,7 @@ fn bench(c: &mut Criterion) {
         dram / 1e9
     );
     let inputs = scans(16);
-    for p in [Precision::F32, Precision::Int8, Precision::Int4] {
+    for p in bench_precisions() {
         let mut w = ModelWriter::random(arch, Heads::ALL, 7).expect("writer");
         w.set_precision(p);
         let bytes = w.to_aligned().expect("bytes");
@@ -124,4 +124,16 @@ criterion_group! {
 fn main() {
     benches();
     Criterion::default().configure_from_args().final_summary();
+}
+
+/// Precisions to run; `VXS_BENCH_PRECISION=int8` restricts to one.
+fn bench_precisions() -> Vec<Precision> {
+    let all = [Precision::F32, Precision::Int8, Precision::Int4];
+    match std::env::var("VXS_BENCH_PRECISION") {
+        Ok(p) => all
+            .into_iter()
+            .filter(|x| format!("{x:?}").eq_ignore_ascii_case(&p))
+            .collect(),
+        Err(_) => all.to_vec(),
+    }
 }

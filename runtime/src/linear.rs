@@ -140,16 +140,24 @@ impl<'a> Linear<'a> {
     }
 }
 
-/// Integer dot product; fixed-width chunks let LLVM vectorise it on the host.
+/// Integer dot product. Adjacent products are summed in pairs before widening into 16 i32
+/// lanes, the shape x86's `pmaddwd` computes, so LLVM vectorises it well on the host.
 #[inline(always)]
 fn dot_i8(w: &[i8], x: &[i8]) -> i32 {
     let mut acc = [0i32; 16];
-    let wc = w.chunks_exact(16);
-    let xc = x.chunks_exact(16);
+    let wc = w.chunks_exact(32);
+    let xc = x.chunks_exact(32);
     let (wr, xr) = (wc.remainder(), xc.remainder());
     for (wb, xb) in wc.zip(xc) {
-        for ((a, &wi), &xi) in acc.iter_mut().zip(wb).zip(xb) {
-            *a += wi as i32 * xi as i32;
+        for ((a, wp), xp) in acc
+            .iter_mut()
+            .zip(wb.chunks_exact(2))
+            .zip(xb.chunks_exact(2))
+        {
+            if let ([w0, w1], [x0, x1]) = (wp, xp) {
+                *a += (*w0 as i16 as i32) * (*x0 as i16 as i32)
+                    + (*w1 as i16 as i32) * (*x1 as i16 as i32);
+            }
         }
     }
     let mut tail = 0i32;
@@ -174,7 +182,8 @@ fn dot_i4(w: &[u8], scales: &[f32], x: &[i8]) -> f32 {
             for ((l, &byte), xp) in lanes.iter_mut().zip(wb).zip(xb.chunks_exact(2)) {
                 let (lo, hi) = nibbles(byte);
                 if let [x0, x1] = *xp {
-                    *l = lo * x0 as i32 + hi * x1 as i32;
+                    *l = (lo as i16 as i32) * (x0 as i16 as i32)
+                        + (hi as i16 as i32) * (x1 as i16 as i32);
                 }
             }
             acc = lanes.iter().sum();
