@@ -1,0 +1,271 @@
+//! Run configuration: one defaults struct, presets as TOML overlays on it.
+//!
+//! [`Config::default`] is the paper's setting. A preset (`trainer/presets/NAME.toml`, compiled
+//! into the binary) lists only the keys it changes; [`Config::resolve`] merges it, then any
+//! user overlays, over the defaults table by table, and rejects unknown keys. The resolved
+//! config is what every run saves next to its checkpoint.
+
+use crate::nn::AdamConfig;
+use serde::{Deserialize, Serialize};
+use vxs_runtime::Arch;
+
+/// Names of the built-in presets.
+pub const PRESETS: [&str; 4] = ["paper", "cpu", "quick", "debug"];
+
+fn preset_text(name: &str) -> Option<&'static str> {
+    Some(match name {
+        "paper" => include_str!("../presets/paper.toml"),
+        "cpu" => include_str!("../presets/cpu.toml"),
+        "quick" => include_str!("../presets/quick.toml"),
+        "debug" => include_str!("../presets/debug.toml"),
+        _ => return None,
+    })
+}
+
+/// Why a configuration cannot be built.
+#[derive(Debug, thiserror::Error)]
+pub enum ConfigError {
+    /// The preset name is not one of [`PRESETS`].
+    #[error("unknown preset `{0}` (known: paper, cpu, quick, debug)")]
+    UnknownPreset(String),
+    /// An overlay is not valid TOML.
+    #[error("config overlay `{what}` is not valid TOML: {source}")]
+    Parse {
+        /// Which overlay.
+        what: String,
+        /// The parser's message.
+        source: toml::de::Error,
+    },
+    /// The merged table does not describe a [`Config`] (unknown key, wrong type).
+    #[error("invalid config: {0}")]
+    Invalid(String),
+    /// A value is out of range.
+    #[error("invalid config value: {0}")]
+    Value(String),
+}
+
+/// World-model loss and ablation settings (SPEC section 3).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct WorldModelConfig {
+    /// Weight of the KL term (paper: 1.5; the "beta = 1" ablation sets 1).
+    pub beta: f64,
+    /// KL below this many nats per step is not penalised (max(free_nats, KL) per step).
+    pub free_nats: f64,
+    /// Weight of the reward loss.
+    pub lambda_r: f64,
+    /// Weight of the continue (discount) loss.
+    pub lambda_d: f64,
+    /// Curiosity weight alpha: the reward head learns `r + alpha * KL(q_t || p_t)`.
+    pub curiosity_alpha: f64,
+    /// Ablation "deterministic model (no z)": z is the mean, std fixed at 1.
+    pub deterministic: bool,
+    /// Ablation "no recurrent state (no h)": h_t = MLP(z_{t-1}, a_{t-1}) instead of the GRU.
+    pub no_recurrent: bool,
+    /// Implementation of the circular convolution: `plain` (candle ops).
+    pub conv_op: String,
+    /// Optimiser of the world model (paper: lr 3e-4, clip 100).
+    pub adam: AdamConfig,
+}
+
+impl Default for WorldModelConfig {
+    fn default() -> Self {
+        Self {
+            beta: 1.5,
+            free_nats: 1.0,
+            lambda_r: 1.0,
+            lambda_d: 1.0,
+            curiosity_alpha: 0.5,
+            deterministic: false,
+            no_recurrent: false,
+            conv_op: "plain".into(),
+            adam: AdamConfig::default(),
+        }
+    }
+}
+
+/// Replay buffer settings.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct ReplayConfig {
+    /// Capacity in transitions; the oldest whole episodes are evicted (paper: 1M).
+    pub capacity: usize,
+    /// Save the buffer's contents with each checkpoint.
+    pub save_with_checkpoint: bool,
+}
+
+impl Default for ReplayConfig {
+    fn default() -> Self {
+        Self { capacity: 1_000_000, save_with_checkpoint: true }
+    }
+}
+
+/// World-model training loop settings.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct TrainConfig {
+    /// Sequences per batch (paper: 50).
+    pub batch: usize,
+    /// Steps per sequence (paper: 50).
+    pub seq_len: usize,
+    /// Parallel environments used for collection.
+    pub envs: usize,
+    /// Environment steps collected before the first update.
+    pub prefill: usize,
+    /// Train after every this many environment steps (paper: 5).
+    pub train_every: usize,
+    /// Model updates per training round (paper: 100).
+    pub updates_per_train: usize,
+    /// Total environment steps (paper: 1M).
+    pub total_steps: usize,
+    /// Write a checkpoint every this many environment steps (0: only at the end).
+    pub checkpoint_every: usize,
+    /// Stop with an error after this many consecutive non-finite losses.
+    pub max_nonfinite: usize,
+}
+
+impl Default for TrainConfig {
+    fn default() -> Self {
+        Self {
+            batch: 50,
+            seq_len: 50,
+            envs: 1,
+            prefill: 5000,
+            train_every: 5,
+            updates_per_train: 100,
+            total_steps: 1_000_000,
+            checkpoint_every: 50_000,
+            max_nonfinite: 10,
+        }
+    }
+}
+
+/// A whole run configuration.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct Config {
+    /// Name of the preset this config was resolved from.
+    pub preset: String,
+    /// Master seed.
+    pub seed: u64,
+    /// Network architecture (default: `Arch::PAPER`).
+    pub arch: Arch,
+    /// World-model loss, ablations and optimiser.
+    pub world_model: WorldModelConfig,
+    /// Replay buffer.
+    pub replay: ReplayConfig,
+    /// Training loop.
+    pub train: TrainConfig,
+}
+
+impl Default for Config {
+    fn default() -> Self {
+        Self {
+            preset: "paper".into(),
+            seed: 0,
+            arch: Arch::PAPER,
+            world_model: WorldModelConfig::default(),
+            replay: ReplayConfig::default(),
+            train: TrainConfig::default(),
+        }
+    }
+}
+
+fn merge(base: &mut toml::Table, over: toml::Table) {
+    for (k, v) in over {
+        match (base.get_mut(&k), v) {
+            (Some(toml::Value::Table(b)), toml::Value::Table(o)) => merge(b, o),
+            (_, v) => {
+                base.insert(k, v);
+            }
+        }
+    }
+}
+
+impl Config {
+    /// The built-in preset `name` over the defaults.
+    pub fn preset(name: &str) -> Result<Self, ConfigError> {
+        Self::resolve(name, &[])
+    }
+
+    /// Defaults, then preset `name`, then each `(label, toml_text)` overlay in order.
+    pub fn resolve(name: &str, overlays: &[(&str, &str)]) -> Result<Self, ConfigError> {
+        let text = preset_text(name).ok_or_else(|| ConfigError::UnknownPreset(name.into()))?;
+        let mut table = toml::Table::try_from(Config::default())
+            .map_err(|e| ConfigError::Invalid(e.to_string()))?;
+        let mut layers = vec![(format!("preset {name}"), text.to_string())];
+        layers.extend(overlays.iter().map(|(w, t)| (w.to_string(), t.to_string())));
+        for (what, text) in layers {
+            let over: toml::Table =
+                toml::from_str(&text).map_err(|source| ConfigError::Parse { what, source })?;
+            merge(&mut table, over);
+        }
+        table.insert("preset".into(), toml::Value::String(name.into()));
+        let cfg: Config = table.try_into().map_err(|e: toml::de::Error| ConfigError::Invalid(e.to_string()))?;
+        cfg.validate()?;
+        Ok(cfg)
+    }
+
+    /// Parses a resolved config (as written by [`Config::to_toml`]).
+    pub fn from_toml(text: &str) -> Result<Self, ConfigError> {
+        let cfg: Config = toml::from_str(text).map_err(|source| ConfigError::Parse { what: "config".into(), source })?;
+        cfg.validate()?;
+        Ok(cfg)
+    }
+
+    /// The resolved config as TOML.
+    pub fn to_toml(&self) -> String {
+        toml::to_string_pretty(self).unwrap_or_default()
+    }
+
+    /// Checks ranges the types cannot express.
+    pub fn validate(&self) -> Result<(), ConfigError> {
+        let bad = |m: &str| Err(ConfigError::Value(m.into()));
+        if self.arch.validate().is_err() {
+            return bad("arch: invalid architecture");
+        }
+        let w = &self.world_model;
+        let finite_nonneg = [w.beta, w.free_nats, w.lambda_r, w.lambda_d, w.curiosity_alpha, w.adam.clip_norm];
+        if finite_nonneg.iter().any(|x| !x.is_finite() || *x < 0.0) {
+            return bad("world_model: weights must be finite and >= 0");
+        }
+        if !(w.adam.lr.is_finite() && w.adam.lr > 0.0) {
+            return bad("world_model.adam.lr must be > 0");
+        }
+        let t = &self.train;
+        if t.batch == 0 || t.seq_len == 0 || t.envs == 0 || t.train_every == 0 {
+            return bad("train: batch, seq_len, envs, train_every must be >= 1");
+        }
+        if self.replay.capacity < t.seq_len {
+            return bad("replay.capacity must hold at least one sequence");
+        }
+        Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn every_preset_resolves_and_round_trips() {
+        for name in PRESETS {
+            let c = Config::preset(name).unwrap();
+            assert_eq!(c.preset, name);
+            assert_eq!(Config::from_toml(&c.to_toml()).unwrap(), c);
+        }
+        assert_eq!(Config::preset("paper").unwrap().arch, Arch::PAPER);
+        assert_eq!(Config::preset("debug").unwrap().arch, Arch::TINY);
+    }
+
+    #[test]
+    fn overlays_apply_in_order_and_reject_unknown_keys() {
+        let c = Config::resolve("paper", &[("a", "[world_model]\nbeta = 1.0"), ("b", "seed = 9")]).unwrap();
+        assert_eq!(c.world_model.beta, 1.0);
+        assert_eq!(c.world_model.free_nats, 1.0);
+        assert_eq!(c.seed, 9);
+        assert!(matches!(Config::resolve("paper", &[("x", "[train]\nbatchh = 3")]), Err(ConfigError::Invalid(_))));
+        assert!(matches!(Config::preset("nope"), Err(ConfigError::UnknownPreset(_))));
+        assert!(matches!(Config::resolve("paper", &[("x", "[world_model]\nbeta = -1.0")]), Err(ConfigError::Value(_))));
+    }
+}

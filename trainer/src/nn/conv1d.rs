@@ -1,0 +1,147 @@
+//! 1D convolution with circular padding: a LiDAR scan wraps at 360 degrees.
+
+use candle_core::{Result, Tensor};
+use candle_nn::{Init, VarBuilder};
+
+/// Circular 1D convolution: `x [N, C_in, L]`, `w [C_out, C_in, K]`, optional `b [C_out]`,
+/// giving `[N, C_out, ceil(L / stride)]`, where output `j` reads input positions
+/// `j * stride - K/2 + i (mod L)` for `i = 0..K` (the contract in `docs/tensor-names.md`).
+///
+/// This is the world model's hot op, kept as one free function with plain candle ops (pad by
+/// concatenating the wrapped ends, then `Tensor::conv1d`) so a faster implementation with the
+/// same signature can replace it.
+pub fn conv1d_circular(x: &Tensor, w: &Tensor, b: Option<&Tensor>, stride: usize) -> Result<Tensor> {
+    let (_n, c_in, len) = x.dims3()?;
+    let (c_out, wc_in, k) = w.dims3()?;
+    if c_in != wc_in || stride == 0 || k == 0 || len == 0 {
+        candle_core::bail!(
+            "conv1d_circular: input [_, {c_in}, {len}], kernel [{c_out}, {wc_in}, {k}], stride {stride}"
+        );
+    }
+    let n_out = len.div_ceil(stride);
+    let left = k / 2;
+    // Last input index (before wrapping) that the last output reads, plus one.
+    let end = ((n_out - 1) * stride + k) as isize - left as isize;
+    let right = end - len as isize;
+    if left > len || right > len as isize {
+        candle_core::bail!("conv1d_circular: kernel {k} wider than the signal {len}");
+    }
+    let mut parts = Vec::with_capacity(3);
+    if left > 0 {
+        parts.push(x.narrow(2, len - left, left)?);
+    }
+    if right >= 0 {
+        parts.push(x.clone());
+        if right > 0 {
+            parts.push(x.narrow(2, 0, right as usize)?);
+        }
+    } else {
+        // A large stride never reads the tail.
+        parts.push(x.narrow(2, 0, (len as isize + right) as usize)?);
+    }
+    let xp = if parts.len() == 1 { parts.remove(0) } else { Tensor::cat(&parts, 2)? };
+    let y = xp.conv1d(w, 0, stride, 1, 1)?;
+    match b {
+        Some(b) => y.broadcast_add(&b.reshape((1, c_out, 1))?),
+        None => Ok(y),
+    }
+}
+
+/// Signature of the circular convolution hot op (see [`conv1d_circular`]).
+pub type ConvFn = fn(&Tensor, &Tensor, Option<&Tensor>, usize) -> Result<Tensor>;
+
+/// A circular 1D convolution layer (`weight [out_ch, in_ch, k]`, `bias [out_ch]`).
+#[derive(Clone, Debug)]
+pub struct Conv1d {
+    weight: Tensor,
+    bias: Tensor,
+    stride: usize,
+    op: ConvFn,
+}
+
+impl Conv1d {
+    /// Wraps existing tensors; the forward pass uses [`conv1d_circular`].
+    pub fn new(weight: Tensor, bias: Tensor, stride: usize) -> Self {
+        Self { weight, bias, stride, op: conv1d_circular }
+    }
+
+    /// The same layer computed by another implementation of [`conv1d_circular`]'s contract.
+    pub fn with_op(mut self, op: ConvFn) -> Self {
+        self.op = op;
+        self
+    }
+
+    /// The weight `[out_ch, in_ch, k]`.
+    pub fn weight(&self) -> &Tensor {
+        &self.weight
+    }
+
+    /// The stride.
+    pub fn stride(&self) -> usize {
+        self.stride
+    }
+
+    /// Applies the layer to `x [N, in_ch, L]`, giving `[N, out_ch, ceil(L / stride)]`.
+    pub fn forward(&self, x: &Tensor) -> Result<Tensor> {
+        (self.op)(x, &self.weight, Some(&self.bias), self.stride)
+    }
+}
+
+/// Registers `weight` and `bias` under `vb` (zero; fill with [`super::he_init`]).
+pub fn conv1d(in_ch: usize, out_ch: usize, kernel: usize, stride: usize, vb: VarBuilder) -> Result<Conv1d> {
+    let weight = vb.get_with_hints((out_ch, in_ch, kernel), "weight", Init::Const(0.0))?;
+    let bias = vb.get_with_hints(out_ch, "bias", Init::Const(0.0))?;
+    Ok(Conv1d::new(weight, bias, stride))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use candle_core::Device;
+
+    /// Direct evaluation of the contract formula.
+    fn reference(x: &[f32], w: &[f32], k: usize, stride: usize) -> Vec<f32> {
+        let len = x.len();
+        (0..len.div_ceil(stride))
+            .map(|j| {
+                (0..k)
+                    .map(|i| {
+                        let p = (j * stride + i + len - k / 2) % len;
+                        x[p] * w[i]
+                    })
+                    .sum()
+            })
+            .collect()
+    }
+
+    #[test]
+    fn matches_the_contract_formula() -> Result<()> {
+        let dev = Device::Cpu;
+        for &(len, k, stride) in &[(12, 5, 2), (12, 3, 1), (11, 4, 3), (10, 1, 4), (9, 6, 2)] {
+            let x: Vec<f32> = (0..len).map(|i| (i as f32 * 0.7).sin() + i as f32 * 0.1).collect();
+            let w: Vec<f32> = (0..k).map(|i| 1.0 + i as f32 * 0.5).collect();
+            let xt = Tensor::from_vec(x.clone(), (1, 1, len), &dev)?;
+            let wt = Tensor::from_vec(w.clone(), (1, 1, k), &dev)?;
+            let y: Vec<f32> = conv1d_circular(&xt, &wt, None, stride)?.flatten_all()?.to_vec1()?;
+            let r = reference(&x, &w, k, stride);
+            assert_eq!(y.len(), r.len(), "len {len} k {k} s {stride}");
+            for (a, b) in y.iter().zip(&r) {
+                assert!((a - b).abs() < 1e-5, "{a} vs {b} (len {len} k {k} s {stride})");
+            }
+        }
+        Ok(())
+    }
+
+    #[test]
+    fn wraps_around() -> Result<()> {
+        // A single spike at position 0 must show up at the far end through the left pad.
+        let dev = Device::Cpu;
+        let mut x = vec![0f32; 8];
+        x[0] = 1.0;
+        let xt = Tensor::from_vec(x, (1, 1, 8), &dev)?;
+        let wt = Tensor::from_vec(vec![1f32, 2.0, 3.0], (1, 1, 3), &dev)?;
+        let y: Vec<f32> = conv1d_circular(&xt, &wt, None, 1)?.flatten_all()?.to_vec1()?;
+        assert_eq!(y, vec![2.0, 1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 3.0]);
+        Ok(())
+    }
+}

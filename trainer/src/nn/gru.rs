@@ -1,0 +1,51 @@
+//! GRU cell in PyTorch's layout and gate order (r, u, n).
+
+use candle_core::{Result, Tensor};
+use candle_nn::{ops::sigmoid, Init, VarBuilder};
+
+/// A GRU cell: `r = s(W_ir x + b_ir + W_hr h + b_hr)`, `u = s(W_iu x + b_iu + W_hu h + b_hu)`,
+/// `n = tanh(W_in x + b_in + r * (W_hn h + b_hn))`, `h' = (1 - u) * n + u * h`.
+#[derive(Clone, Debug)]
+pub struct Gru {
+    weight_ih: Tensor,
+    weight_hh: Tensor,
+    bias_ih: Tensor,
+    bias_hh: Tensor,
+    hidden: usize,
+}
+
+impl Gru {
+    /// Wraps existing tensors (`weight_ih [3H, I]`, `weight_hh [3H, H]`, biases `[3H]`).
+    pub fn new(weight_ih: Tensor, weight_hh: Tensor, bias_ih: Tensor, bias_hh: Tensor) -> Result<Self> {
+        let hidden = weight_hh.dim(1)?;
+        Ok(Self { weight_ih, weight_hh, bias_ih, bias_hh, hidden })
+    }
+
+    /// Width of the hidden state.
+    pub fn hidden(&self) -> usize {
+        self.hidden
+    }
+
+    /// One step: `x [N, I]`, `h [N, H]` -> `h' [N, H]`.
+    pub fn forward(&self, x: &Tensor, h: &Tensor) -> Result<Tensor> {
+        let hd = self.hidden;
+        let gi = x.matmul(&self.weight_ih.t()?)?.broadcast_add(&self.bias_ih)?;
+        let gh = h.matmul(&self.weight_hh.t()?)?.broadcast_add(&self.bias_hh)?;
+        let r = sigmoid(&(gi.narrow(1, 0, hd)? + gh.narrow(1, 0, hd)?)?)?;
+        let u = sigmoid(&(gi.narrow(1, hd, hd)? + gh.narrow(1, hd, hd)?)?)?;
+        let n = (gi.narrow(1, 2 * hd, hd)? + (r * gh.narrow(1, 2 * hd, hd)?)?)?.tanh()?;
+        // h' = n + u * (h - n) == (1 - u) * n + u * h
+        &n + (u * (h - &n)?)?
+    }
+}
+
+/// Registers `weight_ih`, `weight_hh`, `bias_ih`, `bias_hh` under `vb`.
+pub fn gru(input: usize, hidden: usize, vb: VarBuilder) -> Result<Gru> {
+    let z = Init::Const(0.0);
+    Gru::new(
+        vb.get_with_hints((3 * hidden, input), "weight_ih", z)?,
+        vb.get_with_hints((3 * hidden, hidden), "weight_hh", z)?,
+        vb.get_with_hints(3 * hidden, "bias_ih", z)?,
+        vb.get_with_hints(3 * hidden, "bias_hh", z)?,
+    )
+}

@@ -1,0 +1,53 @@
+//! Fully connected layer, PyTorch layout (`weight [out, in]`, `y = x W^T + b`).
+
+use candle_core::{Result, Tensor, D};
+use candle_nn::{Init, VarBuilder};
+
+/// A linear layer.
+#[derive(Clone, Debug)]
+pub struct Linear {
+    weight: Tensor,
+    bias: Tensor,
+}
+
+impl Linear {
+    /// Wraps existing tensors (`weight [out, in]`, `bias [out]`).
+    pub fn new(weight: Tensor, bias: Tensor) -> Self {
+        Self { weight, bias }
+    }
+
+    /// The weight `[out, in]`.
+    pub fn weight(&self) -> &Tensor {
+        &self.weight
+    }
+
+    /// The bias `[out]`.
+    pub fn bias(&self) -> &Tensor {
+        &self.bias
+    }
+
+    /// Applies the layer to `x [..., in]`, giving `[..., out]`.
+    pub fn forward(&self, x: &Tensor) -> Result<Tensor> {
+        let dims = x.dims().to_vec();
+        let inp = *dims.last().unwrap_or(&0);
+        let rows = x.elem_count() / inp.max(1);
+        let y = x
+            .reshape((rows, inp))?
+            .matmul(&self.weight.t()?)?
+            .broadcast_add(&self.bias)?;
+        let mut out = dims;
+        if let Some(l) = out.last_mut() {
+            *l = self.weight.dim(0)?;
+        }
+        let y = y.reshape(out)?;
+        debug_assert_eq!(y.dim(D::Minus1)?, self.weight.dim(0)?);
+        Ok(y)
+    }
+}
+
+/// Registers `weight` and `bias` under `vb` (zero; fill with [`super::he_init`]).
+pub fn linear(in_dim: usize, out_dim: usize, vb: VarBuilder) -> Result<Linear> {
+    let weight = vb.get_with_hints((out_dim, in_dim), "weight", Init::Const(0.0))?;
+    let bias = vb.get_with_hints(out_dim, "bias", Init::Const(0.0))?;
+    Ok(Linear::new(weight, bias))
+}

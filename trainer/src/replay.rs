@@ -1,0 +1,427 @@
+//! Replay buffer of whole episodes.
+//!
+//! Scans are stored as u16 millimetres (720 bytes per 360-beam scan, so the paper's 1M
+//! transitions take about 0.75 GB); actions are stored normalised to `[-1, 1]^2`. The
+//! capacity counts transitions and the oldest whole episodes are evicted. Sampling draws a
+//! uniformly random step and reads `T` consecutive steps, running on into the next stored
+//! episode (marked `is_first`) when an episode ends, so short episodes are used too.
+
+use crate::rng::Rng;
+use crate::wm::{preprocess_range, Batch};
+use candle_core::{Device, Tensor};
+use rand::Rng as _;
+use std::collections::VecDeque;
+use std::io::{Read, Write};
+use std::path::Path;
+
+/// Why the replay buffer cannot do what was asked.
+#[derive(Debug, thiserror::Error)]
+pub enum ReplayError {
+    /// Reading or writing a replay file failed.
+    #[error("replay file {path}: {source}")]
+    Io {
+        /// The file.
+        path: String,
+        /// The OS error.
+        source: std::io::Error,
+    },
+    /// A replay file is not in the expected format.
+    #[error("replay file {path} is corrupt: {why}")]
+    Corrupt {
+        /// The file.
+        path: String,
+        /// What is wrong.
+        why: String,
+    },
+    /// Sampling from an empty buffer.
+    #[error("replay buffer is empty")]
+    Empty,
+    /// An episode does not match the buffer (beam count, lengths, capacity).
+    #[error("bad episode: {0}")]
+    BadEpisode(String),
+    /// Building the batch tensors failed.
+    #[error(transparent)]
+    Candle(#[from] candle_core::Error),
+}
+
+/// Range in metres -> stored millimetres (NaN, -inf -> 0; +inf and beyond 65.5 m -> 65535).
+pub fn range_to_mm(r: f32) -> u16 {
+    if r.is_nan() {
+        0
+    } else {
+        (r * 1000.0).round().clamp(0.0, u16::MAX as f32) as u16
+    }
+}
+
+/// One episode: `n` observations and the `n - 1` transitions between them.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Episode {
+    beams: usize,
+    scans_mm: Vec<u16>,
+    /// `prev_action[k]`: the action taken before observation `k` (zero at `k = 0`).
+    prev_action: Vec<[f32; 2]>,
+    /// `reward[k]`: the reward received on arriving at observation `k` (zero at `k = 0`).
+    reward: Vec<f32>,
+    terminated: bool,
+}
+
+impl Episode {
+    /// Starts an episode with the scan returned by `reset` (ranges in metres).
+    pub fn new(first_scan: &[f32]) -> Self {
+        Self {
+            beams: first_scan.len(),
+            scans_mm: first_scan.iter().map(|&r| range_to_mm(r)).collect(),
+            prev_action: vec![[0.0; 2]],
+            reward: vec![0.0],
+            terminated: false,
+        }
+    }
+
+    /// Appends one transition: the normalised action taken, the reward, the next scan.
+    pub fn push(&mut self, action: [f32; 2], reward: f32, scan: &[f32]) -> Result<(), ReplayError> {
+        if scan.len() != self.beams {
+            return Err(ReplayError::BadEpisode(format!("scan of {} beams, expected {}", scan.len(), self.beams)));
+        }
+        if !reward.is_finite() || action.iter().any(|a| !a.is_finite()) {
+            return Err(ReplayError::BadEpisode("non-finite reward or action".into()));
+        }
+        self.scans_mm.extend(scan.iter().map(|&r| range_to_mm(r)));
+        self.prev_action.push(action);
+        self.reward.push(reward);
+        Ok(())
+    }
+
+    /// Marks the episode as ended by termination (collision): its last step does not continue.
+    pub fn set_terminated(&mut self, terminated: bool) {
+        self.terminated = terminated;
+    }
+
+    /// Whether the episode ended by termination.
+    pub fn terminated(&self) -> bool {
+        self.terminated
+    }
+
+    /// Number of observations.
+    pub fn steps(&self) -> usize {
+        self.reward.len()
+    }
+
+    /// Number of transitions.
+    pub fn transitions(&self) -> usize {
+        self.steps() - 1
+    }
+
+    /// Beams per scan.
+    pub fn beams(&self) -> usize {
+        self.beams
+    }
+
+    /// The stored scan `k` in millimetres.
+    pub fn scan_mm(&self, k: usize) -> &[u16] {
+        &self.scans_mm[k * self.beams..(k + 1) * self.beams]
+    }
+
+    /// Sum of the rewards.
+    pub fn total_reward(&self) -> f64 {
+        self.reward.iter().map(|&r| r as f64).sum()
+    }
+}
+
+/// A replay buffer of whole episodes with a capacity in transitions.
+#[derive(Clone, Debug)]
+pub struct Replay {
+    beams: usize,
+    capacity: usize,
+    episodes: VecDeque<Episode>,
+    /// Global index of each episode's first step.
+    starts: Vec<usize>,
+    transitions: usize,
+    steps: usize,
+    added: u64,
+}
+
+impl Replay {
+    /// An empty buffer for scans of `beams` beams holding up to `capacity` transitions.
+    pub fn new(beams: usize, capacity: usize) -> Self {
+        Self { beams, capacity, episodes: VecDeque::new(), starts: vec![], transitions: 0, steps: 0, added: 0 }
+    }
+
+    /// Capacity in transitions.
+    pub fn capacity(&self) -> usize {
+        self.capacity
+    }
+
+    /// Stored transitions.
+    pub fn transitions(&self) -> usize {
+        self.transitions
+    }
+
+    /// Stored observations (transitions plus one per episode).
+    pub fn steps(&self) -> usize {
+        self.steps
+    }
+
+    /// Stored episodes.
+    pub fn episodes(&self) -> usize {
+        self.episodes.len()
+    }
+
+    /// Episodes ever added.
+    pub fn added(&self) -> u64 {
+        self.added
+    }
+
+    /// The stored episodes, oldest first.
+    pub fn iter(&self) -> impl Iterator<Item = &Episode> {
+        self.episodes.iter()
+    }
+
+    fn reindex(&mut self) {
+        self.starts.clear();
+        let mut s = 0;
+        for e in &self.episodes {
+            self.starts.push(s);
+            s += e.steps();
+        }
+        self.steps = s;
+        self.transitions = self.episodes.iter().map(|e| e.transitions()).sum();
+    }
+
+    /// Adds a finished episode, evicting the oldest ones to stay within capacity. Episodes
+    /// without a transition are ignored.
+    pub fn add(&mut self, ep: Episode) -> Result<(), ReplayError> {
+        if ep.beams != self.beams {
+            return Err(ReplayError::BadEpisode(format!("{} beams, buffer holds {}", ep.beams, self.beams)));
+        }
+        if ep.transitions() > self.capacity {
+            return Err(ReplayError::BadEpisode(format!(
+                "{} transitions exceed the capacity {}",
+                ep.transitions(),
+                self.capacity
+            )));
+        }
+        if ep.transitions() == 0 {
+            return Ok(());
+        }
+        self.transitions += ep.transitions();
+        self.episodes.push_back(ep);
+        self.added += 1;
+        while self.transitions > self.capacity {
+            let old = self.episodes.pop_front().expect("over capacity means non-empty");
+            self.transitions -= old.transitions();
+        }
+        self.reindex();
+        Ok(())
+    }
+
+    /// Samples `batch` sequences of `len` steps as tensors, scans normalised with
+    /// `max_range` (see [`Batch`] for the step convention).
+    pub fn sample(&self, batch: usize, len: usize, max_range: f32, rng: &mut Rng, device: &Device) -> Result<Batch, ReplayError> {
+        if self.steps == 0 {
+            return Err(ReplayError::Empty);
+        }
+        let n = batch * len;
+        let mut obs = Vec::with_capacity(n * self.beams);
+        let mut act = Vec::with_capacity(n * 2);
+        let (mut rew, mut cont, mut first) = (Vec::with_capacity(n), Vec::with_capacity(n), Vec::with_capacity(n));
+        let lut: Vec<f32> = (0..=u16::MAX).map(|mm| preprocess_range(mm as f32 / 1000.0, max_range)).collect();
+        for _ in 0..batch {
+            let g = rng.random_range(0..self.steps);
+            let mut e = self.starts.partition_point(|&s| s <= g) - 1;
+            let mut k = g - self.starts[e];
+            for _ in 0..len {
+                let ep = &self.episodes[e];
+                obs.extend(ep.scan_mm(k).iter().map(|&mm| lut[mm as usize]));
+                act.extend_from_slice(&ep.prev_action[k]);
+                rew.push(ep.reward[k]);
+                let last = k + 1 == ep.steps();
+                cont.push(if last && ep.terminated { 0.0f32 } else { 1.0 });
+                first.push(if k == 0 { 1.0f32 } else { 0.0 });
+                k += 1;
+                if k == ep.steps() {
+                    k = 0;
+                    e = (e + 1) % self.episodes.len();
+                }
+            }
+        }
+        Ok(Batch {
+            obs: Tensor::from_vec(obs, (batch, len, self.beams), device)?,
+            prev_action: Tensor::from_vec(act, (batch, len, 2), device)?,
+            reward: Tensor::from_vec(rew, (batch, len), device)?,
+            cont: Tensor::from_vec(cont, (batch, len), device)?,
+            is_first: Tensor::from_vec(first, (batch, len), device)?,
+        })
+    }
+
+    const MAGIC: &'static [u8; 8] = b"VXSRPL01";
+
+    /// Writes the buffer to `path` (little-endian binary, see `docs/world-model.md`).
+    pub fn save(&self, path: &Path) -> Result<(), ReplayError> {
+        let io = |source| ReplayError::Io { path: path.display().to_string(), source };
+        let f = std::fs::File::create(path).map_err(io)?;
+        let mut w = std::io::BufWriter::new(f);
+        let mut buf = Vec::with_capacity(1 << 16);
+        buf.extend_from_slice(Self::MAGIC);
+        for v in [self.beams as u64, self.capacity as u64, self.added, self.episodes.len() as u64] {
+            buf.extend_from_slice(&v.to_le_bytes());
+        }
+        w.write_all(&buf).map_err(io)?;
+        for ep in &self.episodes {
+            buf.clear();
+            buf.extend_from_slice(&(ep.steps() as u64).to_le_bytes());
+            buf.push(ep.terminated as u8);
+            for s in &ep.scans_mm {
+                buf.extend_from_slice(&s.to_le_bytes());
+            }
+            for a in &ep.prev_action {
+                buf.extend_from_slice(&a[0].to_le_bytes());
+                buf.extend_from_slice(&a[1].to_le_bytes());
+            }
+            for r in &ep.reward {
+                buf.extend_from_slice(&r.to_le_bytes());
+            }
+            w.write_all(&buf).map_err(io)?;
+        }
+        w.flush().map_err(io)
+    }
+
+    /// Reads a buffer written by [`Replay::save`].
+    pub fn load(path: &Path) -> Result<Self, ReplayError> {
+        let p = path.display().to_string();
+        let mut bytes = Vec::new();
+        std::fs::File::open(path)
+            .and_then(|mut f| f.read_to_end(&mut bytes))
+            .map_err(|source| ReplayError::Io { path: p.clone(), source })?;
+        let corrupt = |why: &str| ReplayError::Corrupt { path: p.clone(), why: why.into() };
+        let mut cur = Cursor { b: &bytes, i: 0 };
+        if cur.take(8).ok_or_else(|| corrupt("too short"))? != Self::MAGIC {
+            return Err(corrupt("not a replay file (bad magic)"));
+        }
+        let mut hdr = [0u64; 4];
+        for h in &mut hdr {
+            *h = cur.u64().ok_or_else(|| corrupt("truncated header"))?;
+        }
+        let [beams, capacity, added, n_eps] = hdr;
+        if beams == 0 || beams > 1 << 16 {
+            return Err(corrupt("bad beam count"));
+        }
+        let beams = beams as usize;
+        let mut rb = Replay::new(beams, capacity as usize);
+        for _ in 0..n_eps {
+            let steps = cur.u64().ok_or_else(|| corrupt("truncated episode"))? as usize;
+            let term = cur.take(1).ok_or_else(|| corrupt("truncated episode"))?[0];
+            let need = steps.checked_mul(beams * 2 + 12).ok_or_else(|| corrupt("bad episode length"))?;
+            if steps == 0 || term > 1 || need > cur.left() {
+                return Err(corrupt("bad episode header"));
+            }
+            let sc = cur.take(steps * beams * 2).expect("checked");
+            let scans_mm = sc.chunks_exact(2).map(|c| u16::from_le_bytes([c[0], c[1]])).collect();
+            let ac = cur.take(steps * 8).expect("checked");
+            let f = |c: &[u8]| f32::from_le_bytes([c[0], c[1], c[2], c[3]]);
+            let prev_action = ac.chunks_exact(8).map(|c| [f(&c[..4]), f(&c[4..])]).collect();
+            let reward = cur.take(steps * 4).expect("checked").chunks_exact(4).map(f).collect();
+            rb.episodes.push_back(Episode { beams, scans_mm, prev_action, reward, terminated: term == 1 });
+        }
+        if cur.left() != 0 {
+            return Err(corrupt("trailing bytes"));
+        }
+        rb.added = added;
+        rb.reindex();
+        if rb.transitions > rb.capacity {
+            return Err(corrupt("more transitions than the capacity"));
+        }
+        Ok(rb)
+    }
+}
+
+struct Cursor<'a> {
+    b: &'a [u8],
+    i: usize,
+}
+
+impl<'a> Cursor<'a> {
+    fn left(&self) -> usize {
+        self.b.len() - self.i
+    }
+    fn take(&mut self, n: usize) -> Option<&'a [u8]> {
+        let s = self.b.get(self.i..self.i.checked_add(n)?)?;
+        self.i += n;
+        Some(s)
+    }
+    fn u64(&mut self) -> Option<u64> {
+        Some(u64::from_le_bytes(self.take(8)?.try_into().ok()?))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::rng::seeded;
+
+    fn episode(len: usize, beams: usize, tag: f32, terminated: bool) -> Episode {
+        let scan = |k: usize| vec![tag + k as f32 * 0.01; beams];
+        let mut e = Episode::new(&scan(0));
+        for k in 1..=len {
+            e.push([0.5, -0.5], k as f32, &scan(k)).unwrap();
+        }
+        e.set_terminated(terminated);
+        e
+    }
+
+    #[test]
+    fn evicts_oldest_whole_episodes() {
+        let mut r = Replay::new(4, 10);
+        r.add(episode(4, 4, 1.0, false)).unwrap();
+        r.add(episode(4, 4, 2.0, false)).unwrap();
+        assert_eq!((r.transitions(), r.episodes()), (8, 2));
+        r.add(episode(3, 4, 3.0, true)).unwrap();
+        assert_eq!((r.transitions(), r.episodes(), r.steps()), (7, 2, 9));
+        assert_eq!(r.iter().next().unwrap().scan_mm(0)[0], 2000);
+        assert!(r.add(episode(11, 4, 1.0, false)).is_err());
+        assert!(r.add(episode(2, 5, 1.0, false)).is_err());
+    }
+
+    #[test]
+    fn sample_marks_episode_boundaries() {
+        let mut r = Replay::new(3, 100);
+        r.add(episode(2, 3, 1.0, true)).unwrap();
+        r.add(episode(2, 3, 2.0, false)).unwrap();
+        let b = r.sample(16, 5, 5.0, &mut seeded(3), &Device::Cpu).unwrap();
+        let first: Vec<Vec<f32>> = b.is_first.to_vec2().unwrap();
+        let cont: Vec<Vec<f32>> = b.cont.to_vec2().unwrap();
+        let rew: Vec<Vec<f32>> = b.reward.to_vec2().unwrap();
+        for s in 0..16 {
+            for t in 0..5 {
+                // Rewards 0, 1, 2 by step index; a first step has reward 0.
+                assert_eq!(first[s][t] == 1.0, rew[s][t] == 0.0);
+                if t + 1 < 5 && cont[s][t] == 0.0 {
+                    assert_eq!(first[s][t + 1], 1.0, "a terminal step is followed by a new episode");
+                }
+            }
+        }
+        assert!(cont.iter().flatten().any(|&c| c == 0.0));
+        let obs: Vec<f32> = b.obs.flatten_all().unwrap().to_vec1().unwrap();
+        assert!(obs.iter().all(|&o| (0.2..=0.42).contains(&o)));
+    }
+
+    #[test]
+    fn save_load_round_trip_and_corruption() {
+        let dir = std::env::temp_dir().join(format!("vxs-replay-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let p = dir.join("replay.bin");
+        let mut r = Replay::new(3, 100);
+        r.add(episode(5, 3, 1.0, true)).unwrap();
+        r.add(episode(2, 3, f32::INFINITY, false)).unwrap();
+        r.save(&p).unwrap();
+        let q = Replay::load(&p).unwrap();
+        assert_eq!(q.iter().collect::<Vec<_>>(), r.iter().collect::<Vec<_>>());
+        assert_eq!((q.transitions(), q.capacity(), q.added()), (7, 100, 2));
+        let mut bytes = std::fs::read(&p).unwrap();
+        bytes.truncate(bytes.len() - 3);
+        std::fs::write(&p, &bytes).unwrap();
+        assert!(matches!(Replay::load(&p), Err(ReplayError::Corrupt { .. })));
+        std::fs::write(&p, b"garbage").unwrap();
+        assert!(matches!(Replay::load(&p), Err(ReplayError::Corrupt { .. })));
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+}
