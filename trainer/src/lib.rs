@@ -1,8 +1,13 @@
 //! vxs-trainer: LiDAR simulator, DREAMer-VXS world model and agent, baselines, evaluation.
 
 pub mod checkpoint;
+pub mod cli;
 pub mod config;
+pub mod metrics;
 pub mod nn;
+pub mod policy;
+pub mod render;
 pub mod replay;
 pub mod rng;
+pub mod sim;
 pub mod wm;
