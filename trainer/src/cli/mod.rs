@@ -2,6 +2,7 @@
 
 pub mod eval;
 pub mod render;
+pub mod world_model;
 
 use std::path::PathBuf;
 use std::sync::Arc;
@@ -36,6 +37,10 @@ pub enum Command {
     ///
     /// Example: vxs render --env maze --policy wall --seed 3 --out maze.png
     Render(render::RenderArgs),
+    /// Train or evaluate the world model alone (data from a classical policy).
+    ///
+    /// Example: vxs world-model train --env complex --policy random --steps 20000 --out runs/wm
+    WorldModel(world_model::WorldModelArgs),
     /// Regenerate the built-in map files (developers only).
     #[command(hide = true)]
     MakeMaps {
@@ -124,6 +129,9 @@ pub enum CliError {
     /// Picture.
     #[error(transparent)]
     Render(#[from] RenderError),
+    /// World-model training or evaluation.
+    #[error(transparent)]
+    WorldModel(Box<world_model::WmCliError>),
     /// Output files.
     #[error("{path}: {source}")]
     Io {
@@ -139,6 +147,7 @@ pub fn run(cli: Cli) -> Result<(), CliError> {
     match cli.command {
         Command::Eval(a) => eval::run(&a),
         Command::Render(a) => render::run(&a),
+        Command::WorldModel(a) => world_model::run(&a),
         Command::MakeMaps { out } => make_maps(&out),
     }
 }

@@ -3,9 +3,11 @@
 //! recurrent state passed in and out explicitly.
 
 pub mod batch;
+pub mod collect;
 pub mod decoder;
 pub mod dist;
 pub mod encoder;
+pub mod plot;
 pub mod rssm;
 pub mod synthetic;
 pub mod train;
