@@ -145,12 +145,19 @@ fn encoder_decoder_shapes_and_gradients() -> Result<()> {
     assert_eq!(o.dims(), &[2, 360]);
     let ov: Vec<f64> = o.flatten_all()?.to_vec1()?;
     assert!(ov.iter().all(|&v| v > 0.0 && v < 1.0), "sigmoid output");
-    let vars = vm.all_vars();
-    let refs: Vec<&Var> = vars.iter().collect();
-    grad_check(&refs, &|| project(&enc.forward(&obs)?, 31), 6)?;
-    let mut refs2 = refs.clone();
-    refs2.push(&s);
-    grad_check(&refs2, &|| project(&dec.forward(s.as_tensor())?, 32), 6)
+    let named = |prefix: &str| -> Vec<Var> {
+        let data = vm.data().lock().unwrap();
+        let mut v: Vec<(String, Var)> =
+            data.iter().filter(|(k, _)| k.starts_with(prefix)).map(|(k, v)| (k.clone(), v.clone())).collect();
+        v.sort_by(|a, b| a.0.cmp(&b.0));
+        v.into_iter().map(|(_, v)| v).collect()
+    };
+    let ev = named("enc.");
+    grad_check(&ev.iter().collect::<Vec<_>>(), &|| project(&enc.forward(&obs)?, 31), 6)?;
+    let dv = named("dec.");
+    let mut refs: Vec<&Var> = dv.iter().collect();
+    refs.push(&s);
+    grad_check(&refs, &|| project(&dec.forward(s.as_tensor())?, 32), 6)
 }
 
 #[test]

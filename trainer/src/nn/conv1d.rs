@@ -40,7 +40,19 @@ pub fn conv1d_circular(x: &Tensor, w: &Tensor, b: Option<&Tensor>, stride: usize
         parts.push(x.narrow(2, 0, (len as isize + right) as usize)?);
     }
     let xp = if parts.len() == 1 { parts.remove(0) } else { Tensor::cat(&parts, 2)? };
-    let y = xp.conv1d(w, 0, stride, 1, 1)?;
+    // candle 0.11's conv1d backward gives a wrong input gradient for batch > 1 (found by the
+    // finite-difference test), while batch 1 is right. So the padded sequences are laid end
+    // to end as one batch-1 signal; each one's length is rounded up to a multiple of the
+    // stride so every sequence's outputs start on the output grid.
+    let n = xp.dim(0)?;
+    let lp = xp.dim(2)?.div_ceil(stride) * stride;
+    let xp = if lp > xp.dim(2)? { xp.pad_with_zeros(2, 0, lp - xp.dim(2)?)? } else { xp };
+    let flat = xp.transpose(0, 1)?.contiguous()?.reshape((1, c_in, n * lp))?;
+    let y = flat.conv1d(w, 0, stride, 1, 1)?;
+    let per = lp / stride;
+    let m = y.dim(2)?;
+    let y = if m < n * per { y.pad_with_zeros(2, 0, n * per - m)? } else { y.narrow(2, 0, n * per)? };
+    let y = y.reshape((c_out, n, per))?.narrow(2, 0, n_out)?.transpose(0, 1)?.contiguous()?;
     match b {
         Some(b) => y.broadcast_add(&b.reshape((1, c_out, 1))?),
         None => Ok(y),
