@@ -55,7 +55,7 @@ fn reconstruction_error_halves_on_a_fixed_dataset() {
     let mut t = trainer_with_data(1, 6);
     let eval = t.replay.sample(8, 10, 5.0, &mut seeded(99), &Device::Cpu).unwrap();
     let before = t.model.loss(&eval, None).unwrap().terms["metric/recon_mse"];
-    for _ in 0..150 {
+    for _ in 0..40 {
         applied(t.update().unwrap());
     }
     let out = t.model.loss(&eval, None).unwrap();
