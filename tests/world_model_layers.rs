@@ -23,7 +23,11 @@ fn grad_check(vars: &[&Var], f: &dyn Fn() -> Result<Tensor>, probes: usize) -> R
     let grads = loss.backward()?;
     let h = 1e-6;
     for (vi, v) in vars.iter().enumerate() {
-        let g = grads.get(v.as_tensor()).expect("gradient present").flatten_all()?.to_vec1::<f64>()?;
+        let g = grads
+            .get(v.as_tensor())
+            .expect("gradient present")
+            .flatten_all()?
+            .to_vec1::<f64>()?;
         let base = v.as_tensor().flatten_all()?.to_vec1::<f64>()?;
         let step = (base.len() / probes).max(1);
         for i in (0..base.len()).step_by(step) {
@@ -37,7 +41,11 @@ fn grad_check(vars: &[&Var], f: &dyn Fn() -> Result<Tensor>, probes: usize) -> R
             v.set(&Tensor::from_vec(base.clone(), v.shape(), &Device::Cpu)?)?;
             let fd = (up - down) / (2.0 * h);
             let tol = 1e-5 * (1.0 + fd.abs().max(g[i].abs()));
-            assert!((fd - g[i]).abs() < tol, "var {vi} index {i}: autograd {} vs finite difference {fd}", g[i]);
+            assert!(
+                (fd - g[i]).abs() < tol,
+                "var {vi} index {i}: autograd {} vs finite difference {fd}",
+                g[i]
+            );
         }
     }
     Ok(())
@@ -53,14 +61,23 @@ fn project(y: &Tensor, seed: u64) -> Result<Tensor> {
 fn linear_gradients() -> Result<()> {
     let (x, w, b) = (var(&[3, 5], 1)?, var(&[4, 5], 2)?, var(&[4], 3)?);
     let l = Linear::new(w.as_tensor().clone(), b.as_tensor().clone());
-    grad_check(&[&x, &w, &b], &|| project(&l.forward(x.as_tensor())?, 9), 20)
+    grad_check(
+        &[&x, &w, &b],
+        &|| project(&l.forward(x.as_tensor())?, 9),
+        20,
+    )
 }
 
 #[test]
 fn conv1d_circular_gradients_stride_1_and_2() -> Result<()> {
     for (stride, k) in [(1, 3), (2, 5)] {
         let (x, w, b) = (var(&[2, 3, 12], 4)?, var(&[4, 3, k], 5)?, var(&[4], 6)?);
-        let f = || project(&conv1d_circular(x.as_tensor(), w.as_tensor(), Some(b.as_tensor()), stride)?, 10);
+        let f = || {
+            project(
+                &conv1d_circular(x.as_tensor(), w.as_tensor(), Some(b.as_tensor()), stride)?,
+                10,
+            )
+        };
         grad_check(&[&x, &w, &b], &f, 30)?;
     }
     Ok(())
@@ -70,7 +87,17 @@ fn conv1d_circular_gradients_stride_1_and_2() -> Result<()> {
 fn upsample_then_conv_gradients() -> Result<()> {
     // The decoder's building block (candle's conv_transpose1d has no backward).
     let (x, w) = (var(&[2, 3, 6], 7)?, var(&[2, 3, 5], 8)?);
-    let f = || project(&conv1d_circular(&x.as_tensor().upsample_nearest1d(12)?, w.as_tensor(), None, 1)?, 11);
+    let f = || {
+        project(
+            &conv1d_circular(
+                &x.as_tensor().upsample_nearest1d(12)?,
+                w.as_tensor(),
+                None,
+                1,
+            )?,
+            11,
+        )
+    };
     grad_check(&[&x, &w], &f, 20)
 }
 
@@ -78,9 +105,23 @@ fn upsample_then_conv_gradients() -> Result<()> {
 fn gru_gradients() -> Result<()> {
     let (h, i) = (4, 3);
     let (x, s) = (var(&[2, i], 12)?, var(&[2, h], 13)?);
-    let (wi, wh, bi, bh) = (var(&[3 * h, i], 14)?, var(&[3 * h, h], 15)?, var(&[3 * h], 16)?, var(&[3 * h], 17)?);
-    let g = Gru::new(wi.as_tensor().clone(), wh.as_tensor().clone(), bi.as_tensor().clone(), bh.as_tensor().clone())?;
-    grad_check(&[&x, &s, &wi, &wh, &bi, &bh], &|| project(&g.forward(x.as_tensor(), s.as_tensor())?, 18), 12)
+    let (wi, wh, bi, bh) = (
+        var(&[3 * h, i], 14)?,
+        var(&[3 * h, h], 15)?,
+        var(&[3 * h], 16)?,
+        var(&[3 * h], 17)?,
+    );
+    let g = Gru::new(
+        wi.as_tensor().clone(),
+        wh.as_tensor().clone(),
+        bi.as_tensor().clone(),
+        bh.as_tensor().clone(),
+    )?;
+    grad_check(
+        &[&x, &s, &wi, &wh, &bi, &bh],
+        &|| project(&g.forward(x.as_tensor(), s.as_tensor())?, 18),
+        12,
+    )
 }
 
 #[test]
@@ -96,7 +137,10 @@ fn gru_matches_pytorch_gate_order() -> Result<()> {
         Tensor::zeros(3, DType::F64, &d)?,
         Tensor::zeros(3, DType::F64, &d)?,
     )?;
-    let out = g.forward(&Tensor::new(&[[1.0f64]], &d)?, &Tensor::new(&[[0.5f64]], &d)?)?;
+    let out = g.forward(
+        &Tensor::new(&[[1.0f64]], &d)?,
+        &Tensor::new(&[[0.5f64]], &d)?,
+    )?;
     let v = out.flatten_all()?.to_vec1::<f64>()?[0];
     let r = 1.0 / (1.0 + (-1.0f64).exp());
     let u = 1.0 / (1.0 + (0.75f64).exp());
@@ -117,14 +161,26 @@ fn mlp_and_distribution_gradients() -> Result<()> {
     all.push(&x);
     grad_check(&all, &|| project(&m.forward(x.as_tensor())?, 21), 10)?;
 
-    let (a, b, c, d) = (var(&[3, 4], 22)?, var(&[3, 4], 23)?, var(&[3, 4], 24)?, var(&[3, 4], 25)?);
+    let (a, b, c, d) = (
+        var(&[3, 4], 22)?,
+        var(&[3, 4], 23)?,
+        var(&[3, 4], 24)?,
+        var(&[3, 4], 25)?,
+    );
     let kl = || {
         let sq = (softplus(b.as_tensor())? + 0.1)?;
         let sp = (softplus(d.as_tensor())? + 0.1)?;
         gaussian_kl(a.as_tensor(), &sq, c.as_tensor(), &sp)?.sum_all()
     };
     grad_check(&[&a, &b, &c, &d], &kl, 12)?;
-    let t = Tensor::new(&[[1.0f64, 0.0, 1.0, 0.0], [0.0, 0.0, 1.0, 1.0], [1.0, 1.0, 0.0, 0.0]], &Device::Cpu)?;
+    let t = Tensor::new(
+        &[
+            [1.0f64, 0.0, 1.0, 0.0],
+            [0.0, 0.0, 1.0, 1.0],
+            [1.0, 1.0, 0.0, 0.0],
+        ],
+        &Device::Cpu,
+    )?;
     grad_check(&[&a], &|| bce_with_logits(a.as_tensor(), &t)?.sum_all(), 12)
 }
 
@@ -137,7 +193,13 @@ fn encoder_decoder_shapes_and_gradients() -> Result<()> {
     let enc = Encoder::new(&arch, op, vb.pp("enc"))?;
     let dec = Decoder::new(&arch, op, vb.pp("dec"))?;
     he_init(&vm, &mut seeded(2))?;
-    let obs = Tensor::from_vec((0..2 * 360).map(|i| ((i as f64) * 0.05).sin() * 0.5 + 0.5).collect::<Vec<_>>(), (2, 360), &Device::Cpu)?;
+    let obs = Tensor::from_vec(
+        (0..2 * 360)
+            .map(|i| ((i as f64) * 0.05).sin() * 0.5 + 0.5)
+            .collect::<Vec<_>>(),
+        (2, 360),
+        &Device::Cpu,
+    )?;
     let e = enc.forward(&obs)?;
     assert_eq!(e.dims(), &[2, arch.embed as usize]);
     let s = var(&[2, arch.state()], 30)?;
@@ -147,13 +209,20 @@ fn encoder_decoder_shapes_and_gradients() -> Result<()> {
     assert!(ov.iter().all(|&v| v > 0.0 && v < 1.0), "sigmoid output");
     let named = |prefix: &str| -> Vec<Var> {
         let data = vm.data().lock().unwrap();
-        let mut v: Vec<(String, Var)> =
-            data.iter().filter(|(k, _)| k.starts_with(prefix)).map(|(k, v)| (k.clone(), v.clone())).collect();
+        let mut v: Vec<(String, Var)> = data
+            .iter()
+            .filter(|(k, _)| k.starts_with(prefix))
+            .map(|(k, v)| (k.clone(), v.clone()))
+            .collect();
         v.sort_by(|a, b| a.0.cmp(&b.0));
         v.into_iter().map(|(_, v)| v).collect()
     };
     let ev = named("enc.");
-    grad_check(&ev.iter().collect::<Vec<_>>(), &|| project(&enc.forward(&obs)?, 31), 6)?;
+    grad_check(
+        &ev.iter().collect::<Vec<_>>(),
+        &|| project(&enc.forward(&obs)?, 31),
+        6,
+    )?;
     let dv = named("dec.");
     let mut refs: Vec<&Var> = dv.iter().collect();
     refs.push(&s);

@@ -37,8 +37,15 @@ fn trainer_with_data(seed: u64, episodes: usize) -> WmTrainer {
 
 fn weights(t: &WmTrainer) -> Vec<(String, Vec<f32>)> {
     let data = t.varmap.data().lock().unwrap();
-    let mut v: Vec<(String, Vec<f32>)> =
-        data.iter().map(|(k, v)| (k.clone(), v.as_tensor().flatten_all().unwrap().to_vec1().unwrap())).collect();
+    let mut v: Vec<(String, Vec<f32>)> = data
+        .iter()
+        .map(|(k, v)| {
+            (
+                k.clone(),
+                v.as_tensor().flatten_all().unwrap().to_vec1().unwrap(),
+            )
+        })
+        .collect();
     v.sort_by(|a, b| a.0.cmp(&b.0));
     v
 }
@@ -53,7 +60,10 @@ fn applied(r: UpdateReport) -> std::collections::BTreeMap<String, f64> {
 #[test]
 fn reconstruction_error_halves_on_a_fixed_dataset() {
     let mut t = trainer_with_data(1, 6);
-    let eval = t.replay.sample(8, 10, 5.0, &mut seeded(99), &Device::Cpu).unwrap();
+    let eval = t
+        .replay
+        .sample(8, 10, 5.0, &mut seeded(99), &Device::Cpu)
+        .unwrap();
     let before = t.model.loss(&eval, None).unwrap().terms["metric/recon_mse"];
     for _ in 0..40 {
         applied(t.update().unwrap());
@@ -61,7 +71,13 @@ fn reconstruction_error_halves_on_a_fixed_dataset() {
     let out = t.model.loss(&eval, None).unwrap();
     let after = out.terms["metric/recon_mse"];
     assert!(after < 0.5 * before, "recon MSE {before} -> {after}");
-    for k in ["loss/recon", "loss/kl", "loss/reward", "loss/cont", "loss/total"] {
+    for k in [
+        "loss/recon",
+        "loss/kl",
+        "loss/reward",
+        "loss/cont",
+        "loss/total",
+    ] {
         assert!(out.terms[k].is_finite(), "{k}");
     }
 }
@@ -70,7 +86,9 @@ fn reconstruction_error_halves_on_a_fixed_dataset() {
 fn same_seed_same_run() {
     let run = |seed| {
         let mut t = trainer_with_data(seed, 3);
-        let terms: Vec<f64> = (0..3).map(|_| applied(t.update().unwrap())["loss/total"]).collect();
+        let terms: Vec<f64> = (0..3)
+            .map(|_| applied(t.update().unwrap())["loss/total"])
+            .collect();
         (terms, weights(&t))
     };
     let (a, wa) = run(5);
@@ -104,10 +122,23 @@ fn checkpoint_round_trip_and_resume_equality() {
     for _ in 0..2 {
         applied(resumed.update().unwrap());
     }
-    assert_eq!(weights(&resumed), weights(&straight), "resume continues exactly");
+    assert_eq!(
+        weights(&resumed),
+        weights(&straight),
+        "resume continues exactly"
+    );
     // Saving again replaces the generation and leaves one set of data files.
     resumed.save(&dir).unwrap();
-    let n = std::fs::read_dir(&dir).unwrap().filter(|e| e.as_ref().unwrap().file_name().to_string_lossy().starts_with("model.g")).count();
+    let n = std::fs::read_dir(&dir)
+        .unwrap()
+        .filter(|e| {
+            e.as_ref()
+                .unwrap()
+                .file_name()
+                .to_string_lossy()
+                .starts_with("model.g")
+        })
+        .count();
     assert_eq!(n, 1);
     std::fs::remove_dir_all(&dir).unwrap();
 }
@@ -123,14 +154,25 @@ fn corrupt_or_mismatched_checkpoint_is_a_clear_error() {
     let mid = bytes.len() / 2;
     bytes[mid] ^= 0xff;
     std::fs::write(&p, &bytes).unwrap();
-    let err = WmTrainer::resume(&dir, &Device::Cpu).err().expect("must fail");
-    assert!(matches!(err, TrainError::Checkpoint(CheckpointError::Corrupt { .. })), "{err}");
+    let err = WmTrainer::resume(&dir, &Device::Cpu)
+        .err()
+        .expect("must fail");
+    assert!(
+        matches!(err, TrainError::Checkpoint(CheckpointError::Corrupt { .. })),
+        "{err}"
+    );
     assert!(err.to_string().contains("corrupt"), "{err}");
     // Garbage metadata.
     std::fs::write(dir.join("checkpoint.json"), b"{ not json").unwrap();
-    assert!(matches!(Checkpoint::load(&dir, &Device::Cpu), Err(CheckpointError::Corrupt { .. })));
+    assert!(matches!(
+        Checkpoint::load(&dir, &Device::Cpu),
+        Err(CheckpointError::Corrupt { .. })
+    ));
     // A missing directory.
-    assert!(matches!(Checkpoint::load(&dir.join("nope"), &Device::Cpu), Err(CheckpointError::Io { .. })));
+    assert!(matches!(
+        Checkpoint::load(&dir.join("nope"), &Device::Cpu),
+        Err(CheckpointError::Io { .. })
+    ));
     // Weights from another architecture.
     let dir2 = tmpdir("mismatch");
     let t = trainer_with_data(8, 2);
@@ -148,8 +190,14 @@ fn corrupt_or_mismatched_checkpoint_is_a_clear_error() {
 #[test]
 fn nan_loss_is_skipped_counted_and_stops_when_repeated() {
     let mut t = trainer_with_data(9, 2);
-    let good = t.replay.sample(4, 6, 5.0, &mut seeded(1), &Device::Cpu).unwrap();
-    let bad = Batch { reward: (good.reward.clone() * f64::NAN).unwrap(), ..good.clone() };
+    let good = t
+        .replay
+        .sample(4, 6, 5.0, &mut seeded(1), &Device::Cpu)
+        .unwrap();
+    let bad = Batch {
+        reward: (good.reward.clone() * f64::NAN).unwrap(),
+        ..good.clone()
+    };
     let before = weights(&t);
     assert_eq!(t.update_on(&bad).unwrap(), UpdateReport::Skipped);
     assert_eq!(weights(&t), before, "weights untouched");
@@ -172,7 +220,8 @@ fn ablations_build_and_train() {
         let mut t = WmTrainer::new(c, &Device::Cpu).unwrap();
         let mut room = SyntheticRoom::new(t.config.arch, 5.0, 5.0);
         let mut rng = seeded(4);
-        t.add_episodes(vec![room.episode(&mut rng), room.episode(&mut rng)]).unwrap();
+        t.add_episodes(vec![room.episode(&mut rng), room.episode(&mut rng)])
+            .unwrap();
         let names: Vec<String> = t.varmap.data().lock().unwrap().keys().cloned().collect();
         assert_eq!(names.iter().any(|n| n.starts_with("gru.")), !norec);
         assert_eq!(names.iter().any(|n| n.starts_with("trans.")), norec);
@@ -185,16 +234,32 @@ fn ablations_build_and_train() {
 fn observe_imagine_and_curiosity_shapes() {
     let t = trainer_with_data(11, 2);
     let a = t.config.arch;
-    let b = t.replay.sample(3, 7, 5.0, &mut seeded(2), &Device::Cpu).unwrap();
+    let b = t
+        .replay
+        .sample(3, 7, 5.0, &mut seeded(2), &Device::Cpu)
+        .unwrap();
     let wm = &t.model;
-    let obs = wm.observe(&wm.initial(3).unwrap(), &b, Some(&mut seeded(3))).unwrap();
+    let obs = wm
+        .observe(&wm.initial(3).unwrap(), &b, Some(&mut seeded(3)))
+        .unwrap();
     assert_eq!(obs.feat().unwrap().dims(), &[3, 7, a.state()]);
     let kl = wm.intrinsic_kl(&b, None).unwrap();
     assert_eq!(kl.dims(), &[3, 7]);
-    assert!(kl.flatten_all().unwrap().to_vec1::<f32>().unwrap().iter().all(|&k| k >= -1e-5));
+    assert!(kl
+        .flatten_all()
+        .unwrap()
+        .to_vec1::<f32>()
+        .unwrap()
+        .iter()
+        .all(|&k| k >= -1e-5));
     let start = obs.last.detach();
     let im = wm
-        .imagine(&start, |s| Tensor::zeros((s.dim(0)?, 2), candle_core::DType::F32, s.device()), 5, Some(&mut seeded(4)))
+        .imagine(
+            &start,
+            |s| Tensor::zeros((s.dim(0)?, 2), candle_core::DType::F32, s.device()),
+            5,
+            Some(&mut seeded(4)),
+        )
         .unwrap();
     assert_eq!(im.feat.dims(), &[6, 3, a.state()]);
     assert_eq!(im.actions.dims(), &[5, 3, 2]);

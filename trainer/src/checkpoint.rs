@@ -150,7 +150,10 @@ fn fnv64(bytes: &[u8]) -> String {
 }
 
 fn io(path: &Path) -> impl FnOnce(std::io::Error) -> CheckpointError + '_ {
-    move |source| CheckpointError::Io { path: path.to_path_buf(), source }
+    move |source| CheckpointError::Io {
+        path: path.to_path_buf(),
+        source,
+    }
 }
 
 /// Writes `bytes` to `dir/name` through a temporary file and a rename.
@@ -159,18 +162,26 @@ fn write_atomic(dir: &Path, name: &str, bytes: &[u8]) -> Result<FileDigest, Chec
     let dst = dir.join(name);
     std::fs::write(&tmp, bytes).map_err(io(&tmp))?;
     std::fs::rename(&tmp, &dst).map_err(io(&dst))?;
-    Ok(FileDigest { name: name.into(), bytes: bytes.len() as u64, fnv64: fnv64(bytes) })
+    Ok(FileDigest {
+        name: name.into(),
+        bytes: bytes.len() as u64,
+        fnv64: fnv64(bytes),
+    })
 }
 
 fn tensors_bytes(map: &HashMap<String, Tensor>) -> Result<Vec<u8>, CheckpointError> {
     let views: Vec<(String, Tensor)> = map.iter().map(|(k, v)| (k.clone(), v.clone())).collect();
-    safetensors::serialize(views, None).map_err(|e| CheckpointError::Candle(candle_core::Error::wrap(e)))
+    safetensors::serialize(views, None)
+        .map_err(|e| CheckpointError::Candle(candle_core::Error::wrap(e)))
 }
 
 fn read_verified(dir: &Path, d: &FileDigest) -> Result<Vec<u8>, CheckpointError> {
     let path = dir.join(&d.name);
     if d.name.contains('/') || d.name.contains("..") {
-        return Err(CheckpointError::Corrupt { path, why: "bad file name".into() });
+        return Err(CheckpointError::Corrupt {
+            path,
+            why: "bad file name".into(),
+        });
     }
     let bytes = std::fs::read(&path).map_err(io(&path))?;
     if bytes.len() as u64 != d.bytes || fnv64(&bytes) != d.fnv64 {
@@ -183,8 +194,14 @@ fn read_verified(dir: &Path, d: &FileDigest) -> Result<Vec<u8>, CheckpointError>
 }
 
 fn var_tensors(varmap: &VarMap) -> Result<HashMap<String, Tensor>, CheckpointError> {
-    let data = varmap.data().lock().map_err(|_| candle_core::Error::msg("poisoned varmap"))?;
-    Ok(data.iter().map(|(k, v)| (k.clone(), v.as_detached_tensor())).collect())
+    let data = varmap
+        .data()
+        .lock()
+        .map_err(|_| candle_core::Error::msg("poisoned varmap"))?;
+    Ok(data
+        .iter()
+        .map(|(k, v)| (k.clone(), v.as_detached_tensor()))
+        .collect())
 }
 
 impl Checkpoint {
@@ -192,10 +209,16 @@ impl Checkpoint {
     pub fn read_meta(dir: &Path) -> Result<CheckpointMeta, CheckpointError> {
         let path = dir.join(META);
         let text = std::fs::read_to_string(&path).map_err(io(&path))?;
-        let meta: CheckpointMeta = serde_json::from_str(&text)
-            .map_err(|e| CheckpointError::Corrupt { path: path.clone(), why: e.to_string() })?;
+        let meta: CheckpointMeta =
+            serde_json::from_str(&text).map_err(|e| CheckpointError::Corrupt {
+                path: path.clone(),
+                why: e.to_string(),
+            })?;
         if meta.format != FORMAT {
-            return Err(CheckpointError::Corrupt { path, why: format!("format {} (this build reads {FORMAT})", meta.format) });
+            return Err(CheckpointError::Corrupt {
+                path,
+                why: format!("format {} (this build reads {FORMAT})", meta.format),
+            });
         }
         Ok(meta)
     }
@@ -204,8 +227,16 @@ impl Checkpoint {
     pub fn save(dir: &Path, req: &SaveRequest) -> Result<CheckpointMeta, CheckpointError> {
         std::fs::create_dir_all(dir).map_err(io(dir))?;
         let generation = Self::read_meta(dir).map(|m| m.generation + 1).unwrap_or(1);
-        let model = write_atomic(dir, &format!("model.g{generation}.safetensors"), &tensors_bytes(&var_tensors(req.varmap)?)?)?;
-        let optim = write_atomic(dir, &format!("optim.g{generation}.safetensors"), &tensors_bytes(&req.adam.state())?)?;
+        let model = write_atomic(
+            dir,
+            &format!("model.g{generation}.safetensors"),
+            &tensors_bytes(&var_tensors(req.varmap)?)?,
+        )?;
+        let optim = write_atomic(
+            dir,
+            &format!("optim.g{generation}.safetensors"),
+            &tensors_bytes(&req.adam.state())?,
+        )?;
         let replay = match req.replay {
             Some(r) => {
                 let name = format!("replay.g{generation}.bin");
@@ -213,7 +244,11 @@ impl Checkpoint {
                 r.save(&tmp)?;
                 let bytes = std::fs::read(&tmp).map_err(io(&tmp))?;
                 std::fs::rename(&tmp, dir.join(&name)).map_err(io(dir))?;
-                Some(FileDigest { name, bytes: bytes.len() as u64, fnv64: fnv64(&bytes) })
+                Some(FileDigest {
+                    name,
+                    bytes: bytes.len() as u64,
+                    fnv64: fnv64(&bytes),
+                })
             }
             None => None,
         };
@@ -241,7 +276,9 @@ impl Checkpoint {
         if let Ok(rd) = std::fs::read_dir(dir) {
             for e in rd.flatten() {
                 let n = e.file_name().to_string_lossy().to_string();
-                let ours = ["model.g", "optim.g", "replay.g"].iter().any(|p| n.starts_with(p));
+                let ours = ["model.g", "optim.g", "replay.g"]
+                    .iter()
+                    .any(|p| n.starts_with(p));
                 if ours && !keep.contains(&n.as_str()) {
                     let _ = std::fs::remove_file(e.path());
                 }
@@ -256,12 +293,18 @@ impl Checkpoint {
         let cpath = dir.join(CONFIG);
         let config = Config::from_toml(&std::fs::read_to_string(&cpath).map_err(io(&cpath))?)?;
         if config.arch != meta.arch {
-            return Err(CheckpointError::Mismatch(format!("{CONFIG} and {META} disagree on the architecture")));
+            return Err(CheckpointError::Mismatch(format!(
+                "{CONFIG} and {META} disagree on the architecture"
+            )));
         }
         let st = |d: &FileDigest| -> Result<HashMap<String, Tensor>, CheckpointError> {
             let bytes = read_verified(dir, d)?;
-            candle_core::safetensors::load_buffer(&bytes, device)
-                .map_err(|e| CheckpointError::Corrupt { path: dir.join(&d.name), why: e.to_string() })
+            candle_core::safetensors::load_buffer(&bytes, device).map_err(|e| {
+                CheckpointError::Corrupt {
+                    path: dir.join(&d.name),
+                    why: e.to_string(),
+                }
+            })
         };
         let weights = st(&meta.model)?;
         let optim = st(&meta.optim)?;
@@ -272,15 +315,27 @@ impl Checkpoint {
             }
             None => None,
         };
-        Ok(Self { meta, config, weights, optim, replay })
+        Ok(Self {
+            meta,
+            config,
+            weights,
+            optim,
+            replay,
+        })
     }
 
     /// Copies the saved weights into `varmap`; every variable must be present with the same
     /// shape, and the checkpoint must hold no others.
     pub fn apply_weights(&self, varmap: &VarMap) -> Result<(), CheckpointError> {
-        let data = varmap.data().lock().map_err(|_| candle_core::Error::msg("poisoned varmap"))?;
+        let data = varmap
+            .data()
+            .lock()
+            .map_err(|_| candle_core::Error::msg("poisoned varmap"))?;
         for (name, var) in data.iter() {
-            let t = self.weights.get(name).ok_or_else(|| CheckpointError::Mismatch(format!("no weight `{name}`")))?;
+            let t = self
+                .weights
+                .get(name)
+                .ok_or_else(|| CheckpointError::Mismatch(format!("no weight `{name}`")))?;
             if t.shape() != var.shape() {
                 return Err(CheckpointError::Mismatch(format!(
                     "weight `{name}` has shape {:?}, the model needs {:?}",
@@ -290,7 +345,9 @@ impl Checkpoint {
             }
         }
         if let Some(extra) = self.weights.keys().find(|k| !data.contains_key(*k)) {
-            return Err(CheckpointError::Mismatch(format!("unexpected weight `{extra}`")));
+            return Err(CheckpointError::Mismatch(format!(
+                "unexpected weight `{extra}`"
+            )));
         }
         for (name, var) in data.iter() {
             var.set(&self.weights[name])?;
@@ -300,12 +357,19 @@ impl Checkpoint {
 
     /// Restores the optimiser moments and step count.
     pub fn apply_optim(&self, adam: &mut Adam) -> Result<(), CheckpointError> {
-        adam.load_state(&self.optim, self.meta.adam_steps).map_err(|e| CheckpointError::Mismatch(e.to_string()))
+        adam.load_state(&self.optim, self.meta.adam_steps)
+            .map_err(|e| CheckpointError::Mismatch(e.to_string()))
     }
 
     /// The run's RNG at the saved position.
     pub fn rng(&self) -> Result<Rng, CheckpointError> {
-        self.meta.rng.restore().ok_or_else(|| CheckpointError::Corrupt { path: PathBuf::from(META), why: "bad rng state".into() })
+        self.meta
+            .rng
+            .restore()
+            .ok_or_else(|| CheckpointError::Corrupt {
+                path: PathBuf::from(META),
+                why: "bad rng state".into(),
+            })
     }
 
     /// The saved data files with their digests, for tools that read them directly.

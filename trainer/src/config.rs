@@ -96,7 +96,10 @@ pub struct ReplayConfig {
 
 impl Default for ReplayConfig {
     fn default() -> Self {
-        Self { capacity: 1_000_000, save_with_checkpoint: true }
+        Self {
+            capacity: 1_000_000,
+            save_with_checkpoint: true,
+        }
     }
 }
 
@@ -201,14 +204,19 @@ impl Config {
             merge(&mut table, over);
         }
         table.insert("preset".into(), toml::Value::String(name.into()));
-        let cfg: Config = table.try_into().map_err(|e: toml::de::Error| ConfigError::Invalid(e.to_string()))?;
+        let cfg: Config = table
+            .try_into()
+            .map_err(|e: toml::de::Error| ConfigError::Invalid(e.to_string()))?;
         cfg.validate()?;
         Ok(cfg)
     }
 
     /// Parses a resolved config (as written by [`Config::to_toml`]).
     pub fn from_toml(text: &str) -> Result<Self, ConfigError> {
-        let cfg: Config = toml::from_str(text).map_err(|source| ConfigError::Parse { what: "config".into(), source })?;
+        let cfg: Config = toml::from_str(text).map_err(|source| ConfigError::Parse {
+            what: "config".into(),
+            source,
+        })?;
         cfg.validate()?;
         Ok(cfg)
     }
@@ -225,7 +233,14 @@ impl Config {
             return bad("arch: invalid architecture");
         }
         let w = &self.world_model;
-        let finite_nonneg = [w.beta, w.free_nats, w.lambda_r, w.lambda_d, w.curiosity_alpha, w.adam.clip_norm];
+        let finite_nonneg = [
+            w.beta,
+            w.free_nats,
+            w.lambda_r,
+            w.lambda_d,
+            w.curiosity_alpha,
+            w.adam.clip_norm,
+        ];
         if finite_nonneg.iter().any(|x| !x.is_finite() || *x < 0.0) {
             return bad("world_model: weights must be finite and >= 0");
         }
@@ -260,12 +275,25 @@ mod tests {
 
     #[test]
     fn overlays_apply_in_order_and_reject_unknown_keys() {
-        let c = Config::resolve("paper", &[("a", "[world_model]\nbeta = 1.0"), ("b", "seed = 9")]).unwrap();
+        let c = Config::resolve(
+            "paper",
+            &[("a", "[world_model]\nbeta = 1.0"), ("b", "seed = 9")],
+        )
+        .unwrap();
         assert_eq!(c.world_model.beta, 1.0);
         assert_eq!(c.world_model.free_nats, 1.0);
         assert_eq!(c.seed, 9);
-        assert!(matches!(Config::resolve("paper", &[("x", "[train]\nbatchh = 3")]), Err(ConfigError::Invalid(_))));
-        assert!(matches!(Config::preset("nope"), Err(ConfigError::UnknownPreset(_))));
-        assert!(matches!(Config::resolve("paper", &[("x", "[world_model]\nbeta = -1.0")]), Err(ConfigError::Value(_))));
+        assert!(matches!(
+            Config::resolve("paper", &[("x", "[train]\nbatchh = 3")]),
+            Err(ConfigError::Invalid(_))
+        ));
+        assert!(matches!(
+            Config::preset("nope"),
+            Err(ConfigError::UnknownPreset(_))
+        ));
+        assert!(matches!(
+            Config::resolve("paper", &[("x", "[world_model]\nbeta = -1.0")]),
+            Err(ConfigError::Value(_))
+        ));
     }
 }

@@ -80,10 +80,16 @@ impl Episode {
     /// Appends one transition: the normalised action taken, the reward, the next scan.
     pub fn push(&mut self, action: [f32; 2], reward: f32, scan: &[f32]) -> Result<(), ReplayError> {
         if scan.len() != self.beams {
-            return Err(ReplayError::BadEpisode(format!("scan of {} beams, expected {}", scan.len(), self.beams)));
+            return Err(ReplayError::BadEpisode(format!(
+                "scan of {} beams, expected {}",
+                scan.len(),
+                self.beams
+            )));
         }
         if !reward.is_finite() || action.iter().any(|a| !a.is_finite()) {
-            return Err(ReplayError::BadEpisode("non-finite reward or action".into()));
+            return Err(ReplayError::BadEpisode(
+                "non-finite reward or action".into(),
+            ));
         }
         self.scans_mm.extend(scan.iter().map(|&r| range_to_mm(r)));
         self.prev_action.push(action);
@@ -143,7 +149,15 @@ pub struct Replay {
 impl Replay {
     /// An empty buffer for scans of `beams` beams holding up to `capacity` transitions.
     pub fn new(beams: usize, capacity: usize) -> Self {
-        Self { beams, capacity, episodes: VecDeque::new(), starts: vec![], transitions: 0, steps: 0, added: 0 }
+        Self {
+            beams,
+            capacity,
+            episodes: VecDeque::new(),
+            starts: vec![],
+            transitions: 0,
+            steps: 0,
+            added: 0,
+        }
     }
 
     /// Capacity in transitions.
@@ -191,7 +205,10 @@ impl Replay {
     /// without a transition are ignored.
     pub fn add(&mut self, ep: Episode) -> Result<(), ReplayError> {
         if ep.beams != self.beams {
-            return Err(ReplayError::BadEpisode(format!("{} beams, buffer holds {}", ep.beams, self.beams)));
+            return Err(ReplayError::BadEpisode(format!(
+                "{} beams, buffer holds {}",
+                ep.beams, self.beams
+            )));
         }
         if ep.transitions() > self.capacity {
             return Err(ReplayError::BadEpisode(format!(
@@ -207,7 +224,10 @@ impl Replay {
         self.episodes.push_back(ep);
         self.added += 1;
         while self.transitions > self.capacity {
-            let old = self.episodes.pop_front().expect("over capacity means non-empty");
+            let old = self
+                .episodes
+                .pop_front()
+                .expect("over capacity means non-empty");
             self.transitions -= old.transitions();
         }
         self.reindex();
@@ -216,15 +236,28 @@ impl Replay {
 
     /// Samples `batch` sequences of `len` steps as tensors, scans normalised with
     /// `max_range` (see [`Batch`] for the step convention).
-    pub fn sample(&self, batch: usize, len: usize, max_range: f32, rng: &mut Rng, device: &Device) -> Result<Batch, ReplayError> {
+    pub fn sample(
+        &self,
+        batch: usize,
+        len: usize,
+        max_range: f32,
+        rng: &mut Rng,
+        device: &Device,
+    ) -> Result<Batch, ReplayError> {
         if self.steps == 0 {
             return Err(ReplayError::Empty);
         }
         let n = batch * len;
         let mut obs = Vec::with_capacity(n * self.beams);
         let mut act = Vec::with_capacity(n * 2);
-        let (mut rew, mut cont, mut first) = (Vec::with_capacity(n), Vec::with_capacity(n), Vec::with_capacity(n));
-        let lut: Vec<f32> = (0..=u16::MAX).map(|mm| preprocess_range(mm as f32 / 1000.0, max_range)).collect();
+        let (mut rew, mut cont, mut first) = (
+            Vec::with_capacity(n),
+            Vec::with_capacity(n),
+            Vec::with_capacity(n),
+        );
+        let lut: Vec<f32> = (0..=u16::MAX)
+            .map(|mm| preprocess_range(mm as f32 / 1000.0, max_range))
+            .collect();
         for _ in 0..batch {
             let g = rng.random_range(0..self.steps);
             let mut e = self.starts.partition_point(|&s| s <= g) - 1;
@@ -257,12 +290,20 @@ impl Replay {
 
     /// Writes the buffer to `path` (little-endian binary, see `docs/world-model.md`).
     pub fn save(&self, path: &Path) -> Result<(), ReplayError> {
-        let io = |source| ReplayError::Io { path: path.display().to_string(), source };
+        let io = |source| ReplayError::Io {
+            path: path.display().to_string(),
+            source,
+        };
         let f = std::fs::File::create(path).map_err(io)?;
         let mut w = std::io::BufWriter::new(f);
         let mut buf = Vec::with_capacity(1 << 16);
         buf.extend_from_slice(Self::MAGIC);
-        for v in [self.beams as u64, self.capacity as u64, self.added, self.episodes.len() as u64] {
+        for v in [
+            self.beams as u64,
+            self.capacity as u64,
+            self.added,
+            self.episodes.len() as u64,
+        ] {
             buf.extend_from_slice(&v.to_le_bytes());
         }
         w.write_all(&buf).map_err(io)?;
@@ -291,8 +332,14 @@ impl Replay {
         let mut bytes = Vec::new();
         std::fs::File::open(path)
             .and_then(|mut f| f.read_to_end(&mut bytes))
-            .map_err(|source| ReplayError::Io { path: p.clone(), source })?;
-        let corrupt = |why: &str| ReplayError::Corrupt { path: p.clone(), why: why.into() };
+            .map_err(|source| ReplayError::Io {
+                path: p.clone(),
+                source,
+            })?;
+        let corrupt = |why: &str| ReplayError::Corrupt {
+            path: p.clone(),
+            why: why.into(),
+        };
         let mut cur = Cursor { b: &bytes, i: 0 };
         if cur.take(8).ok_or_else(|| corrupt("too short"))? != Self::MAGIC {
             return Err(corrupt("not a replay file (bad magic)"));
@@ -310,17 +357,36 @@ impl Replay {
         for _ in 0..n_eps {
             let steps = cur.u64().ok_or_else(|| corrupt("truncated episode"))? as usize;
             let term = cur.take(1).ok_or_else(|| corrupt("truncated episode"))?[0];
-            let need = steps.checked_mul(beams * 2 + 12).ok_or_else(|| corrupt("bad episode length"))?;
+            let need = steps
+                .checked_mul(beams * 2 + 12)
+                .ok_or_else(|| corrupt("bad episode length"))?;
             if steps == 0 || term > 1 || need > cur.left() {
                 return Err(corrupt("bad episode header"));
             }
             let sc = cur.take(steps * beams * 2).expect("checked");
-            let scans_mm = sc.chunks_exact(2).map(|c| u16::from_le_bytes([c[0], c[1]])).collect();
+            let scans_mm = sc
+                .chunks_exact(2)
+                .map(|c| u16::from_le_bytes([c[0], c[1]]))
+                .collect();
             let ac = cur.take(steps * 8).expect("checked");
             let f = |c: &[u8]| f32::from_le_bytes([c[0], c[1], c[2], c[3]]);
-            let prev_action = ac.chunks_exact(8).map(|c| [f(&c[..4]), f(&c[4..])]).collect();
-            let reward = cur.take(steps * 4).expect("checked").chunks_exact(4).map(f).collect();
-            rb.episodes.push_back(Episode { beams, scans_mm, prev_action, reward, terminated: term == 1 });
+            let prev_action = ac
+                .chunks_exact(8)
+                .map(|c| [f(&c[..4]), f(&c[4..])])
+                .collect();
+            let reward = cur
+                .take(steps * 4)
+                .expect("checked")
+                .chunks_exact(4)
+                .map(f)
+                .collect();
+            rb.episodes.push_back(Episode {
+                beams,
+                scans_mm,
+                prev_action,
+                reward,
+                terminated: term == 1,
+            });
         }
         if cur.left() != 0 {
             return Err(corrupt("trailing bytes"));
@@ -395,7 +461,11 @@ mod tests {
                 // Rewards 0, 1, 2 by step index; a first step has reward 0.
                 assert_eq!(first[s][t] == 1.0, rew[s][t] == 0.0);
                 if t + 1 < 5 && cont[s][t] == 0.0 {
-                    assert_eq!(first[s][t + 1], 1.0, "a terminal step is followed by a new episode");
+                    assert_eq!(
+                        first[s][t + 1],
+                        1.0,
+                        "a terminal step is followed by a new episode"
+                    );
                 }
             }
         }

@@ -124,10 +124,18 @@ pub fn run(args: &WorldModelArgs) -> Result<(), CliError> {
     }
 }
 
-fn source(env: &EnvArgs, policy: &str, n: usize, seed: u64, cfg: &Config) -> Result<SimSource, CliError> {
+fn source(
+    env: &EnvArgs,
+    policy: &str,
+    n: usize,
+    seed: u64,
+    cfg: &Config,
+) -> Result<SimSource, CliError> {
     let one = env.build()?;
     let venv = VecEnv::new(one.world().clone(), *one.config(), n)?;
-    let policies = (0..n).map(|_| policy_from_spec(policy)).collect::<Result<Vec<_>, _>>()?;
+    let policies = (0..n)
+        .map(|_| policy_from_spec(policy))
+        .collect::<Result<Vec<_>, _>>()?;
     Ok(SimSource::new(venv, policies, seed, cfg.arch).map_err(WmCliError::Other)?)
 }
 
@@ -137,7 +145,10 @@ fn train(a: &TrainArgs) -> Result<(), CliError> {
         WmTrainer::resume(&a.out, &dev).map_err(WmCliError::from)?
     } else {
         let overlay = match &a.config {
-            Some(p) => Some(std::fs::read_to_string(p).map_err(|source| CliError::Io { path: p.clone(), source })?),
+            Some(p) => Some(std::fs::read_to_string(p).map_err(|source| CliError::Io {
+                path: p.clone(),
+                source,
+            })?),
             None => None,
         };
         let mut overlays = vec![];
@@ -197,11 +208,24 @@ fn train(a: &TrainArgs) -> Result<(), CliError> {
 /// Draws `DIR/losses.png` from `DIR/metrics.jsonl`.
 pub fn plot_losses(dir: &Path) -> Result<(), CliError> {
     let p = dir.join("metrics.jsonl");
-    let text = std::fs::read_to_string(&p).map_err(|source| CliError::Io { path: p.clone(), source })?;
-    let keys = ["loss/total", "loss/recon", "loss/kl", "loss/reward", "loss/cont", "metric/recon_mse"];
-    let mut series: Vec<(String, Vec<f64>)> = keys.iter().map(|k| (k.to_string(), vec![])).collect();
+    let text = std::fs::read_to_string(&p).map_err(|source| CliError::Io {
+        path: p.clone(),
+        source,
+    })?;
+    let keys = [
+        "loss/total",
+        "loss/recon",
+        "loss/kl",
+        "loss/reward",
+        "loss/cont",
+        "metric/recon_mse",
+    ];
+    let mut series: Vec<(String, Vec<f64>)> =
+        keys.iter().map(|k| (k.to_string(), vec![])).collect();
     for line in text.lines() {
-        let Ok(v) = serde_json::from_str::<serde_json::Value>(line) else { continue };
+        let Ok(v) = serde_json::from_str::<serde_json::Value>(line) else {
+            continue;
+        };
         for (k, s) in keys.iter().zip(series.iter_mut()) {
             if let Some(x) = v.get(*k).and_then(|x| x.as_f64()) {
                 s.1.push(x);
@@ -243,7 +267,9 @@ fn eval(a: &EvalArgs) -> Result<(), CliError> {
         .take(a.sequences)
         .collect();
     if keep.is_empty() {
-        return Err(WmCliError::Other(format!("held-out episodes are shorter than {len} steps")).into());
+        return Err(
+            WmCliError::Other(format!("held-out episodes are shorter than {len} steps")).into(),
+        );
     }
     let idx = Tensor::new(keep.as_slice(), &dev).map_err(WmCliError::from)?;
     let sel = |t: &Tensor| t.index_select(&idx, 0);
@@ -257,8 +283,17 @@ fn eval(a: &EvalArgs) -> Result<(), CliError> {
     let m = |e: candle_core::Error| WmCliError::from(e);
     let out = wm.loss(&b, None).map_err(m)?;
     let pred = wm.open_loop(&b, CONTEXT, HORIZON).map_err(m)?;
-    let last_pred = pred.narrow(1, HORIZON - 1, 1).map_err(m)?.squeeze(1).map_err(m)?;
-    let last_real = b.obs.narrow(1, len - 1, 1).map_err(m)?.squeeze(1).map_err(m)?;
+    let last_pred = pred
+        .narrow(1, HORIZON - 1, 1)
+        .map_err(m)?
+        .squeeze(1)
+        .map_err(m)?;
+    let last_real = b
+        .obs
+        .narrow(1, len - 1, 1)
+        .map_err(m)?
+        .squeeze(1)
+        .map_err(m)?;
     let pred5 = (&last_pred - &last_real)
         .and_then(|d| d.sqr())
         .and_then(|d| d.mean_all())
@@ -279,11 +314,21 @@ fn eval(a: &EvalArgs) -> Result<(), CliError> {
         "paper": { "recon_mse": 0.032, "pred5_mse": 0.089, "reward_mae": 1.24 },
     });
     let jp = a.checkpoint.join("world_model_eval.json");
-    std::fs::write(&jp, serde_json::to_string_pretty(&report).unwrap_or_default())
-        .map_err(|source| CliError::Io { path: jp.clone(), source })?;
+    std::fs::write(
+        &jp,
+        serde_json::to_string_pretty(&report).unwrap_or_default(),
+    )
+    .map_err(|source| CliError::Io {
+        path: jp.clone(),
+        source,
+    })?;
     // Picture: sequence 0 at the last step.
     let feat = out.observed.feat().map_err(m)?;
-    let f_last = feat.narrow(1, len - 1, 1).map_err(m)?.squeeze(1).map_err(m)?;
+    let f_last = feat
+        .narrow(1, len - 1, 1)
+        .map_err(m)?
+        .squeeze(1)
+        .map_err(m)?;
     let recon = wm.decode(&f_last.narrow(0, 0, 1).map_err(m)?).map_err(m)?;
     let v = |t: &Tensor| -> Result<Vec<f32>, WmCliError> { Ok(t.flatten_all()?.to_vec1::<f32>()?) };
     let real0 = v(&last_real.narrow(0, 0, 1).map_err(m)?)?;

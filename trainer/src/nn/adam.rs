@@ -28,7 +28,13 @@ pub struct AdamConfig {
 
 impl Default for AdamConfig {
     fn default() -> Self {
-        Self { lr: 3e-4, beta1: 0.9, beta2: 0.999, eps: 1e-8, clip_norm: 100.0 }
+        Self {
+            lr: 3e-4,
+            beta1: 0.9,
+            beta2: 0.999,
+            eps: 1e-8,
+            clip_norm: 100.0,
+        }
     }
 }
 
@@ -64,10 +70,20 @@ impl Adam {
 
     /// An optimiser over the variables of `varmap` whose name passes `keep` (e.g. only the
     /// world model's, when the actor and critic live in the same map).
-    pub fn new_filtered(varmap: &VarMap, cfg: AdamConfig, keep: impl Fn(&str) -> bool) -> Result<Self> {
-        let data = varmap.data().lock().map_err(|_| candle_core::Error::msg("poisoned varmap"))?;
-        let mut named: Vec<(String, Var)> =
-            data.iter().filter(|(k, _)| keep(k)).map(|(k, v)| (k.clone(), v.clone())).collect();
+    pub fn new_filtered(
+        varmap: &VarMap,
+        cfg: AdamConfig,
+        keep: impl Fn(&str) -> bool,
+    ) -> Result<Self> {
+        let data = varmap
+            .data()
+            .lock()
+            .map_err(|_| candle_core::Error::msg("poisoned varmap"))?;
+        let mut named: Vec<(String, Var)> = data
+            .iter()
+            .filter(|(k, _)| keep(k))
+            .map(|(k, v)| (k.clone(), v.clone()))
+            .collect();
         named.sort_by(|a, b| a.0.cmp(&b.0));
         let mut m = Vec::with_capacity(named.len());
         let mut v = Vec::with_capacity(named.len());
@@ -76,7 +92,14 @@ impl Adam {
             v.push(var.zeros_like()?);
         }
         let (names, vars) = named.into_iter().unzip();
-        Ok(Self { cfg, names, vars, m, v, t: 0 })
+        Ok(Self {
+            cfg,
+            names,
+            vars,
+            m,
+            v,
+            t: 0,
+        })
     }
 
     /// The hyperparameters.
@@ -120,8 +143,14 @@ impl Adam {
         let bc1 = 1.0 - b1.powi(self.t as i32);
         let bc2 = 1.0 - b2.powi(self.t as i32);
         for i in 0..self.vars.len() {
-            let Some(g) = grads.get(self.vars[i].as_tensor()) else { continue };
-            let g = if clipped { g.affine(scale, 0.0)? } else { g.clone() };
+            let Some(g) = grads.get(self.vars[i].as_tensor()) else {
+                continue;
+            };
+            let g = if clipped {
+                g.affine(scale, 0.0)?
+            } else {
+                g.clone()
+            };
             let m = ((&self.m[i] * b1)? + (&g * (1.0 - b1))?)?;
             let v = ((&self.v[i] * b2)? + (g.sqr()? * (1.0 - b2))?)?;
             let denom = ((&v / bc2)?.sqrt()? + self.cfg.eps)?;
@@ -131,7 +160,10 @@ impl Adam {
             self.m[i] = m;
             self.v[i] = v;
         }
-        Ok(StepOutcome::Updated { grad_norm: norm, clipped })
+        Ok(StepOutcome::Updated {
+            grad_norm: norm,
+            clipped,
+        })
     }
 
     /// The moment estimates by name (`m.<param>`, `v.<param>`), for a checkpoint.
@@ -149,11 +181,15 @@ impl Adam {
         for (i, n) in self.names.iter().enumerate() {
             for (prefix, slot) in [("m", &mut self.m[i]), ("v", &mut self.v[i])] {
                 let key = format!("{prefix}.{n}");
-                let t = state
-                    .get(&key)
-                    .ok_or_else(|| candle_core::Error::msg(format!("optimiser state lacks {key}")))?;
+                let t = state.get(&key).ok_or_else(|| {
+                    candle_core::Error::msg(format!("optimiser state lacks {key}"))
+                })?;
                 if t.shape() != slot.shape() {
-                    candle_core::bail!("optimiser state {key}: shape {:?}, expected {:?}", t.shape(), slot.shape());
+                    candle_core::bail!(
+                        "optimiser state {key}: shape {:?}, expected {:?}",
+                        t.shape(),
+                        slot.shape()
+                    );
                 }
                 *slot = t.clone();
             }
@@ -173,22 +209,46 @@ mod tests {
     #[test]
     fn first_step_and_clipping() -> Result<()> {
         let vm = VarMap::new();
-        let w = vm.get((2,), "w", candle_nn::Init::Const(1.0), DType::F32, &Device::Cpu)?;
-        let mut opt = Adam::new(&vm, AdamConfig { lr: 0.1, clip_norm: 1.0, ..Default::default() })?;
+        let w = vm.get(
+            (2,),
+            "w",
+            candle_nn::Init::Const(1.0),
+            DType::F32,
+            &Device::Cpu,
+        )?;
+        let mut opt = Adam::new(
+            &vm,
+            AdamConfig {
+                lr: 0.1,
+                clip_norm: 1.0,
+                ..Default::default()
+            },
+        )?;
         // loss = 300 * w0 - 400 * w1: gradient norm 500, clipped to 1.
         let coef = Tensor::new(&[300f32, -400.0], &Device::Cpu)?;
         let loss = (&w * &coef)?.sum_all()?;
         let out = opt.step(&loss.backward()?)?;
-        assert!(matches!(out, StepOutcome::Updated { clipped: true, grad_norm } if (grad_norm - 500.0).abs() < 1e-3));
+        assert!(
+            matches!(out, StepOutcome::Updated { clipped: true, grad_norm } if (grad_norm - 500.0).abs() < 1e-3)
+        );
         let w: Vec<f32> = w.to_vec1()?;
-        assert!((w[0] - 0.9).abs() < 1e-5 && (w[1] - 1.1).abs() < 1e-5, "{w:?}");
+        assert!(
+            (w[0] - 0.9).abs() < 1e-5 && (w[1] - 1.1).abs() < 1e-5,
+            "{w:?}"
+        );
         Ok(())
     }
 
     #[test]
     fn non_finite_gradient_changes_nothing() -> Result<()> {
         let vm = VarMap::new();
-        let w = vm.get((2,), "w", candle_nn::Init::Const(1.0), DType::F32, &Device::Cpu)?;
+        let w = vm.get(
+            (2,),
+            "w",
+            candle_nn::Init::Const(1.0),
+            DType::F32,
+            &Device::Cpu,
+        )?;
         let mut opt = Adam::new(&vm, AdamConfig::default())?;
         let loss = (&w * f64::NAN)?.sum_all()?;
         assert_eq!(opt.step(&loss.backward()?)?, StepOutcome::NonFinite);

@@ -10,7 +10,12 @@ use candle_nn::{Init, VarBuilder};
 /// This is the world model's hot op, kept as one free function with plain candle ops (pad by
 /// concatenating the wrapped ends, then `Tensor::conv1d`) so a faster implementation with the
 /// same signature can replace it.
-pub fn conv1d_circular(x: &Tensor, w: &Tensor, b: Option<&Tensor>, stride: usize) -> Result<Tensor> {
+pub fn conv1d_circular(
+    x: &Tensor,
+    w: &Tensor,
+    b: Option<&Tensor>,
+    stride: usize,
+) -> Result<Tensor> {
     let (_n, c_in, len) = x.dims3()?;
     let (c_out, wc_in, k) = w.dims3()?;
     if c_in != wc_in || stride == 0 || k == 0 || len == 0 {
@@ -39,20 +44,39 @@ pub fn conv1d_circular(x: &Tensor, w: &Tensor, b: Option<&Tensor>, stride: usize
         // A large stride never reads the tail.
         parts.push(x.narrow(2, 0, (len as isize + right) as usize)?);
     }
-    let xp = if parts.len() == 1 { parts.remove(0) } else { Tensor::cat(&parts, 2)? };
+    let xp = if parts.len() == 1 {
+        parts.remove(0)
+    } else {
+        Tensor::cat(&parts, 2)?
+    };
     // candle 0.11's conv1d backward gives a wrong input gradient for batch > 1 (found by the
     // finite-difference test), while batch 1 is right. So the padded sequences are laid end
     // to end as one batch-1 signal; each one's length is rounded up to a multiple of the
     // stride so every sequence's outputs start on the output grid.
     let n = xp.dim(0)?;
     let lp = xp.dim(2)?.div_ceil(stride) * stride;
-    let xp = if lp > xp.dim(2)? { xp.pad_with_zeros(2, 0, lp - xp.dim(2)?)? } else { xp };
-    let flat = xp.transpose(0, 1)?.contiguous()?.reshape((1, c_in, n * lp))?;
+    let xp = if lp > xp.dim(2)? {
+        xp.pad_with_zeros(2, 0, lp - xp.dim(2)?)?
+    } else {
+        xp
+    };
+    let flat = xp
+        .transpose(0, 1)?
+        .contiguous()?
+        .reshape((1, c_in, n * lp))?;
     let y = flat.conv1d(w, 0, stride, 1, 1)?;
     let per = lp / stride;
     let m = y.dim(2)?;
-    let y = if m < n * per { y.pad_with_zeros(2, 0, n * per - m)? } else { y.narrow(2, 0, n * per)? };
-    let y = y.reshape((c_out, n, per))?.narrow(2, 0, n_out)?.transpose(0, 1)?.contiguous()?;
+    let y = if m < n * per {
+        y.pad_with_zeros(2, 0, n * per - m)?
+    } else {
+        y.narrow(2, 0, n * per)?
+    };
+    let y = y
+        .reshape((c_out, n, per))?
+        .narrow(2, 0, n_out)?
+        .transpose(0, 1)?
+        .contiguous()?;
     match b {
         Some(b) => y.broadcast_add(&b.reshape((1, c_out, 1))?),
         None => Ok(y),
@@ -74,7 +98,12 @@ pub struct Conv1d {
 impl Conv1d {
     /// Wraps existing tensors; the forward pass uses [`conv1d_circular`].
     pub fn new(weight: Tensor, bias: Tensor, stride: usize) -> Self {
-        Self { weight, bias, stride, op: conv1d_circular }
+        Self {
+            weight,
+            bias,
+            stride,
+            op: conv1d_circular,
+        }
     }
 
     /// The same layer computed by another implementation of [`conv1d_circular`]'s contract.
@@ -100,7 +129,13 @@ impl Conv1d {
 }
 
 /// Registers `weight` and `bias` under `vb` (zero; fill with [`super::he_init`]).
-pub fn conv1d(in_ch: usize, out_ch: usize, kernel: usize, stride: usize, vb: VarBuilder) -> Result<Conv1d> {
+pub fn conv1d(
+    in_ch: usize,
+    out_ch: usize,
+    kernel: usize,
+    stride: usize,
+    vb: VarBuilder,
+) -> Result<Conv1d> {
     let weight = vb.get_with_hints((out_ch, in_ch, kernel), "weight", Init::Const(0.0))?;
     let bias = vb.get_with_hints(out_ch, "bias", Init::Const(0.0))?;
     Ok(Conv1d::new(weight, bias, stride))
@@ -130,15 +165,22 @@ mod tests {
     fn matches_the_contract_formula() -> Result<()> {
         let dev = Device::Cpu;
         for &(len, k, stride) in &[(12, 5, 2), (12, 3, 1), (11, 4, 3), (10, 1, 4), (9, 6, 2)] {
-            let x: Vec<f32> = (0..len).map(|i| (i as f32 * 0.7).sin() + i as f32 * 0.1).collect();
+            let x: Vec<f32> = (0..len)
+                .map(|i| (i as f32 * 0.7).sin() + i as f32 * 0.1)
+                .collect();
             let w: Vec<f32> = (0..k).map(|i| 1.0 + i as f32 * 0.5).collect();
             let xt = Tensor::from_vec(x.clone(), (1, 1, len), &dev)?;
             let wt = Tensor::from_vec(w.clone(), (1, 1, k), &dev)?;
-            let y: Vec<f32> = conv1d_circular(&xt, &wt, None, stride)?.flatten_all()?.to_vec1()?;
+            let y: Vec<f32> = conv1d_circular(&xt, &wt, None, stride)?
+                .flatten_all()?
+                .to_vec1()?;
             let r = reference(&x, &w, k, stride);
             assert_eq!(y.len(), r.len(), "len {len} k {k} s {stride}");
             for (a, b) in y.iter().zip(&r) {
-                assert!((a - b).abs() < 1e-5, "{a} vs {b} (len {len} k {k} s {stride})");
+                assert!(
+                    (a - b).abs() < 1e-5,
+                    "{a} vs {b} (len {len} k {k} s {stride})"
+                );
             }
         }
         Ok(())
@@ -152,7 +194,9 @@ mod tests {
         x[0] = 1.0;
         let xt = Tensor::from_vec(x, (1, 1, 8), &dev)?;
         let wt = Tensor::from_vec(vec![1f32, 2.0, 3.0], (1, 1, 3), &dev)?;
-        let y: Vec<f32> = conv1d_circular(&xt, &wt, None, 1)?.flatten_all()?.to_vec1()?;
+        let y: Vec<f32> = conv1d_circular(&xt, &wt, None, 1)?
+            .flatten_all()?
+            .to_vec1()?;
         assert_eq!(y, vec![2.0, 1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 3.0]);
         Ok(())
     }

@@ -16,9 +16,20 @@ pub struct Gru {
 
 impl Gru {
     /// Wraps existing tensors (`weight_ih [3H, I]`, `weight_hh [3H, H]`, biases `[3H]`).
-    pub fn new(weight_ih: Tensor, weight_hh: Tensor, bias_ih: Tensor, bias_hh: Tensor) -> Result<Self> {
+    pub fn new(
+        weight_ih: Tensor,
+        weight_hh: Tensor,
+        bias_ih: Tensor,
+        bias_hh: Tensor,
+    ) -> Result<Self> {
         let hidden = weight_hh.dim(1)?;
-        Ok(Self { weight_ih, weight_hh, bias_ih, bias_hh, hidden })
+        Ok(Self {
+            weight_ih,
+            weight_hh,
+            bias_ih,
+            bias_hh,
+            hidden,
+        })
     }
 
     /// Width of the hidden state.
@@ -29,8 +40,12 @@ impl Gru {
     /// One step: `x [N, I]`, `h [N, H]` -> `h' [N, H]`.
     pub fn forward(&self, x: &Tensor, h: &Tensor) -> Result<Tensor> {
         let hd = self.hidden;
-        let gi = x.matmul(&self.weight_ih.t()?)?.broadcast_add(&self.bias_ih)?;
-        let gh = h.matmul(&self.weight_hh.t()?)?.broadcast_add(&self.bias_hh)?;
+        let gi = x
+            .matmul(&self.weight_ih.t()?)?
+            .broadcast_add(&self.bias_ih)?;
+        let gh = h
+            .matmul(&self.weight_hh.t()?)?
+            .broadcast_add(&self.bias_hh)?;
         let r = sigmoid(&(gi.narrow(1, 0, hd)? + gh.narrow(1, 0, hd)?)?)?;
         let u = sigmoid(&(gi.narrow(1, hd, hd)? + gh.narrow(1, hd, hd)?)?)?;
         let n = (gi.narrow(1, 2 * hd, hd)? + (r * gh.narrow(1, 2 * hd, hd)?)?)?.tanh()?;

@@ -12,7 +12,10 @@ use rand_distr::{Distribution, Normal};
 /// Names are visited in sorted order, so the same seed gives the same weights whatever order
 /// the layers were registered in.
 pub fn he_init(varmap: &VarMap, rng: &mut Rng) -> Result<()> {
-    let data = varmap.data().lock().map_err(|_| candle_core::Error::msg("poisoned varmap"))?;
+    let data = varmap
+        .data()
+        .lock()
+        .map_err(|_| candle_core::Error::msg("poisoned varmap"))?;
     let mut names: Vec<&String> = data.keys().collect();
     names.sort();
     for name in names {
@@ -24,7 +27,9 @@ pub fn he_init(varmap: &VarMap, rng: &mut Rng) -> Result<()> {
             let fan_in: usize = dims[1..].iter().product();
             let std = (2.0 / fan_in.max(1) as f64).sqrt() as f32;
             let normal = Normal::new(0.0f32, std).map_err(candle_core::Error::wrap)?;
-            let v: Vec<f32> = (0..shape.elem_count()).map(|_| normal.sample(rng)).collect();
+            let v: Vec<f32> = (0..shape.elem_count())
+                .map(|_| normal.sample(rng))
+                .collect();
             Tensor::from_vec(v, shape, var.device())?.to_dtype(var.dtype())?
         } else {
             var.zeros_like()?

@@ -33,7 +33,13 @@ impl Mlp {
 }
 
 /// Registers `fc0..fc{layers-1}` and `out` under `vb`.
-pub fn mlp(input: usize, width: usize, layers: usize, output: usize, vb: VarBuilder) -> Result<Mlp> {
+pub fn mlp(
+    input: usize,
+    width: usize,
+    layers: usize,
+    output: usize,
+    vb: VarBuilder,
+) -> Result<Mlp> {
     let mut hidden = Vec::with_capacity(layers);
     let mut d = input;
     for i in 0..layers {

@@ -21,9 +21,18 @@ pub struct SimSource {
 
 impl SimSource {
     /// Resets `venv` with `seed`; `policies` must hold one policy per environment.
-    pub fn new(mut venv: VecEnv, mut policies: Vec<Box<dyn Policy>>, seed: u64, arch: Arch) -> Result<Self, String> {
+    pub fn new(
+        mut venv: VecEnv,
+        mut policies: Vec<Box<dyn Policy>>,
+        seed: u64,
+        arch: Arch,
+    ) -> Result<Self, String> {
         if policies.len() != venv.len() || venv.is_empty() {
-            return Err(format!("{} policies for {} environments", policies.len(), venv.len()));
+            return Err(format!(
+                "{} policies for {} environments",
+                policies.len(),
+                venv.len()
+            ));
         }
         let obs = venv.reset(seed).map_err(|e| e.to_string())?.to_vec();
         let open = obs.iter().map(|o| Episode::new(o)).collect();
@@ -31,7 +40,14 @@ impl SimSource {
             p.reset(episode_seed(seed ^ 0x5eed, i, 0));
         }
         let n = venv.len();
-        Ok(Self { venv, policies, open, episode: vec![0; n], seed, arch })
+        Ok(Self {
+            venv,
+            policies,
+            open,
+            episode: vec![0; n],
+            seed,
+            arch,
+        })
     }
 }
 
@@ -44,14 +60,23 @@ impl TransitionSource for SimSource {
             let mut actions = Vec::with_capacity(n);
             for (i, p) in self.policies.iter_mut().enumerate() {
                 let env = &self.venv.envs()[i];
-                actions.push(p.act(env.obs(), &PolicyContext::from_env(env)).map_err(|e| e.to_string())?);
+                actions.push(
+                    p.act(env.obs(), &PolicyContext::from_env(env))
+                        .map_err(|e| e.to_string())?,
+                );
             }
             let out = self.venv.step(&actions).map_err(|e| e.to_string())?;
             for i in 0..n {
                 let a = normalise_action(actions[i], &self.arch);
                 let ended = out.terminated[i] || out.truncated[i];
-                let scan = if ended { &out.final_obs[i] } else { &out.obs[i] };
-                self.open[i].push(a, out.reward[i], scan).map_err(|e| e.to_string())?;
+                let scan = if ended {
+                    &out.final_obs[i]
+                } else {
+                    &out.obs[i]
+                };
+                self.open[i]
+                    .push(a, out.reward[i], scan)
+                    .map_err(|e| e.to_string())?;
                 if ended {
                     let mut ep = std::mem::replace(&mut self.open[i], Episode::new(&out.obs[i]));
                     ep.set_terminated(out.terminated[i]);

@@ -45,13 +45,23 @@ impl Decoder {
             )?;
             convs.push((l_in, c.with_op(op)));
         }
-        Ok(Self { fc, convs, c_last, l_last, beams: arch.beams as usize })
+        Ok(Self {
+            fc,
+            convs,
+            c_last,
+            l_last,
+            beams: arch.beams as usize,
+        })
     }
 
     /// Decodes `s [N, state]` into `[N, beams]`.
     pub fn forward(&self, s: &Tensor) -> Result<Tensor> {
         let n = s.dim(0)?;
-        let mut x = self.fc.forward(s)?.elu(1.0)?.reshape((n, self.c_last, self.l_last))?;
+        let mut x = self
+            .fc
+            .forward(s)?
+            .elu(1.0)?
+            .reshape((n, self.c_last, self.l_last))?;
         let k = self.convs.len();
         for (j, (len, conv)) in self.convs.iter().enumerate() {
             if x.dim(2)? != *len {

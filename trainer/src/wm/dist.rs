@@ -33,7 +33,13 @@ mod tests {
     fn softplus_is_stable_and_exact() -> Result<()> {
         let x = Tensor::new(&[-100f32, -1.0, 0.0, 2.0, 100.0], &Device::Cpu)?;
         let y: Vec<f32> = softplus(&x)?.to_vec1()?;
-        let r = [0.0f32, 0.31326169, std::f32::consts::LN_2, 2.12692801, 100.0];
+        let r = [
+            0.0f32,
+            0.31326169,
+            std::f32::consts::LN_2,
+            2.12692801,
+            100.0,
+        ];
         for (a, b) in y.iter().zip(r) {
             assert!((a - b).abs() < 1e-5, "{a} vs {b}");
         }

@@ -28,7 +28,11 @@ impl Encoder {
             convs.push(c.with_op(op));
         }
         let fc = linear(arch.enc_flat(), arch.embed as usize, vb.pp("fc"))?;
-        Ok(Self { convs, fc, beams: arch.beams as usize })
+        Ok(Self {
+            convs,
+            fc,
+            beams: arch.beams as usize,
+        })
     }
 
     /// Encodes `o [N, beams]`.

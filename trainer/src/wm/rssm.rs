@@ -30,7 +30,10 @@ impl RssmState {
 
     /// The state with gradients cut.
     pub fn detach(&self) -> Self {
-        Self { h: self.h.detach(), z: self.z.detach() }
+        Self {
+            h: self.h.detach(),
+            z: self.z.detach(),
+        }
     }
 }
 
@@ -80,8 +83,17 @@ pub struct Rssm {
 
 impl Rssm {
     /// Registers the RSSM at the root of `vb` (names `gru`, `post`, `prior`, or `trans`).
-    pub fn new(arch: &Arch, deterministic: bool, no_recurrent: bool, vb: VarBuilder) -> Result<Self> {
-        let (d, s, a) = (arch.deter as usize, arch.stoch as usize, arch.action as usize);
+    pub fn new(
+        arch: &Arch,
+        deterministic: bool,
+        no_recurrent: bool,
+        vb: VarBuilder,
+    ) -> Result<Self> {
+        let (d, s, a) = (
+            arch.deter as usize,
+            arch.stoch as usize,
+            arch.action as usize,
+        );
         let lh = arch.latent_hidden as usize;
         let (gru, trans) = if no_recurrent {
             (None, Some(mlp(s + a, lh, 1, d, vb.pp("trans"))?))
@@ -151,7 +163,12 @@ impl Rssm {
     }
 
     /// One imagined step: `h' = f(h, z, a)`, `z' ~ p(z | h')`.
-    pub fn img_step(&self, prev: &RssmState, a: &Tensor, rng: Option<&mut Rng>) -> Result<(RssmState, Latent)> {
+    pub fn img_step(
+        &self,
+        prev: &RssmState,
+        a: &Tensor,
+        rng: Option<&mut Rng>,
+    ) -> Result<(RssmState, Latent)> {
         let h = self.deter_step(prev, a)?;
         let prior = self.prior(&h)?;
         let z = self.sample(&prior, rng)?;
@@ -168,7 +185,10 @@ impl Rssm {
         keep: &Tensor,
         rng: Option<&mut Rng>,
     ) -> Result<(RssmState, Latent, Latent)> {
-        let masked = RssmState { h: prev.h.broadcast_mul(keep)?, z: prev.z.broadcast_mul(keep)? };
+        let masked = RssmState {
+            h: prev.h.broadcast_mul(keep)?,
+            z: prev.z.broadcast_mul(keep)?,
+        };
         let a = a.broadcast_mul(keep)?;
         let h = self.deter_step(&masked, &a)?.broadcast_mul(keep)?;
         let prior = self.prior(&h)?;
@@ -209,8 +229,14 @@ impl Rssm {
         Ok(Observed {
             h: st(hs)?,
             z: st(zs)?,
-            post: Latent { mean: st(qm)?, std: st(qs)? },
-            prior: Latent { mean: st(pm)?, std: st(ps)? },
+            post: Latent {
+                mean: st(qm)?,
+                std: st(qs)?,
+            },
+            prior: Latent {
+                mean: st(pm)?,
+                std: st(ps)?,
+            },
             last: state,
         })
     }

@@ -24,7 +24,13 @@ pub struct SyntheticRoom {
 impl SyntheticRoom {
     /// A room of `width x height` metres for scans of `arch.beams` beams.
     pub fn new(arch: Arch, width: f32, height: f32) -> Self {
-        Self { arch, width, height, max_steps: 200, state: None }
+        Self {
+            arch,
+            width,
+            height,
+            max_steps: 200,
+            state: None,
+        }
     }
 
     /// The scan (metres) from pose `(x, y, heading)`; beam `i` at `i * 360 / beams` degrees
@@ -54,7 +60,9 @@ impl SyntheticRoom {
     /// Plays one whole episode from a random pose.
     pub fn episode(&mut self, rng: &mut Rng) -> Episode {
         loop {
-            let (eps, _) = self.collect(1, rng).expect("synthetic collection cannot fail");
+            let (eps, _) = self
+                .collect(1, rng)
+                .expect("synthetic collection cannot fail");
             if let Some(e) = eps.into_iter().next() {
                 return e;
             }
@@ -86,7 +94,8 @@ impl TransitionSource for SyntheticRoom {
             let d_min = scan.iter().cloned().fold(f32::INFINITY, f32::min);
             let collided = d_min < 0.3;
             let reward = v - 0.01 - if collided { 50.0 } else { 0.0 };
-            ep.push(normalise_action([v, w], &self.arch), reward, &scan).map_err(|e| e.to_string())?;
+            ep.push(normalise_action([v, w], &self.arch), reward, &scan)
+                .map_err(|e| e.to_string())?;
             k += 1;
             if collided || k >= self.max_steps {
                 ep.set_terminated(collided);

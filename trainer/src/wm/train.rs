@@ -91,10 +91,20 @@ impl WmTrainer {
     /// A fresh run: model initialised from `config.seed`, empty replay.
     pub fn new(config: Config, device: &Device) -> Result<Self, TrainError> {
         let mut rng = seeded(config.seed);
-        let (varmap, model) = WorldModel::build(&config.arch, &config.world_model, device, &mut rng)?;
+        let (varmap, model) =
+            WorldModel::build(&config.arch, &config.world_model, device, &mut rng)?;
         let adam = Adam::new_filtered(&varmap, config.world_model.adam, is_wm)?;
         let replay = Replay::new(config.arch.beams as usize, config.replay.capacity);
-        Ok(Self { config, varmap, model, adam, replay, rng, counters: Counters::default(), streak: 0 })
+        Ok(Self {
+            config,
+            varmap,
+            model,
+            adam,
+            replay,
+            rng,
+            counters: Counters::default(),
+            streak: 0,
+        })
     }
 
     /// Continues the run saved in `dir` exactly where it stopped.
@@ -112,12 +122,25 @@ impl WmTrainer {
             None => Replay::new(config.arch.beams as usize, config.replay.capacity),
         };
         let rng = ck.rng()?;
-        Ok(Self { config, varmap, model, adam, replay, rng, counters: ck.meta.counters, streak: 0 })
+        Ok(Self {
+            config,
+            varmap,
+            model,
+            adam,
+            replay,
+            rng,
+            counters: ck.meta.counters,
+            streak: 0,
+        })
     }
 
     /// Writes a checkpoint of the whole run into `dir`.
     pub fn save(&self, dir: &Path) -> Result<CheckpointMeta, TrainError> {
-        let replay = self.config.replay.save_with_checkpoint.then_some(&self.replay);
+        let replay = self
+            .config
+            .replay
+            .save_with_checkpoint
+            .then_some(&self.replay);
         Ok(Checkpoint::save(
             dir,
             &SaveRequest {
@@ -146,7 +169,11 @@ impl WmTrainer {
             StepOutcome::Updated { grad_norm, clipped } => {
                 self.streak = 0;
                 self.counters.updates += 1;
-                Ok(UpdateReport::Applied { terms: out.terms, grad_norm, clipped })
+                Ok(UpdateReport::Applied {
+                    terms: out.terms,
+                    grad_norm,
+                    clipped,
+                })
             }
             StepOutcome::NonFinite => {
                 self.streak += 1;
@@ -162,7 +189,13 @@ impl WmTrainer {
     /// One update on a batch sampled from the replay buffer.
     pub fn update(&mut self) -> Result<UpdateReport, TrainError> {
         let t = &self.config.train;
-        let batch = self.replay.sample(t.batch, t.seq_len, self.config.arch.max_range, &mut self.rng, self.model.device())?;
+        let batch = self.replay.sample(
+            t.batch,
+            t.seq_len,
+            self.config.arch.max_range,
+            &mut self.rng,
+            self.model.device(),
+        )?;
         self.update_on(&batch)
     }
 
@@ -194,8 +227,14 @@ impl WmTrainer {
         let t = self.config.train.clone();
         let mut last_ck = self.counters.env_steps;
         while (self.counters.env_steps as usize) < t.total_steps {
-            let want = if (self.counters.env_steps as usize) < t.prefill { t.prefill } else { t.train_every };
-            let (eps, took) = source.collect(want, &mut self.rng).map_err(TrainError::Source)?;
+            let want = if (self.counters.env_steps as usize) < t.prefill {
+                t.prefill
+            } else {
+                t.train_every
+            };
+            let (eps, took) = source
+                .collect(want, &mut self.rng)
+                .map_err(TrainError::Source)?;
             self.counters.env_steps += took as u64;
             self.add_episodes(eps)?;
             if took == 0 && self.replay.steps() == 0 {
@@ -204,7 +243,10 @@ impl WmTrainer {
             if (self.counters.env_steps as usize) >= t.prefill && self.replay.steps() > 0 {
                 for _ in 0..t.updates_per_train {
                     let rep = self.update()?;
-                    if let UpdateReport::Applied { terms, grad_norm, .. } = &rep {
+                    if let UpdateReport::Applied {
+                        terms, grad_norm, ..
+                    } = &rep
+                    {
                         let mut rec = serde_json::Map::new();
                         rec.insert("update".into(), self.counters.updates.into());
                         rec.insert("env_steps".into(), self.counters.env_steps.into());
@@ -212,12 +254,15 @@ impl WmTrainer {
                         for (k, v) in terms {
                             rec.insert(k.clone(), (*v).into());
                         }
-                        writeln!(log, "{}", serde_json::Value::Object(rec)).map_err(TrainError::Log)?;
+                        writeln!(log, "{}", serde_json::Value::Object(rec))
+                            .map_err(TrainError::Log)?;
                     }
                     on_update(&self.counters, &rep);
                 }
             }
-            if t.checkpoint_every > 0 && self.counters.env_steps - last_ck >= t.checkpoint_every as u64 {
+            if t.checkpoint_every > 0
+                && self.counters.env_steps - last_ck >= t.checkpoint_every as u64
+            {
                 self.save(out)?;
                 last_ck = self.counters.env_steps;
             }

@@ -14,7 +14,9 @@ use std::collections::BTreeMap;
 use vxs_runtime::Arch;
 
 /// Name prefixes of every world-model parameter (for an optimiser over just the model).
-pub const WM_PREFIXES: [&str; 8] = ["enc.", "dec.", "gru.", "trans.", "post.", "prior.", "reward.", "cont."];
+pub const WM_PREFIXES: [&str; 8] = [
+    "enc.", "dec.", "gru.", "trans.", "post.", "prior.", "reward.", "cont.",
+];
 
 /// The loss of one batch.
 pub struct LossOutput {
@@ -54,7 +56,8 @@ impl WorldModel {
     /// Registers every parameter under `vb` with the names of `docs/tensor-names.md` (zero;
     /// call [`he_init`] on the var map afterwards, or use [`WorldModel::build`]).
     pub fn new(arch: &Arch, cfg: &WorldModelConfig, vb: VarBuilder) -> Result<Self> {
-        arch.validate().map_err(|e| candle_core::Error::msg(format!("invalid arch: {e:?}")))?;
+        arch.validate()
+            .map_err(|e| candle_core::Error::msg(format!("invalid arch: {e:?}")))?;
         let op = super::conv_op(&cfg.conv_op)?;
         let (hh, hl) = (arch.head_hidden as usize, arch.head_layers as usize);
         Ok(Self {
@@ -70,7 +73,12 @@ impl WorldModel {
     }
 
     /// A fresh var map holding a He-initialised model drawn from `rng`.
-    pub fn build(arch: &Arch, cfg: &WorldModelConfig, device: &Device, rng: &mut Rng) -> Result<(VarMap, Self)> {
+    pub fn build(
+        arch: &Arch,
+        cfg: &WorldModelConfig,
+        device: &Device,
+        rng: &mut Rng,
+    ) -> Result<(VarMap, Self)> {
         let varmap = VarMap::new();
         let vb = VarBuilder::from_varmap(&varmap, DType::F32, device);
         let wm = Self::new(arch, cfg, vb)?;
@@ -107,7 +115,9 @@ impl WorldModel {
     pub fn encode(&self, obs: &Tensor) -> Result<Tensor> {
         let dims = obs.dims().to_vec();
         let beams = self.arch.beams as usize;
-        let e = self.enc.forward(&obs.reshape((obs.elem_count() / beams, beams))?)?;
+        let e = self
+            .enc
+            .forward(&obs.reshape((obs.elem_count() / beams, beams))?)?;
         let mut out = dims;
         if let Some(l) = out.last_mut() {
             *l = self.arch.embed as usize;
@@ -119,7 +129,9 @@ impl WorldModel {
     pub fn decode(&self, feat: &Tensor) -> Result<Tensor> {
         let dims = feat.dims().to_vec();
         let s = self.arch.state();
-        let o = self.dec.forward(&feat.reshape((feat.elem_count() / s, s))?)?;
+        let o = self
+            .dec
+            .forward(&feat.reshape((feat.elem_count() / s, s))?)?;
         let mut out = dims;
         if let Some(l) = out.last_mut() {
             *l = self.arch.beams as usize;
@@ -139,14 +151,26 @@ impl WorldModel {
 
     /// Posterior pass over a batch from `start`, resetting where `batch.is_first` is 1.
     /// `rng` draws the z samples; `None` uses the means.
-    pub fn observe(&self, start: &RssmState, batch: &Batch, rng: Option<&mut Rng>) -> Result<Observed> {
+    pub fn observe(
+        &self,
+        start: &RssmState,
+        batch: &Batch,
+        rng: Option<&mut Rng>,
+    ) -> Result<Observed> {
         let embed = self.encode(&batch.obs)?;
-        self.rssm.observe(start, &embed, &batch.prev_action, &batch.is_first, rng)
+        self.rssm
+            .observe(start, &embed, &batch.prev_action, &batch.is_first, rng)
     }
 
     /// Rolls the prior forward `horizon` steps from `start [N]`, asking `policy` for the
     /// action `[N, action]` at each state `[N, state]`. Gradients flow through the dynamics.
-    pub fn imagine<F>(&self, start: &RssmState, mut policy: F, horizon: usize, mut rng: Option<&mut Rng>) -> Result<Imagined>
+    pub fn imagine<F>(
+        &self,
+        start: &RssmState,
+        mut policy: F,
+        horizon: usize,
+        mut rng: Option<&mut Rng>,
+    ) -> Result<Imagined>
     where
         F: FnMut(&Tensor) -> Result<Tensor>,
     {
@@ -161,23 +185,38 @@ impl WorldModel {
             state = next;
         }
         let actions = if actions.is_empty() {
-            Tensor::zeros((0, start.h.dim(0)?, self.arch.action as usize), DType::F32, &self.device)?
+            Tensor::zeros(
+                (0, start.h.dim(0)?, self.arch.action as usize),
+                DType::F32,
+                &self.device,
+            )?
         } else {
             Tensor::stack(&actions, 0)?
         };
-        Ok(Imagined { feat: Tensor::stack(&feats, 0)?, actions })
+        Ok(Imagined {
+            feat: Tensor::stack(&feats, 0)?,
+            actions,
+        })
     }
 
     /// Per-step `KL(q_t || p_t)` `[B, T]` of a posterior pass.
     pub fn kl(&self, obs: &Observed) -> Result<Tensor> {
-        gaussian_kl(&obs.post.mean, &obs.post.std, &obs.prior.mean, &obs.prior.std)
+        gaussian_kl(
+            &obs.post.mean,
+            &obs.post.std,
+            &obs.prior.mean,
+            &obs.prior.std,
+        )
     }
 
     /// The curiosity signal on replayed sequences: per-transition `KL(q_t || p_t)` `[B, T]`,
     /// without gradients (`r_int = curiosity_alpha * KL`).
     pub fn intrinsic_kl(&self, batch: &Batch, rng: Option<&mut Rng>) -> Result<Tensor> {
         let reset = self.reset_mask(batch)?;
-        let b = Batch { is_first: reset, ..batch.clone() };
+        let b = Batch {
+            is_first: reset,
+            ..batch.clone()
+        };
         let obs = self.observe(&self.initial(batch.batch())?, &b, rng)?;
         Ok(self.kl(&obs)?.detach())
     }
@@ -186,7 +225,9 @@ impl WorldModel {
     /// h = 0 like an episode does.
     fn reset_mask(&self, batch: &Batch) -> Result<Tensor> {
         let (b, t) = (batch.batch(), batch.len());
-        let first: Vec<f32> = (0..b * t).map(|i| if i % t == 0 { 1.0 } else { 0.0 }).collect();
+        let first: Vec<f32> = (0..b * t)
+            .map(|i| if i % t == 0 { 1.0 } else { 0.0 })
+            .collect();
         let first = Tensor::from_vec(first, (b, t), &self.device)?;
         batch.is_first.maximum(&first)
     }
@@ -195,7 +236,10 @@ impl WorldModel {
     pub fn loss(&self, batch: &Batch, rng: Option<&mut Rng>) -> Result<LossOutput> {
         let cfg = &self.cfg;
         let reset = self.reset_mask(batch)?;
-        let b = Batch { is_first: reset, ..batch.clone() };
+        let b = Batch {
+            is_first: reset,
+            ..batch.clone()
+        };
         let observed = self.observe(&self.initial(batch.batch())?, &b, rng)?;
         let feat = observed.feat()?;
 
@@ -220,7 +264,10 @@ impl WorldModel {
         let c_logit = self.cont_logit(&feat)?;
         let cont_loss = bce_with_logits(&c_logit, &batch.cont)?.mean_all()?;
         let c_pred = c_logit.ge(0.0)?.to_dtype(DType::F32)?;
-        let cont_acc = (c_pred - &batch.cont)?.abs()?.affine(-1.0, 1.0)?.mean_all()?;
+        let cont_acc = (c_pred - &batch.cont)?
+            .abs()?
+            .affine(-1.0, 1.0)?
+            .mean_all()?;
 
         let total = (((&recon_loss + (&kl_free * cfg.beta)?)? + (&reward_loss * cfg.lambda_r)?)?
             + (&cont_loss * cfg.lambda_d)?)?;
@@ -239,7 +286,11 @@ impl WorldModel {
         ] {
             terms.insert(k.to_string(), v.to_scalar::<f32>()? as f64);
         }
-        Ok(LossOutput { total, terms, observed })
+        Ok(LossOutput {
+            total,
+            terms,
+            observed,
+        })
     }
 
     /// Open-loop prediction: observe the first `context` steps (posterior means), then roll
@@ -247,10 +298,16 @@ impl WorldModel {
     /// Returns the predicted scans `[B, horizon, beams]` for steps `context..context+horizon`.
     pub fn open_loop(&self, batch: &Batch, context: usize, horizon: usize) -> Result<Tensor> {
         if context == 0 || context + horizon > batch.len() {
-            candle_core::bail!("open_loop: context {context} + horizon {horizon} exceeds {} steps", batch.len());
+            candle_core::bail!(
+                "open_loop: context {context} + horizon {horizon} exceeds {} steps",
+                batch.len()
+            );
         }
         let ctx = batch.narrow(0, context)?;
-        let ctx = Batch { is_first: self.reset_mask(&ctx)?, ..ctx };
+        let ctx = Batch {
+            is_first: self.reset_mask(&ctx)?,
+            ..ctx
+        };
         let obs = self.observe(&self.initial(batch.batch())?, &ctx, None)?;
         let mut state = obs.last;
         let mut preds = Vec::with_capacity(horizon);
