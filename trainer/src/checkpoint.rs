@@ -265,7 +265,7 @@ impl Checkpoint {
             optim,
             replay,
         };
-        let json = serde_json::to_string_pretty(&meta).map_err(|e| candle_core::Error::wrap(e))?;
+        let json = serde_json::to_string_pretty(&meta).map_err(candle_core::Error::wrap)?;
         write_atomic(dir, META, json.as_bytes())?;
         // The new generation is committed; older data files are garbage now.
         let keep: Vec<&str> = [Some(&meta.model), Some(&meta.optim), meta.replay.as_ref()]

@@ -66,8 +66,8 @@ impl TransitionSource for SimSource {
                 );
             }
             let out = self.venv.step(&actions).map_err(|e| e.to_string())?;
-            for i in 0..n {
-                let a = normalise_action(actions[i], &self.arch);
+            for (i, act) in actions.iter().enumerate() {
+                let a = normalise_action(*act, &self.arch);
                 let ended = out.terminated[i] || out.truncated[i];
                 let scan = if ended {
                     &out.final_obs[i]

@@ -35,9 +35,9 @@ mod tests {
         let y: Vec<f32> = softplus(&x)?.to_vec1()?;
         let r = [
             0.0f32,
-            0.31326169,
+            0.313_261_7,
             std::f32::consts::LN_2,
-            2.12692801,
+            2.126_928,
             100.0,
         ];
         for (a, b) in y.iter().zip(r) {
