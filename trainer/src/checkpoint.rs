@@ -68,7 +68,7 @@ pub struct Counters {
     pub env_steps: u64,
     /// World-model updates applied.
     pub updates: u64,
-    /// Episodes finished.
+    /// Episodes (or episode pieces) added to the replay buffer.
     pub episodes: u64,
     /// Updates skipped because the loss or a gradient was not finite.
     pub nonfinite_skips: u64,

@@ -136,7 +136,8 @@ fn source(
     let policies = (0..n)
         .map(|_| policy_from_spec(policy))
         .collect::<Result<Vec<_>, _>>()?;
-    Ok(SimSource::new(venv, policies, seed, cfg.arch).map_err(WmCliError::Other)?)
+    let src = SimSource::new(venv, policies, seed, cfg.arch).map_err(WmCliError::Other)?;
+    Ok(src.with_chunk(2 * cfg.train.seq_len.max(50)))
 }
 
 fn train(a: &TrainArgs) -> Result<(), CliError> {

@@ -17,6 +17,7 @@ pub struct SimSource {
     episode: Vec<u64>,
     seed: u64,
     arch: Arch,
+    chunk: usize,
 }
 
 impl SimSource {
@@ -47,7 +48,18 @@ impl SimSource {
             episode: vec![0; n],
             seed,
             arch,
+            chunk: usize::MAX,
         })
+    }
+}
+
+impl SimSource {
+    /// Hands over a running episode every `transitions` transitions as its own (not
+    /// terminated) piece, so the replay buffer fills before long episodes end. The next piece
+    /// starts at the last scan and, like an episode start, from h = 0.
+    pub fn with_chunk(mut self, transitions: usize) -> Self {
+        self.chunk = transitions.max(1);
+        self
     }
 }
 
@@ -83,6 +95,11 @@ impl TransitionSource for SimSource {
                     done.push(ep);
                     self.episode[i] += 1;
                     self.policies[i].reset(episode_seed(self.seed ^ 0x5eed, i, self.episode[i]));
+                } else if self.open[i].transitions() >= self.chunk {
+                    done.push(std::mem::replace(
+                        &mut self.open[i],
+                        Episode::new(&out.obs[i]),
+                    ));
                 }
             }
         }
