@@ -266,3 +266,40 @@ fn observe_imagine_and_curiosity_shapes() {
     let pred = wm.open_loop(&b, 2, 5).unwrap();
     assert_eq!(pred.dims(), &[3, 5, 360]);
 }
+
+/// The fast conv op (trainer/src/ops) trains the same model as the plain candle op: same
+/// seed, same data, a few updates, the loss terms and weights agree to float tolerance.
+#[test]
+fn fast_conv_op_trains_like_plain() {
+    let run = |op: &str| {
+        let mut c = debug_config(5);
+        c.world_model.conv_op = op.into();
+        let mut t = WmTrainer::new(c, &Device::Cpu).unwrap();
+        let mut room = SyntheticRoom::new(t.config.arch, 6.0, 4.0);
+        room.max_steps = 30;
+        let mut rng = seeded(1005);
+        let eps = (0..6).map(|_| room.episode(&mut rng)).collect();
+        t.add_episodes(eps).unwrap();
+        let terms: Vec<_> = (0..3).map(|_| applied(t.update().unwrap())).collect();
+        (terms, weights(&t))
+    };
+    let (plain_terms, plain_w) = run("plain");
+    let (fast_terms, fast_w) = run("fast");
+    for (p, f) in plain_terms.iter().zip(&fast_terms) {
+        for (k, pv) in p {
+            let fv = f[k];
+            assert!(
+                (pv - fv).abs() <= 1e-4 * (1.0 + pv.abs()),
+                "{k}: plain {pv} fast {fv}"
+            );
+        }
+    }
+    for ((name, p), (_, f)) in plain_w.iter().zip(&fast_w) {
+        let max = p
+            .iter()
+            .zip(f)
+            .map(|(a, b)| (a - b).abs())
+            .fold(0.0f32, f32::max);
+        assert!(max <= 1e-4, "{name}: max weight difference {max}");
+    }
+}

@@ -62,7 +62,8 @@ pub struct WorldModelConfig {
     pub deterministic: bool,
     /// Ablation "no recurrent state (no h)": h_t = MLP(z_{t-1}, a_{t-1}) instead of the GRU.
     pub no_recurrent: bool,
-    /// Implementation of the circular convolution: `plain` (candle ops).
+    /// Implementation of the circular convolution: `fast` (faer-backed CustomOp, the
+    /// default) or `plain` (candle ops, the reference; about 2x slower).
     pub conv_op: String,
     /// Optimiser of the world model (paper: lr 3e-4, clip 100).
     pub adam: AdamConfig,
@@ -78,7 +79,7 @@ impl Default for WorldModelConfig {
             curiosity_alpha: 0.5,
             deterministic: false,
             no_recurrent: false,
-            conv_op: "plain".into(),
+            conv_op: "fast".into(),
             adam: AdamConfig::default(),
         }
     }

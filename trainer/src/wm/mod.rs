@@ -27,6 +27,8 @@ use candle_core::Result;
 pub fn conv_op(name: &str) -> Result<ConvFn> {
     match name {
         "plain" => Ok(conv1d_circular),
-        other => candle_core::bail!("unknown conv_op `{other}` (known: plain)"),
+        // faer-backed CustomOp with hand-written backward (docs/training-speed.md).
+        "fast" => Ok(crate::ops::conv1d::conv1d_circular),
+        other => candle_core::bail!("unknown conv_op `{other}` (known: plain, fast)"),
     }
 }
