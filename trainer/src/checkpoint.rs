@@ -289,6 +289,16 @@ impl Checkpoint {
 
     /// Loads and verifies the checkpoint in `dir`.
     pub fn load(dir: &Path, device: &Device) -> Result<Self, CheckpointError> {
+        Self::load_parts(dir, device, true)
+    }
+
+    /// Loads and verifies only what inference needs: `checkpoint.json`, `config.toml` and
+    /// the weights (`optim` is left empty, `replay` is `None`).
+    pub fn load_weights(dir: &Path, device: &Device) -> Result<Self, CheckpointError> {
+        Self::load_parts(dir, device, false)
+    }
+
+    fn load_parts(dir: &Path, device: &Device, all: bool) -> Result<Self, CheckpointError> {
         let meta = Self::read_meta(dir)?;
         let cpath = dir.join(CONFIG);
         let config = Config::from_toml(&std::fs::read_to_string(&cpath).map_err(io(&cpath))?)?;
@@ -307,6 +317,15 @@ impl Checkpoint {
             })
         };
         let weights = st(&meta.model)?;
+        if !all {
+            return Ok(Self {
+                meta,
+                config,
+                weights,
+                optim: HashMap::new(),
+                replay: None,
+            });
+        }
         let optim = st(&meta.optim)?;
         let replay = match &meta.replay {
             Some(d) => {
@@ -351,6 +370,31 @@ impl Checkpoint {
         }
         for (name, var) in data.iter() {
             var.set(&self.weights[name])?;
+        }
+        Ok(())
+    }
+
+    /// Copies the saved weights into every variable of `varmap` (shapes must match); saved
+    /// weights the var map does not have are ignored (e.g. the critic when only the policy
+    /// is built).
+    pub fn apply_weights_subset(&self, varmap: &VarMap) -> Result<(), CheckpointError> {
+        let data = varmap
+            .data()
+            .lock()
+            .map_err(|_| candle_core::Error::msg("poisoned varmap"))?;
+        for (name, var) in data.iter() {
+            let t = self
+                .weights
+                .get(name)
+                .ok_or_else(|| CheckpointError::Mismatch(format!("no weight `{name}`")))?;
+            if t.shape() != var.shape() {
+                return Err(CheckpointError::Mismatch(format!(
+                    "weight `{name}` has shape {:?}, the model needs {:?}",
+                    t.dims(),
+                    var.dims()
+                )));
+            }
+            var.set(t)?;
         }
         Ok(())
     }

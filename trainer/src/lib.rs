@@ -1,5 +1,6 @@
 //! vxs-trainer: LiDAR simulator, DREAMer-VXS world model and agent, baselines, evaluation.
 
+pub mod agent;
 pub mod checkpoint;
 pub mod cli;
 pub mod config;

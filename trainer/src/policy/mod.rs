@@ -2,10 +2,12 @@
 //! an action `[v, w]`. Object safe, so the CLI holds a `Box<dyn Policy>`.
 
 pub mod frontier;
+pub mod learned;
 pub mod random_walk;
 pub mod wall_follower;
 
 pub use frontier::FrontierExplorer;
+pub use learned::LearnedPolicy;
 pub use random_walk::RandomWalk;
 pub use wall_follower::WallFollower;
 
@@ -47,7 +49,7 @@ impl<'a> PolicyContext<'a> {
 #[derive(Debug, thiserror::Error)]
 pub enum PolicyError {
     /// `--policy` names nothing we know.
-    #[error("unknown policy '{0}' (expected random, wall or frontier)")]
+    #[error("unknown policy '{0}' (expected random, wall, frontier or checkpoint:DIR)")]
     Unknown(String),
     /// The policy failed (e.g. a model error in a learned policy).
     #[error("policy failed: {0}")]
@@ -64,18 +66,21 @@ pub trait Policy: Send {
     fn act(&mut self, obs: &Scan, ctx: &PolicyContext<'_>) -> Result<[f32; 2], PolicyError>;
 }
 
-/// Parses `--policy`: `random`, `wall`, `frontier`.
+/// Parses `--policy`: `random`, `wall`, `frontier`, `checkpoint:DIR` (a trained actor, run
+/// deterministically in candle).
 ///
-/// Extension point: later issues add `checkpoint:DIR` (the trainer's actor) and
-/// `runtime:FILE` (an exported model run by vxs-runtime) as further match arms on the
-/// prefix before `:`.
+/// Extension point: `runtime:FILE` (an exported model run by vxs-runtime) is a further
+/// match arm on the prefix before `:`.
 pub fn policy_from_spec(spec: &str) -> Result<Box<dyn Policy>, PolicyError> {
-    let (kind, _arg) = spec.split_once(':').unwrap_or((spec, ""));
+    let (kind, arg) = spec.split_once(':').unwrap_or((spec, ""));
     match kind {
         "random" => Ok(Box::new(RandomWalk::default())),
         "wall" => Ok(Box::new(WallFollower::default())),
         "frontier" => Ok(Box::new(FrontierExplorer::default())),
-        // "checkpoint" => ..., "runtime" => ...  (issues to come)
+        "checkpoint" if !arg.is_empty() => {
+            Ok(Box::new(LearnedPolicy::load(std::path::Path::new(arg))?))
+        }
+        // "runtime" => ...  (issue 6)
         _ => Err(PolicyError::Unknown(spec.to_string())),
     }
 }
