@@ -102,11 +102,9 @@ mod tests {
         let (mean, std) = actor.dist(&feat).unwrap();
         let mut r2 = seeded(7);
         let eps = normal(&mut r2, mean.shape().clone(), &dev).unwrap();
-        let (m, sd, e): (Vec<Vec<f32>>, Vec<Vec<f32>>, Vec<Vec<f32>>) = (
-            mean.to_vec2().unwrap(),
-            std.to_vec2().unwrap(),
-            eps.to_vec2().unwrap(),
-        );
+        let m: Vec<Vec<f32>> = mean.to_vec2().unwrap();
+        let sd: Vec<Vec<f32>> = std.to_vec2().unwrap();
+        let e: Vec<Vec<f32>> = eps.to_vec2().unwrap();
         let lp: Vec<f32> = s.log_prob.to_vec1().unwrap();
         for i in 0..64 {
             let mut want = 0.0f64;

@@ -188,7 +188,7 @@ mod tests {
         crate::agent::Critic::new(&arch, vb.pp("critic")).unwrap();
         let mut rng = seeded(5);
         he_init(&varmap, &mut rng).unwrap();
-        let adam = Adam::new(&varmap, config.world_model.adam.clone()).unwrap();
+        let adam = Adam::new(&varmap, config.world_model.adam).unwrap();
         let dir = std::env::temp_dir().join(format!("vxs-learned-{}", std::process::id()));
         let ck = dir.join("checkpoint");
         std::fs::create_dir_all(&ck).unwrap();
@@ -238,7 +238,7 @@ mod tests {
             VarBuilder::from_varmap(&wm_only, DType::F32, &dev),
         )
         .unwrap();
-        let adam = Adam::new(&wm_only, config.world_model.adam.clone()).unwrap();
+        let adam = Adam::new(&wm_only, config.world_model.adam).unwrap();
         std::fs::create_dir_all(&dir).unwrap();
         Checkpoint::save(
             &dir,
