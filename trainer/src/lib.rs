@@ -4,6 +4,7 @@ pub mod agent;
 pub mod checkpoint;
 pub mod cli;
 pub mod config;
+pub mod figure;
 pub mod metrics;
 pub mod nn;
 pub mod ops;

@@ -1,7 +1,6 @@
 //! PNG pictures of episodes: the map, the explored cells (shaded by the share of episodes
 //! that explored them) and each episode's path.
 
-use std::io::BufWriter;
 use std::path::Path;
 
 use crate::sim::{Circle, ExploredGrid, OccupancyMap};
@@ -30,63 +29,28 @@ pub struct EpisodeTrace {
     pub obstacles: Vec<Circle>,
 }
 
-const PALETTE: [[u8; 3]; 8] = [
-    [31, 119, 180],
-    [255, 127, 14],
-    [44, 160, 44],
-    [148, 103, 189],
-    [140, 86, 75],
-    [227, 119, 194],
-    [23, 190, 207],
-    [188, 189, 34],
-];
+use crate::figure::{Canvas, PALETTE};
 
-struct Canvas<'a> {
+/// World coordinates onto a [`Canvas`] (y up in the world, down in the picture).
+struct View<'a> {
     map: &'a OccupancyMap,
     scale: usize,
-    w: usize,
-    h: usize,
-    px: Vec<u8>,
+    c: Canvas,
 }
 
-impl Canvas<'_> {
-    fn put(&mut self, x: i64, y: i64, c: [u8; 3]) {
-        if x >= 0 && y >= 0 && (x as usize) < self.w && (y as usize) < self.h {
-            let i = (y as usize * self.w + x as usize) * 3;
-            self.px[i..i + 3].copy_from_slice(&c);
-        }
-    }
-    /// World -> pixel (y down).
+impl View<'_> {
     fn to_px(&self, p: [f64; 2]) -> (f64, f64) {
         let [ox, oy] = self.map.origin();
         let s = self.scale as f64 / self.map.resolution();
-        ((p[0] - ox) * s, self.h as f64 - (p[1] - oy) * s)
+        ((p[0] - ox) * s, self.c.height() as f64 - (p[1] - oy) * s)
     }
-    fn dot(&mut self, p: [f64; 2], r: f64, c: [u8; 3]) {
-        let (cx, cy) = self.to_px(p);
-        let ri = r.ceil() as i64;
-        for dy in -ri..=ri {
-            for dx in -ri..=ri {
-                if ((dx * dx + dy * dy) as f64) <= r * r {
-                    self.put(cx as i64 + dx, cy as i64 + dy, c);
-                }
-            }
-        }
+    fn dot(&mut self, p: [f64; 2], r: f64, col: [u8; 3]) {
+        let (x, y) = self.to_px(p);
+        self.c.disk(x, y, r, col);
     }
-    fn line(&mut self, a: [f64; 2], b: [f64; 2], c: [u8; 3], thick: f64) {
-        let (ax, ay) = self.to_px(a);
-        let (bx, by) = self.to_px(b);
-        let n = ((bx - ax).abs().max((by - ay).abs()).ceil() as usize).max(1);
-        for k in 0..=n {
-            let t = k as f64 / n as f64;
-            let (x, y) = (ax + t * (bx - ax), ay + t * (by - ay));
-            let r = (thick / 2.0).ceil() as i64;
-            for dy in -r + 1..=r {
-                for dx in -r + 1..=r {
-                    self.put(x as i64 + dx, y as i64 + dy, c);
-                }
-            }
-        }
+    fn line(&mut self, a: [f64; 2], b: [f64; 2], col: [u8; 3], thick: f64) {
+        let (a, b) = (self.to_px(a), self.to_px(b));
+        self.c.thick_line(a, b, col, thick);
     }
 }
 
@@ -102,12 +66,10 @@ pub fn render_png(
 ) -> Result<(), RenderError> {
     let scale = (900 / map.width().max(map.height())).clamp(1, 8);
     let (w, h) = (map.width() * scale, map.height() * scale);
-    let mut cv = Canvas {
+    let mut cv = View {
         map,
         scale,
-        w,
-        h,
-        px: vec![0; w * h * 3],
+        c: Canvas::new(w, h),
     };
     let k = grid.k();
     for iy in 0..map.height() {
@@ -134,7 +96,7 @@ pub fn render_png(
             let py = map.height() - 1 - iy;
             for sy in 0..scale {
                 for sx in 0..scale {
-                    cv.put((ix * scale + sx) as i64, (py * scale + sy) as i64, c);
+                    cv.c.put((ix * scale + sx) as i64, (py * scale + sy) as i64, c);
                 }
             }
         }
@@ -175,19 +137,8 @@ pub fn render_png(
             }
         }
     }
-    write_png(path, w, h, &cv.px)
-}
-
-fn write_png(path: &Path, w: usize, h: usize, rgb: &[u8]) -> Result<(), RenderError> {
-    let err = |msg: String| RenderError::Write {
+    cv.c.save(path).map_err(|msg| RenderError::Write {
         path: path.display().to_string(),
         msg,
-    };
-    let f = std::fs::File::create(path).map_err(|e| err(e.to_string()))?;
-    let mut enc = png::Encoder::new(BufWriter::new(f), w as u32, h as u32);
-    enc.set_color(png::ColorType::Rgb);
-    enc.set_depth(png::BitDepth::Eight);
-    let mut wr = enc.write_header().map_err(|e| err(e.to_string()))?;
-    wr.write_image_data(rgb).map_err(|e| err(e.to_string()))?;
-    wr.finish().map_err(|e| err(e.to_string()))
+    })
 }

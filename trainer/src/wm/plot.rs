@@ -1,102 +1,22 @@
-//! Small PNG figures: the loss curves of a run and a real scan next to its reconstruction and
-//! its open-loop prediction. Drawn on a plain RGB canvas (no plotting dependency).
+//! The world model's figures: loss curves of a run, and a real scan next to its
+//! reconstruction and its open-loop prediction.
 
-use std::io::BufWriter;
+use crate::figure::{save_charts, Canvas, Chart, INK, PALETTE};
 use std::path::Path;
 
-/// An RGB image.
-struct Canvas {
-    w: usize,
-    h: usize,
-    px: Vec<u8>,
-}
-
-impl Canvas {
-    fn new(w: usize, h: usize) -> Self {
-        Self {
-            w,
-            h,
-            px: vec![255; w * h * 3],
-        }
-    }
-    fn put(&mut self, x: i64, y: i64, c: [u8; 3]) {
-        if x >= 0 && y >= 0 && (x as usize) < self.w && (y as usize) < self.h {
-            let i = (y as usize * self.w + x as usize) * 3;
-            self.px[i..i + 3].copy_from_slice(&c);
-        }
-    }
-    fn dot(&mut self, x: f64, y: f64, c: [u8; 3]) {
-        for dy in -1..=1 {
-            for dx in -1..=1 {
-                self.put(x.round() as i64 + dx, y.round() as i64 + dy, c);
-            }
-        }
-    }
-    fn line(&mut self, a: (f64, f64), b: (f64, f64), c: [u8; 3]) {
-        let n = ((b.0 - a.0).abs().max((b.1 - a.1).abs()).ceil() as usize).max(1);
-        for k in 0..=n {
-            let t = k as f64 / n as f64;
-            self.put(
-                (a.0 + (b.0 - a.0) * t).round() as i64,
-                (a.1 + (b.1 - a.1) * t).round() as i64,
-                c,
-            );
-        }
-    }
-    fn save(&self, path: &Path) -> Result<(), String> {
-        let f = std::fs::File::create(path).map_err(|e| format!("{}: {e}", path.display()))?;
-        let mut enc = png::Encoder::new(BufWriter::new(f), self.w as u32, self.h as u32);
-        enc.set_color(png::ColorType::Rgb);
-        enc.set_depth(png::BitDepth::Eight);
-        let mut wr = enc.write_header().map_err(|e| e.to_string())?;
-        wr.write_image_data(&self.px).map_err(|e| e.to_string())
-    }
-}
-
-const COLORS: [[u8; 3]; 6] = [
-    [0, 0, 0],
-    [214, 39, 40],
-    [31, 119, 180],
-    [44, 160, 44],
-    [255, 127, 14],
-    [148, 103, 189],
-];
-
-/// Loss curves: one panel per series (`name`, values over updates), log10 y axis, min-max
-/// scaled per panel; panels stacked vertically.
+/// Loss curves: one labelled panel per series (`name`, values over updates), log10 y axis
+/// where every value is positive, two panels per row.
 pub fn loss_png(series: &[(String, Vec<f64>)], path: &Path) -> Result<(), String> {
-    let (pw, ph, pad) = (640usize, 120usize, 10usize);
-    let mut c = Canvas::new(pw, series.len().max(1) * ph);
-    for (i, (_name, v)) in series.iter().enumerate() {
-        let col = COLORS[i % COLORS.len()];
-        let y0 = (i * ph) as f64;
-        c.line(
-            (0.0, y0 + ph as f64 - 1.0),
-            (pw as f64, y0 + ph as f64 - 1.0),
-            [200, 200, 200],
-        );
-        let ys: Vec<f64> = v.iter().map(|x| x.abs().max(1e-8).log10()).collect();
-        if ys.len() < 2 {
-            continue;
-        }
-        let (lo, hi) = ys
-            .iter()
-            .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), &y| {
-                (a.min(y), b.max(y))
-            });
-        let span = (hi - lo).max(1e-9);
-        let pt = |k: usize, y: f64| {
-            let x = pad as f64 + (pw - 2 * pad) as f64 * k as f64 / (ys.len() - 1) as f64;
-            (
-                x,
-                y0 + pad as f64 + (ph - 2 * pad) as f64 * (1.0 - (y - lo) / span),
-            )
-        };
-        for k in 1..ys.len() {
-            c.line(pt(k - 1, ys[k - 1]), pt(k, ys[k]), col);
-        }
-    }
-    c.save(path)
+    let charts: Vec<Chart> = series
+        .iter()
+        .map(|(name, v)| {
+            let pts = v.iter().enumerate().map(|(k, &y)| (k as f64, y)).collect();
+            let mut c = Chart::new(name, "update", "value").line(name, pts);
+            c.log_y = !v.is_empty() && v.iter().all(|&y| y > 0.0);
+            c
+        })
+        .collect();
+    save_charts(&charts, 2, 480, 260, path)
 }
 
 /// Three top-down polar views side by side: the real scan (black), its reconstruction (red),
@@ -104,11 +24,14 @@ pub fn loss_png(series: &[(String, Vec<f64>)], path: &Path) -> Result<(), String
 /// at `i * 360 / n` degrees counter-clockwise from the heading (up).
 pub fn scans_png(real: &[f32], recon: &[f32], pred: &[f32], path: &Path) -> Result<(), String> {
     let s = 300usize;
-    let mut c = Canvas::new(3 * s, s);
-    for (p, (scan, col)) in [(real, COLORS[0]), (recon, COLORS[1]), (pred, COLORS[2])]
+    let mut c = Canvas::new(3 * s, s + 16);
+    let cols = [INK, PALETTE[1], PALETTE[0]];
+    for (p, (scan, col)) in [(real, cols[0]), (recon, cols[1]), (pred, cols[2])]
         .into_iter()
         .enumerate()
     {
+        let title = ["real scan", "reconstruction", "5-step prediction"][p];
+        c.text((p * s + 8) as i64, (s + 4) as i64, title, col, 1);
         let (cx, cy) = ((p * s + s / 2) as f64, (s / 2) as f64);
         let r = (s / 2 - 8) as f64;
         for k in 0..360 {
