@@ -3,6 +3,13 @@ use std::process::ExitCode;
 
 use clap::Parser;
 
+// Training allocates and frees many tensors of a few MB each per update. With glibc's
+// malloc every one of them is a fresh mmap whose pages fault in zeroed, which cost up to
+// half of a world-model update in system time (docs/training-speed.md). mimalloc keeps and
+// reuses that memory.
+#[global_allocator]
+static GLOBAL: mimalloc::MiMalloc = mimalloc::MiMalloc;
+
 fn main() -> ExitCode {
     let cli = vxs_trainer::cli::Cli::parse();
     match vxs_trainer::cli::run(cli) {

@@ -1,5 +1,6 @@
 //! The `vxs` command line (clap derive). The binary only parses and calls [`run`].
 
+pub mod bench;
 pub mod eval;
 pub mod render;
 pub mod world_model;
@@ -41,6 +42,10 @@ pub enum Command {
     ///
     /// Example: vxs world-model train --env complex --policy random --steps 20000 --out runs/wm
     WorldModel(world_model::WorldModelArgs),
+    /// Measure training throughput (world-model and behaviour updates, fast vs plain ops).
+    ///
+    /// Example: vxs bench train --preset paper --reps 2
+    Bench(bench::BenchArgs),
     /// Regenerate the built-in map files (developers only).
     #[command(hide = true)]
     MakeMaps {
@@ -132,6 +137,9 @@ pub enum CliError {
     /// World-model training or evaluation.
     #[error(transparent)]
     WorldModel(Box<world_model::WmCliError>),
+    /// A benchmark failed.
+    #[error("bench: {0}")]
+    Bench(String),
     /// Output files.
     #[error("{path}: {source}")]
     Io {
@@ -148,6 +156,7 @@ pub fn run(cli: Cli) -> Result<(), CliError> {
         Command::Eval(a) => eval::run(&a),
         Command::Render(a) => render::run(&a),
         Command::WorldModel(a) => world_model::run(&a),
+        Command::Bench(a) => bench::run(&a),
         Command::MakeMaps { out } => make_maps(&out),
     }
 }

@@ -1,0 +1,196 @@
+//! `vxs bench train`: world-model update throughput with our fast ops and with plain candle
+//! ops, per batch shape, with a forward / backward / optimiser breakdown.
+//!
+//! Prints a table and, as its last line,
+//! `train-bench: wm_50x50_s=A wm_16x32_s=B behaviour_s=C speedup_vs_plain=D`
+//! (seconds per update with the fast ops; D is plain / fast at 50 x 50).
+
+use super::CliError;
+use crate::config::Config;
+use crate::rng::seeded;
+use crate::wm::synthetic::SyntheticRoom;
+use crate::wm::WmTrainer;
+use candle_core::Device;
+use clap::{Args, Subcommand};
+use std::time::Instant;
+
+/// Arguments of `vxs bench`.
+#[derive(Debug, Clone, Args)]
+pub struct BenchArgs {
+    /// What to measure.
+    #[command(subcommand)]
+    pub command: BenchCommand,
+}
+
+/// Benchmarks.
+#[derive(Debug, Clone, Subcommand)]
+pub enum BenchCommand {
+    /// Seconds per world-model update (fast vs plain ops) and per behaviour update.
+    ///
+    /// Example: vxs bench train --preset paper --reps 3
+    Train(TrainBenchArgs),
+}
+
+/// Arguments of `vxs bench train`.
+#[derive(Debug, Clone, Args)]
+pub struct TrainBenchArgs {
+    /// Preset whose architecture and loss settings are measured.
+    #[arg(long, default_value = "paper")]
+    pub preset: String,
+    /// Timed updates per measurement (after one warm-up update).
+    #[arg(long, default_value_t = 2)]
+    pub reps: usize,
+    /// Skip the plain-candle runs (no speedup figure then).
+    #[arg(long)]
+    pub no_plain: bool,
+    /// Only the 16 x 32 shape (a quick look; the last line then has no 50 x 50 figures).
+    #[arg(long)]
+    pub small_only: bool,
+}
+
+/// Seconds spent per update in each phase.
+#[derive(Clone, Copy, Debug, Default)]
+pub struct UpdateTiming {
+    /// Sampling the batch from the replay buffer.
+    pub sample_s: f64,
+    /// The loss (encoder, RSSM over the sequence, decoder, heads).
+    pub forward_s: f64,
+    /// `backward()`.
+    pub backward_s: f64,
+    /// Gradient norm, clipping and the Adam step.
+    pub optim_s: f64,
+}
+
+impl UpdateTiming {
+    /// Whole update.
+    pub fn total(&self) -> f64 {
+        self.sample_s + self.forward_s + self.backward_s + self.optim_s
+    }
+}
+
+/// Times `reps` world-model updates of `batch x len` on synthetic room data with the given
+/// conv implementation (after one untimed warm-up update). Returns the mean per update and
+/// the last update's total loss.
+pub fn time_wm_updates(
+    preset: &str,
+    conv_op: &str,
+    batch: usize,
+    len: usize,
+    reps: usize,
+) -> Result<(UpdateTiming, f64), String> {
+    let mut cfg = Config::preset(preset).map_err(|e| e.to_string())?;
+    cfg.world_model.conv_op = conv_op.into();
+    cfg.train.batch = batch;
+    cfg.train.seq_len = len;
+    cfg.replay.capacity = cfg.replay.capacity.max(20 * 300);
+    let dev = Device::Cpu;
+    let mut tr = WmTrainer::new(cfg.clone(), &dev).map_err(|e| e.to_string())?;
+    let mut room = SyntheticRoom::new(cfg.arch, 8.0, 6.0);
+    room.max_steps = room.max_steps.max(len + 10);
+    let mut rng = seeded(1);
+    let eps = (0..20).map(|_| room.episode(&mut rng)).collect();
+    tr.add_episodes(eps).map_err(|e| e.to_string())?;
+    let s = |e: candle_core::Error| e.to_string();
+    let mut acc = UpdateTiming::default();
+    let mut loss = f64::NAN;
+    for k in 0..=reps {
+        let t0 = Instant::now();
+        let b = tr
+            .replay
+            .sample(batch, len, cfg.arch.max_range, &mut tr.rng, &dev)
+            .map_err(|e| e.to_string())?;
+        let t1 = Instant::now();
+        let out = tr.model.loss(&b, Some(&mut tr.rng)).map_err(s)?;
+        let t2 = Instant::now();
+        let grads = out.total.backward().map_err(s)?;
+        let t3 = Instant::now();
+        tr.adam.step(&grads).map_err(s)?;
+        let t4 = Instant::now();
+        loss = out.terms["loss/total"];
+        if k > 0 {
+            acc.sample_s += (t1 - t0).as_secs_f64();
+            acc.forward_s += (t2 - t1).as_secs_f64();
+            acc.backward_s += (t3 - t2).as_secs_f64();
+            acc.optim_s += (t4 - t3).as_secs_f64();
+        }
+    }
+    let n = reps.max(1) as f64;
+    Ok((
+        UpdateTiming {
+            sample_s: acc.sample_s / n,
+            forward_s: acc.forward_s / n,
+            backward_s: acc.backward_s / n,
+            optim_s: acc.optim_s / n,
+        },
+        loss,
+    ))
+}
+
+/// Runs a bench subcommand.
+pub fn run(args: &BenchArgs) -> Result<(), CliError> {
+    match &args.command {
+        BenchCommand::Train(a) => train(a),
+    }
+}
+
+fn train(a: &TrainBenchArgs) -> Result<(), CliError> {
+    let err = |e: String| CliError::Bench(e);
+    let shapes: &[(usize, usize)] = if a.small_only {
+        &[(16, 32)]
+    } else {
+        &[(16, 32), (50, 50)]
+    };
+    println!(
+        "world-model update, preset {}, {} timed reps after a warm-up ({} threads)",
+        a.preset,
+        a.reps,
+        rayon::current_num_threads()
+    );
+    println!(
+        "{:<8} {:<6} {:>9} {:>9} {:>9} {:>9} {:>9} {:>10} {:>12}",
+        "shape", "ops", "sample_s", "fwd_s", "bwd_s", "adam_s", "total_s", "scans/s", "loss"
+    );
+    let mut fast_s = std::collections::BTreeMap::new();
+    let mut plain_s = std::collections::BTreeMap::new();
+    for &(b, t) in shapes {
+        let ops: &[&str] = if a.no_plain {
+            &["fast"]
+        } else {
+            &["fast", "plain"]
+        };
+        for &op in ops {
+            let (tm, loss) = time_wm_updates(&a.preset, op, b, t, a.reps).map_err(err)?;
+            println!(
+                "{:<8} {:<6} {:>9.3} {:>9.3} {:>9.3} {:>9.3} {:>9.3} {:>10.0} {:>12.6}",
+                format!("{b}x{t}"),
+                op,
+                tm.sample_s,
+                tm.forward_s,
+                tm.backward_s,
+                tm.optim_s,
+                tm.total(),
+                (b * t) as f64 / tm.total(),
+                loss
+            );
+            if op == "fast" {
+                fast_s.insert((b, t), tm.total());
+            } else {
+                plain_s.insert((b, t), tm.total());
+            }
+        }
+    }
+    let fmt = |v: Option<&f64>| v.map_or("na".to_string(), |x| format!("{x:.3}"));
+    let big = if a.small_only { (16, 32) } else { (50, 50) };
+    let speedup = match (fast_s.get(&big), plain_s.get(&big)) {
+        (Some(f), Some(p)) => format!("{:.2}", p / f),
+        _ => "na".into(),
+    };
+    println!(
+        "train-bench: wm_50x50_s={} wm_16x32_s={} behaviour_s={} speedup_vs_plain={}",
+        fmt(fast_s.get(&(50, 50))),
+        fmt(fast_s.get(&(16, 32))),
+        "na",
+        speedup
+    );
+    Ok(())
+}
