@@ -189,7 +189,7 @@ fn train(a: &TrainBenchArgs) -> Result<(), CliError> {
         "train-bench: wm_50x50_s={} wm_16x32_s={} behaviour_s={} speedup_vs_plain={}",
         fmt(fast_s.get(&(50, 50))),
         fmt(fast_s.get(&(16, 32))),
-        "na",
+        fmt(None),
         speedup
     );
     Ok(())
