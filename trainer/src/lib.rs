@@ -13,4 +13,5 @@ pub mod render;
 pub mod replay;
 pub mod rng;
 pub mod sim;
+pub mod tuning;
 pub mod wm;

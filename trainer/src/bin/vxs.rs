@@ -11,6 +11,7 @@ use clap::Parser;
 static GLOBAL: mimalloc::MiMalloc = mimalloc::MiMalloc;
 
 fn main() -> ExitCode {
+    vxs_trainer::tuning::configure_threads();
     let cli = vxs_trainer::cli::Cli::parse();
     match vxs_trainer::cli::run(cli) {
         Ok(()) => ExitCode::SUCCESS,
