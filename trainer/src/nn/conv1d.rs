@@ -83,8 +83,50 @@ pub fn conv1d_circular(
     }
 }
 
-/// Signature of the circular convolution hot op (see [`conv1d_circular`]).
+/// Signature of the circular convolution hot op (see [`conv1d_circular`]); the last
+/// argument is the stride (or, for an upsampling convolution, the upsampling factor).
 pub type ConvFn = fn(&Tensor, &Tensor, Option<&Tensor>, usize) -> Result<Tensor>;
+
+/// Nearest-neighbour upsampling by `up` along the last axis, then a stride-1
+/// [`conv1d_circular`] (plain candle ops; the reference for the fused fast op).
+pub fn upsample_conv1d_circular(
+    x: &Tensor,
+    w: &Tensor,
+    b: Option<&Tensor>,
+    up: usize,
+) -> Result<Tensor> {
+    let l = x.dim(2)?;
+    let xu = match up {
+        0 => candle_core::bail!("upsample factor must be >= 1"),
+        1 => x.clone(),
+        _ => x.upsample_nearest1d(l * up)?,
+    };
+    conv1d_circular(&xu, w, b, 1)
+}
+
+fn elu_plain(x: &Tensor) -> Result<Tensor> {
+    x.elu(1.0)
+}
+
+/// The implementations of the conv VAE's hot ops, swapped as a set (`world_model.conv_op`).
+#[derive(Clone, Copy, Debug)]
+pub struct ConvOps {
+    /// Circular convolution with a stride.
+    pub conv: ConvFn,
+    /// Upsampling by an integer factor followed by a stride-1 circular convolution.
+    pub upsample_conv: ConvFn,
+    /// ELU with alpha 1.
+    pub elu: fn(&Tensor) -> Result<Tensor>,
+}
+
+impl ConvOps {
+    /// Plain candle ops (the reference).
+    pub const PLAIN: ConvOps = ConvOps {
+        conv: conv1d_circular,
+        upsample_conv: upsample_conv1d_circular,
+        elu: elu_plain,
+    };
+}
 
 /// A circular 1D convolution layer (`weight [out_ch, in_ch, k]`, `bias [out_ch]`).
 #[derive(Clone, Debug)]
@@ -92,7 +134,7 @@ pub struct Conv1d {
     weight: Tensor,
     bias: Tensor,
     stride: usize,
-    op: ConvFn,
+    ops: ConvOps,
 }
 
 impl Conv1d {
@@ -102,13 +144,13 @@ impl Conv1d {
             weight,
             bias,
             stride,
-            op: conv1d_circular,
+            ops: ConvOps::PLAIN,
         }
     }
 
-    /// The same layer computed by another implementation of [`conv1d_circular`]'s contract.
-    pub fn with_op(mut self, op: ConvFn) -> Self {
-        self.op = op;
+    /// The same layer computed by other implementations of the ops' contracts.
+    pub fn with_ops(mut self, ops: ConvOps) -> Self {
+        self.ops = ops;
         self
     }
 
@@ -124,7 +166,13 @@ impl Conv1d {
 
     /// Applies the layer to `x [N, in_ch, L]`, giving `[N, out_ch, ceil(L / stride)]`.
     pub fn forward(&self, x: &Tensor) -> Result<Tensor> {
-        (self.op)(x, &self.weight, Some(&self.bias), self.stride)
+        (self.ops.conv)(x, &self.weight, Some(&self.bias), self.stride)
+    }
+
+    /// Upsamples `x [N, in_ch, L]` by `up` (nearest) and applies the layer with stride 1,
+    /// giving `[N, out_ch, L * up]`.
+    pub fn forward_upsampled(&self, x: &Tensor, up: usize) -> Result<Tensor> {
+        (self.ops.upsample_conv)(x, &self.weight, Some(&self.bias), up)
     }
 }
 

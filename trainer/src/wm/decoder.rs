@@ -5,7 +5,7 @@
 //! Upsample + conv instead of a transposed convolution because candle 0.11's
 //! `conv_transpose1d` has no backward pass (SPEC section 6).
 
-use crate::nn::{conv1d, linear, Conv1d, ConvFn, Linear};
+use crate::nn::{conv1d, linear, Conv1d, ConvOps, Linear};
 use candle_core::{Result, Tensor};
 use candle_nn::{ops::sigmoid, VarBuilder};
 use vxs_runtime::{arch::ENC_LAYERS, Arch};
@@ -17,6 +17,7 @@ pub struct Decoder {
     fc: Linear,
     /// (target length before the conv, conv) from the deepest layer outwards.
     convs: Vec<(usize, Conv1d)>,
+    ops: ConvOps,
     c_last: usize,
     l_last: usize,
     beams: usize,
@@ -25,7 +26,7 @@ pub struct Decoder {
 impl Decoder {
     /// Registers the decoder under `vb` (the caller passes `vb.pp("dec")`). Fails if a stride
     /// does not divide its layer's input length (nearest upsampling needs an integer factor).
-    pub fn new(arch: &Arch, op: ConvFn, vb: VarBuilder) -> Result<Self> {
+    pub fn new(arch: &Arch, ops: ConvOps, vb: VarBuilder) -> Result<Self> {
         let last = ENC_LAYERS - 1;
         let c_last = arch.enc_channels[last] as usize;
         let l_last = arch.enc_len_out(last);
@@ -43,11 +44,12 @@ impl Decoder {
                 1,
                 vb.pp(format!("conv{j}")),
             )?;
-            convs.push((l_in, c.with_op(op)));
+            convs.push((l_in, c.with_ops(ops)));
         }
         Ok(Self {
             fc,
             convs,
+            ops,
             c_last,
             l_last,
             beams: arch.beams as usize,
@@ -57,19 +59,18 @@ impl Decoder {
     /// Decodes `s [N, state]` into `[N, beams]`.
     pub fn forward(&self, s: &Tensor) -> Result<Tensor> {
         let n = s.dim(0)?;
-        let mut x = self
-            .fc
-            .forward(s)?
-            .elu(1.0)?
-            .reshape((n, self.c_last, self.l_last))?;
+        let mut x = (self.ops.elu)(&self.fc.forward(s)?)?.reshape((n, self.c_last, self.l_last))?;
         let k = self.convs.len();
         for (j, (len, conv)) in self.convs.iter().enumerate() {
-            if x.dim(2)? != *len {
-                x = x.upsample_nearest1d(*len)?;
-            }
-            x = conv.forward(&x)?;
+            let l = x.dim(2)?;
+            // `new` checked that each length divides the next.
+            x = if l != *len {
+                conv.forward_upsampled(&x, *len / l)?
+            } else {
+                conv.forward(&x)?
+            };
             if j + 1 < k {
-                x = x.elu(1.0)?;
+                x = (self.ops.elu)(&x)?;
             }
         }
         sigmoid(&x.reshape((n, self.beams))?)

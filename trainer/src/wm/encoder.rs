@@ -1,6 +1,6 @@
 //! Observation encoder: three circular convolutions with ELU, flatten, linear, ELU.
 
-use crate::nn::{conv1d, linear, Conv1d, ConvFn, Linear};
+use crate::nn::{conv1d, linear, Conv1d, ConvOps, Linear};
 use candle_core::{Result, Tensor};
 use candle_nn::VarBuilder;
 use vxs_runtime::{arch::ENC_LAYERS, Arch};
@@ -9,13 +9,14 @@ use vxs_runtime::{arch::ENC_LAYERS, Arch};
 #[derive(Clone, Debug)]
 pub struct Encoder {
     convs: Vec<Conv1d>,
+    ops: ConvOps,
     fc: Linear,
     beams: usize,
 }
 
 impl Encoder {
     /// Registers the encoder under `vb` (the caller passes `vb.pp("enc")`).
-    pub fn new(arch: &Arch, op: ConvFn, vb: VarBuilder) -> Result<Self> {
+    pub fn new(arch: &Arch, ops: ConvOps, vb: VarBuilder) -> Result<Self> {
         let mut convs = Vec::with_capacity(ENC_LAYERS);
         for i in 0..ENC_LAYERS {
             let c = conv1d(
@@ -25,11 +26,12 @@ impl Encoder {
                 arch.enc_strides[i] as usize,
                 vb.pp(format!("conv{i}")),
             )?;
-            convs.push(c.with_op(op));
+            convs.push(c.with_ops(ops));
         }
         let fc = linear(arch.enc_flat(), arch.embed as usize, vb.pp("fc"))?;
         Ok(Self {
             convs,
+            ops,
             fc,
             beams: arch.beams as usize,
         })
@@ -40,10 +42,10 @@ impl Encoder {
         let n = obs.dim(0)?;
         let mut x = obs.reshape((n, 1, self.beams))?;
         for c in &self.convs {
-            x = c.forward(&x)?.elu(1.0)?;
+            x = (self.ops.elu)(&c.forward(&x)?)?;
         }
         // Channel-major flatten [C, L] -> C * L, as in docs/tensor-names.md.
         let x = x.flatten_from(1)?;
-        self.fc.forward(&x)?.elu(1.0)
+        (self.ops.elu)(&self.fc.forward(&x)?)
     }
 }

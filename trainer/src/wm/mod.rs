@@ -20,15 +20,23 @@ pub use rssm::{Latent, Observed, Rssm, RssmState};
 pub use train::{TrainError, TransitionSource, UpdateReport, WmTrainer};
 pub use world_model::{Imagined, LossOutput, WorldModel, WM_PREFIXES};
 
-use crate::nn::{conv1d_circular, ConvFn};
-use candle_core::Result;
+use crate::nn::ConvOps;
+use candle_core::{Result, Tensor};
 
-/// The convolution implementation named by `WorldModelConfig::conv_op`.
-pub fn conv_op(name: &str) -> Result<ConvFn> {
+fn elu_fast(x: &Tensor) -> Result<Tensor> {
+    crate::ops::elu::elu(x, 1.0)
+}
+
+/// The conv VAE's ops named by `WorldModelConfig::conv_op`.
+pub fn conv_op(name: &str) -> Result<ConvOps> {
     match name {
-        "plain" => Ok(conv1d_circular),
-        // faer-backed CustomOp with hand-written backward (docs/training-speed.md).
-        "fast" => Ok(crate::ops::conv1d::conv1d_circular),
+        "plain" => Ok(ConvOps::PLAIN),
+        // faer-backed CustomOps with hand-written backward (docs/training-speed.md).
+        "fast" => Ok(ConvOps {
+            conv: crate::ops::conv1d::conv1d_circular,
+            upsample_conv: crate::ops::conv1d::upsample_conv1d_circular,
+            elu: elu_fast,
+        }),
         other => candle_core::bail!("unknown conv_op `{other}` (known: plain, fast)"),
     }
 }

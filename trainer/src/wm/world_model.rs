@@ -58,13 +58,13 @@ impl WorldModel {
     pub fn new(arch: &Arch, cfg: &WorldModelConfig, vb: VarBuilder) -> Result<Self> {
         arch.validate()
             .map_err(|e| candle_core::Error::msg(format!("invalid arch: {e:?}")))?;
-        let op = super::conv_op(&cfg.conv_op)?;
+        let ops = super::conv_op(&cfg.conv_op)?;
         let (hh, hl) = (arch.head_hidden as usize, arch.head_layers as usize);
         Ok(Self {
             arch: *arch,
             cfg: cfg.clone(),
-            enc: Encoder::new(arch, op, vb.pp("enc"))?,
-            dec: Decoder::new(arch, op, vb.pp("dec"))?,
+            enc: Encoder::new(arch, ops, vb.pp("enc"))?,
+            dec: Decoder::new(arch, ops, vb.pp("dec"))?,
             rssm: Rssm::new(arch, cfg.deterministic, cfg.no_recurrent, vb.clone())?,
             reward: mlp(arch.state(), hh, hl, 1, vb.pp("reward"))?,
             cont: mlp(arch.state(), hh, hl, 1, vb.pp("cont"))?,
