@@ -155,6 +155,22 @@ fn conv_impl(
     }
 }
 
+/// Outputs `j0..j0+len` of one kernel tap read upsampled positions `q0, q0 + stride, ...`
+/// (input index `position / up`).
+#[derive(Clone, Copy, Debug)]
+struct Run {
+    j0: usize,
+    q0: usize,
+    len: usize,
+}
+
+/// `idx[i * lo + j]`: physical input index read by output `j` through kernel tap `i`; and
+/// the same as runs per tap (unless both stride and upsampling are > 1).
+struct Taps {
+    idx: Vec<usize>,
+    runs: Option<Vec<Vec<Run>>>,
+}
+
 /// Problem geometry shared by the forward and backward kernels.
 #[derive(Clone, Copy, Debug)]
 struct Geom {
@@ -176,17 +192,40 @@ impl Geom {
         self.c * self.k
     }
 
-    /// `taps[i * lo + j]`: physical input index read by output `j` through kernel tap `i`.
-    fn taps(&self) -> Vec<usize> {
+    /// The input index every output reads through every kernel tap.
+    fn taps(&self) -> Taps {
         let (lu, p) = (self.lu as isize, (self.k / 2) as isize);
-        let mut t = Vec::with_capacity(self.k * self.lo);
+        let mut idx = Vec::with_capacity(self.k * self.lo);
         for i in 0..self.k {
             for j in 0..self.lo {
                 let q = ((j * self.stride + i) as isize - p).rem_euclid(lu) as usize;
-                t.push(q / self.up);
+                idx.push(q / self.up);
             }
         }
-        t
+        // Each tap reads the (upsampled) input at an arithmetic run of positions, split only
+        // by the wrap-around; gathering and scattering whole runs as slices is much faster
+        // than going one index at a time. Runs are kept in upsampled coordinates `u` (input
+        // index `u / up`); the public ops never combine a stride with upsampling.
+        let runs = (self.up == 1 || self.stride == 1).then(|| {
+            (0..self.k)
+                .map(|i| {
+                    let mut r: Vec<Run> = vec![];
+                    for j in 0..self.lo {
+                        let u = ((j * self.stride + i) as isize - p).rem_euclid(lu) as usize;
+                        match r.last_mut() {
+                            Some(last) if last.q0 + last.len * self.stride == u => last.len += 1,
+                            _ => r.push(Run {
+                                j0: j,
+                                q0: u,
+                                len: 1,
+                            }),
+                        }
+                    }
+                    r
+                })
+                .collect()
+        });
+        Taps { idx, runs }
     }
 
     fn check(&self, x: usize, w: usize, y: usize) -> Result<()> {
@@ -220,25 +259,98 @@ fn slice<'a>(s: &'a CpuStorage, l: &Layout) -> Result<&'a [f32]> {
     }
 }
 
+/// `dst[t] = xc[(u0 + t) / up]` (a run of an upsampled, stride-1 read).
+fn gather_up(dst: &mut [f32], xc: &[f32], u0: usize, up: usize) {
+    let head = ((up - u0 % up) % up).min(dst.len());
+    let (h, rest) = dst.split_at_mut(head);
+    h.fill(xc[u0 / up]);
+    let m0 = (u0 + head) / up;
+    let full = rest.len() / up;
+    let mut groups = rest.chunks_exact_mut(up);
+    for (k, grp) in groups.by_ref().enumerate() {
+        grp.fill(xc[m0 + k]);
+    }
+    let tail = groups.into_remainder();
+    if !tail.is_empty() {
+        tail.fill(xc[m0 + full]);
+    }
+}
+
+/// `dxc[(u0 + t) / up] += src[t]` (the transpose of [`gather_up`]).
+fn scatter_up(dxc: &mut [f32], src: &[f32], u0: usize, up: usize) {
+    let head = ((up - u0 % up) % up).min(src.len());
+    let (h, rest) = src.split_at(head);
+    if !h.is_empty() {
+        dxc[u0 / up] += h.iter().sum::<f32>();
+    }
+    let m0 = (u0 + head) / up;
+    let mut groups = rest.chunks_exact(up);
+    for (d, grp) in dxc[m0..].iter_mut().zip(groups.by_ref()) {
+        *d += grp.iter().sum::<f32>();
+    }
+    let tail = groups.remainder();
+    if !tail.is_empty() {
+        dxc[m0 + rest.len() / up] += tail.iter().sum::<f32>();
+    }
+}
+
 /// Gathers sample `xn` (`[C, L]`) into columns `col0..col0+lo` of `cols` (row stride `rs`).
-fn im2col(g: &Geom, taps: &[usize], xn: &[f32], cols: &mut [f32], rs: usize, col0: usize) {
+fn im2col(g: &Geom, taps: &Taps, xn: &[f32], cols: &mut [f32], rs: usize, col0: usize) {
     for (ci, xc) in xn.chunks_exact(g.l).enumerate() {
-        for (i, t) in taps.chunks_exact(g.lo).enumerate() {
+        for (i, t) in taps.idx.chunks_exact(g.lo).enumerate() {
             let row = &mut cols[(ci * g.k + i) * rs + col0..][..g.lo];
-            for (r, &q) in row.iter_mut().zip(t) {
-                *r = xc[q];
+            match &taps.runs {
+                Some(runs) => {
+                    for r in &runs[i] {
+                        let dst = &mut row[r.j0..r.j0 + r.len];
+                        if g.up > 1 {
+                            gather_up(dst, xc, r.q0, g.up);
+                        } else if g.stride == 1 {
+                            dst.copy_from_slice(&xc[r.q0..r.q0 + r.len]);
+                        } else {
+                            for (d, &v) in dst.iter_mut().zip(xc[r.q0..].iter().step_by(g.stride)) {
+                                *d = v;
+                            }
+                        }
+                    }
+                }
+                None => {
+                    for (r, &q) in row.iter_mut().zip(t) {
+                        *r = xc[q];
+                    }
+                }
             }
         }
     }
 }
 
 /// Scatter-adds columns `col0..col0+lo` of `dcols` back into `dxn` (`[C, L]`).
-fn col2im(g: &Geom, taps: &[usize], dcols: &[f32], rs: usize, col0: usize, dxn: &mut [f32]) {
+fn col2im(g: &Geom, taps: &Taps, dcols: &[f32], rs: usize, col0: usize, dxn: &mut [f32]) {
     for (ci, dxc) in dxn.chunks_exact_mut(g.l).enumerate() {
-        for (i, t) in taps.chunks_exact(g.lo).enumerate() {
+        for (i, t) in taps.idx.chunks_exact(g.lo).enumerate() {
             let row = &dcols[(ci * g.k + i) * rs + col0..][..g.lo];
-            for (&r, &q) in row.iter().zip(t) {
-                dxc[q] += r;
+            match &taps.runs {
+                Some(runs) => {
+                    for r in &runs[i] {
+                        let src = &row[r.j0..r.j0 + r.len];
+                        if g.up > 1 {
+                            scatter_up(dxc, src, r.q0, g.up);
+                        } else if g.stride == 1 {
+                            for (d, &v) in dxc[r.q0..r.q0 + r.len].iter_mut().zip(src) {
+                                *d += v;
+                            }
+                        } else {
+                            for (d, &v) in dxc[r.q0..].iter_mut().step_by(g.stride).zip(src) {
+                                *d += v;
+                            }
+                        }
+                    }
+                }
+                None => {
+                    for (&r, &q) in row.iter().zip(t) {
+                        dxc[q] += r;
+                    }
+                }
             }
         }
     }
