@@ -54,8 +54,9 @@ pub fn upsample_conv1d_circular(
     conv_impl(x, w, b, 1, up)
 }
 
-/// Reference for [`conv1d_circular`] from plain candle ops: circular padding by
-/// `narrow` + `cat`, then `Tensor::conv1d`, then a broadcast bias add.
+/// Reference for [`conv1d_circular`] from plain candle ops: [`crate::nn::conv1d_circular`]
+/// (circular padding by `narrow` + `cat`, then `Tensor::conv1d`), after the same argument
+/// checks as the fast op.
 pub fn conv1d_circular_plain(
     x: &Tensor,
     w: &Tensor,
@@ -63,23 +64,13 @@ pub fn conv1d_circular_plain(
     stride: usize,
 ) -> Result<Tensor> {
     let (_, _, l) = x.dims3()?;
-    let (o, _, k) = w.dims3()?;
+    let (_, _, k) = w.dims3()?;
     check_kernel(k, l, stride, 1)?;
-    let p = k / 2;
-    let xp = if p == 0 {
-        x.clone()
-    } else {
-        Tensor::cat(&[&x.narrow(2, l - p, p)?, x, &x.narrow(2, 0, p)?], 2)?
-    };
-    let y = xp.conv1d(w, 0, stride, 1, 1)?;
-    match b {
-        Some(b) => y.broadcast_add(&b.reshape((1, o, 1))?),
-        None => Ok(y),
-    }
+    crate::nn::conv1d_circular(x, w, b, stride)
 }
 
-/// Reference for [`upsample_conv1d_circular`]: `upsample_nearest1d` then
-/// [`conv1d_circular_plain`] with stride 1.
+/// Reference for [`upsample_conv1d_circular`]: [`crate::nn::upsample_conv1d_circular`]
+/// (`upsample_nearest1d`, then the plain circular convolution with stride 1).
 pub fn upsample_conv1d_circular_plain(
     x: &Tensor,
     w: &Tensor,
@@ -87,15 +78,9 @@ pub fn upsample_conv1d_circular_plain(
     up: usize,
 ) -> Result<Tensor> {
     let (_, _, l) = x.dims3()?;
-    if up == 0 {
-        candle_core::bail!("upsample factor must be >= 1");
-    }
-    let xu = if up == 1 {
-        x.clone()
-    } else {
-        x.upsample_nearest1d(l * up)?
-    };
-    conv1d_circular_plain(&xu, w, b, 1)
+    let (_, _, k) = w.dims3()?;
+    check_kernel(k, l, 1, up)?;
+    crate::nn::upsample_conv1d_circular(x, w, b, up)
 }
 
 fn check_kernel(k: usize, l: usize, stride: usize, up: usize) -> Result<()> {

@@ -35,10 +35,10 @@ fn max_abs_diff(a: &Tensor, b: &Tensor) -> f32 {
 
 type ConvFn = fn(&Tensor, &Tensor, Option<&Tensor>, usize) -> Result<Tensor>;
 
-/// Compares the forward pass between `fast` and `plain`, and for batch 1 also the gradients
-/// of x, w, b on `loss = sum(y * r)` for a random `r`. (candle 0.11.1's own conv1d weight and
-/// input gradients are wrong for batch > 1, see docs/training-speed.md; larger batches are
-/// checked against the definition in `gradients_match_definition`.)
+/// Compares the forward pass between `fast` and `plain`, and the gradients of x, w, b on
+/// `loss = sum(y * r)` for a random `r`. (The plain reference is `nn::conv1d_circular`,
+/// which lays a batch end to end as one batch-1 signal because candle 0.11.1's own conv1d
+/// gradients are wrong for batch > 1, see docs/training-speed.md.)
 fn compare(
     fast: ConvFn,
     plain: ConvFn,
@@ -57,9 +57,6 @@ fn compare(
     assert_eq!(yf.dims(), yp.dims(), "{ctx}");
     let tol = 1e-4 * (c * k) as f32;
     assert!(max_abs_diff(&yf, &yp) < tol, "forward {ctx}");
-    if n > 1 {
-        return;
-    }
     let r = var(yf.dims(), seed + 3);
     let gf = (yf * r.as_tensor())
         .unwrap()
