@@ -1,5 +1,6 @@
 //! Training-op speed: the conv-VAE forward+backward (SPEC encoder + mirrored decoder) with
-//! plain candle ops vs `vxs_trainer::ops`, plus a per-layer profile.
+//! plain candle ops vs `vxs_trainer::ops`, plus a per-layer profile, and whole world-model
+//! updates (group `wm_update_quick_16x32`, fast vs plain ops).
 //!
 //! `cargo bench --bench train_ops` first prints a one-shot summary (same weights, one timed
 //! run per backend after a warm-up, batch 2500 = 50x50 and 512 = 16x32, FLOPs and fraction
@@ -12,6 +13,7 @@ use std::time::Instant;
 
 use candle_core::{Device, Tensor, Var};
 use criterion::{BenchmarkId, Criterion};
+use vxs_trainer::cli::bench::WmBench;
 use vxs_trainer::ops::conv_vae::{conv_vae_macs, synthetic_scans, ConvVae, OpsBackend};
 use vxs_trainer::ops::{
     conv1d_circular, conv1d_circular_plain, elu, elu_plain, upsample_conv1d_circular,
@@ -172,13 +174,32 @@ fn criterion_benches(c: &mut Criterion) {
     g.finish();
 }
 
+/// Whole world-model updates (the `quick` preset's model, 16 x 32), as `vxs bench train`
+/// measures them.
+fn wm_update_benches(c: &mut Criterion) {
+    let mut g = c.benchmark_group("wm_update_quick_16x32");
+    g.sample_size(10);
+    for op in ["fast", "plain"] {
+        let mut b = WmBench::new("quick", op, 16, 32).unwrap();
+        b.update().unwrap();
+        g.bench_function(op, |bch| bch.iter(|| b.update().unwrap().1));
+    }
+    g.finish();
+}
+
+// The same allocator and thread settings as the `vxs` binary (see its main).
+#[global_allocator]
+static GLOBAL: mimalloc::MiMalloc = mimalloc::MiMalloc;
+
 fn main() {
+    vxs_trainer::tuning::configure_threads();
     if std::env::var_os("TRAIN_OPS_SKIP_SUMMARY").is_none() {
         summary();
     }
     if std::env::var_os("TRAIN_OPS_SUMMARY_ONLY").is_none() {
         let mut c = Criterion::default().configure_from_args();
         criterion_benches(&mut c);
+        wm_update_benches(&mut c);
         c.final_summary();
     }
 }

@@ -68,36 +68,44 @@ impl UpdateTiming {
     }
 }
 
-/// Times `reps` world-model updates of `batch x len` on synthetic room data with the given
-/// conv implementation (after one untimed warm-up update). Returns the mean per update and
-/// the last update's total loss.
-pub fn time_wm_updates(
-    preset: &str,
-    conv_op: &str,
+/// A world-model trainer on synthetic room data, ready to time updates of one batch shape.
+pub struct WmBench {
+    trainer: WmTrainer,
     batch: usize,
     len: usize,
-    reps: usize,
-) -> Result<(UpdateTiming, f64), String> {
-    let mut cfg = Config::preset(preset).map_err(|e| e.to_string())?;
-    cfg.world_model.conv_op = conv_op.into();
-    cfg.train.batch = batch;
-    cfg.train.seq_len = len;
-    cfg.replay.capacity = cfg.replay.capacity.max(20 * 300);
-    let dev = Device::Cpu;
-    let mut tr = WmTrainer::new(cfg.clone(), &dev).map_err(|e| e.to_string())?;
-    let mut room = SyntheticRoom::new(cfg.arch, 8.0, 6.0);
-    room.max_steps = room.max_steps.max(len + 10);
-    let mut rng = seeded(1);
-    let eps = (0..20).map(|_| room.episode(&mut rng)).collect();
-    tr.add_episodes(eps).map_err(|e| e.to_string())?;
-    let s = |e: candle_core::Error| e.to_string();
-    let mut acc = UpdateTiming::default();
-    let mut loss = f64::NAN;
-    for k in 0..=reps {
+}
+
+impl WmBench {
+    /// The `preset`'s model with `world_model.conv_op = conv_op`, batches of `batch x len`.
+    pub fn new(preset: &str, conv_op: &str, batch: usize, len: usize) -> Result<Self, String> {
+        let mut cfg = Config::preset(preset).map_err(|e| e.to_string())?;
+        cfg.world_model.conv_op = conv_op.into();
+        cfg.train.batch = batch;
+        cfg.train.seq_len = len;
+        cfg.replay.capacity = cfg.replay.capacity.max(20 * 300);
+        let mut trainer = WmTrainer::new(cfg.clone(), &Device::Cpu).map_err(|e| e.to_string())?;
+        let mut room = SyntheticRoom::new(cfg.arch, 8.0, 6.0);
+        room.max_steps = room.max_steps.max(len + 10);
+        let mut rng = seeded(1);
+        let eps = (0..20).map(|_| room.episode(&mut rng)).collect();
+        trainer.add_episodes(eps).map_err(|e| e.to_string())?;
+        Ok(Self {
+            trainer,
+            batch,
+            len,
+        })
+    }
+
+    /// One update (sample, loss, backward, clipped Adam), timed by phase; returns the
+    /// timing and the total loss.
+    pub fn update(&mut self) -> Result<(UpdateTiming, f64), String> {
+        let s = |e: candle_core::Error| e.to_string();
+        let tr = &mut self.trainer;
+        let max_range = tr.config.arch.max_range;
         let t0 = Instant::now();
         let b = tr
             .replay
-            .sample(batch, len, cfg.arch.max_range, &mut tr.rng, &dev)
+            .sample(self.batch, self.len, max_range, &mut tr.rng, &Device::Cpu)
             .map_err(|e| e.to_string())?;
         let t1 = Instant::now();
         let out = tr.model.loss(&b, Some(&mut tr.rng)).map_err(s)?;
@@ -106,13 +114,35 @@ pub fn time_wm_updates(
         let t3 = Instant::now();
         tr.adam.step(&grads).map_err(s)?;
         let t4 = Instant::now();
-        loss = out.terms["loss/total"];
-        if k > 0 {
-            acc.sample_s += (t1 - t0).as_secs_f64();
-            acc.forward_s += (t2 - t1).as_secs_f64();
-            acc.backward_s += (t3 - t2).as_secs_f64();
-            acc.optim_s += (t4 - t3).as_secs_f64();
-        }
+        let timing = UpdateTiming {
+            sample_s: (t1 - t0).as_secs_f64(),
+            forward_s: (t2 - t1).as_secs_f64(),
+            backward_s: (t3 - t2).as_secs_f64(),
+            optim_s: (t4 - t3).as_secs_f64(),
+        };
+        Ok((timing, out.terms["loss/total"]))
+    }
+}
+
+/// Times `reps` world-model updates of `batch x len` (after one untimed warm-up update).
+/// Returns the mean per update and the last update's total loss.
+pub fn time_wm_updates(
+    preset: &str,
+    conv_op: &str,
+    batch: usize,
+    len: usize,
+    reps: usize,
+) -> Result<(UpdateTiming, f64), String> {
+    let mut bench = WmBench::new(preset, conv_op, batch, len)?;
+    let (_, mut loss) = bench.update()?;
+    let mut acc = UpdateTiming::default();
+    for _ in 0..reps {
+        let (t, l) = bench.update()?;
+        acc.sample_s += t.sample_s;
+        acc.forward_s += t.forward_s;
+        acc.backward_s += t.backward_s;
+        acc.optim_s += t.optim_s;
+        loss = l;
     }
     let n = reps.max(1) as f64;
     Ok((
