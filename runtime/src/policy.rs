@@ -185,6 +185,12 @@ impl<'a> Policy<'a> {
         self.z
     }
 
+    /// The last step's observation embedding `e` (for checking an export against the float
+    /// model layer by layer; stale after [`Policy::reset`]).
+    pub fn embedding(&self) -> &[f32] {
+        self.e
+    }
+
     /// The last step's posterior mean and standard deviation.
     pub fn posterior(&self) -> (&[f32], &[f32]) {
         self.post.split_at(self.z.len().min(self.post.len()))

@@ -18,7 +18,9 @@ pub struct EvalArgs {
     /// The world and its perturbations.
     #[command(flatten)]
     pub env: EnvArgs,
-    /// Policy: random (random walk), wall (wall follower) or frontier (frontier exploration).
+    /// Policy: random (random walk), wall (wall follower), frontier (frontier exploration),
+    /// checkpoint:DIR (a trained actor in candle) or runtime:FILE (an exported model file run
+    /// by vxs-runtime, as on the robot).
     #[arg(long, default_value = "frontier")]
     pub policy: String,
     /// Number of episodes (>= 1); episode i uses seed S + i.

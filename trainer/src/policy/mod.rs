@@ -4,11 +4,13 @@
 pub mod frontier;
 pub mod learned;
 pub mod random_walk;
+pub mod runtime;
 pub mod wall_follower;
 
 pub use frontier::FrontierExplorer;
 pub use learned::LearnedPolicy;
 pub use random_walk::RandomWalk;
+pub use runtime::RuntimePolicy;
 pub use wall_follower::WallFollower;
 
 use crate::sim::{Circle, Env, ExploredGrid, Pose, RobotConfig, Scan, World};
@@ -49,7 +51,9 @@ impl<'a> PolicyContext<'a> {
 #[derive(Debug, thiserror::Error)]
 pub enum PolicyError {
     /// `--policy` names nothing we know.
-    #[error("unknown policy '{0}' (expected random, wall, frontier or checkpoint:DIR)")]
+    #[error(
+        "unknown policy '{0}' (expected random, wall, frontier, checkpoint:DIR or runtime:FILE)"
+    )]
     Unknown(String),
     /// The policy failed (e.g. a model error in a learned policy).
     #[error("policy failed: {0}")]
@@ -67,10 +71,7 @@ pub trait Policy: Send {
 }
 
 /// Parses `--policy`: `random`, `wall`, `frontier`, `checkpoint:DIR` (a trained actor, run
-/// deterministically in candle).
-///
-/// Extension point: `runtime:FILE` (an exported model run by vxs-runtime) is a further
-/// match arm on the prefix before `:`.
+/// deterministically in candle), `runtime:FILE` (an exported model file run by vxs-runtime).
 pub fn policy_from_spec(spec: &str) -> Result<Box<dyn Policy>, PolicyError> {
     let (kind, arg) = spec.split_once(':').unwrap_or((spec, ""));
     match kind {
@@ -80,7 +81,9 @@ pub fn policy_from_spec(spec: &str) -> Result<Box<dyn Policy>, PolicyError> {
         "checkpoint" if !arg.is_empty() => {
             Ok(Box::new(LearnedPolicy::load(std::path::Path::new(arg))?))
         }
-        // "runtime" => ...  (issue 6)
+        "runtime" if !arg.is_empty() => {
+            Ok(Box::new(RuntimePolicy::load(std::path::Path::new(arg))?))
+        }
         _ => Err(PolicyError::Unknown(spec.to_string())),
     }
 }
