@@ -1,0 +1,86 @@
+//! Calibration data: scan sequences the float model and the exported file are both run on.
+//!
+//! Fresh simulator rollouts (a behaviour policy drives the robot; the two models only
+//! observe) or the checkpoint's replay buffer (its longest episodes).
+
+use crate::error::ExportError;
+use std::path::Path;
+use vxs_trainer::checkpoint::Checkpoint;
+use vxs_trainer::cli::EnvArgs;
+use vxs_trainer::policy::{policy_from_spec, PolicyContext};
+use vxs_trainer::sim::BuiltinEnv;
+
+/// One sequence: scans in metres, the first one right after an episode reset.
+pub type Sequence = Vec<Vec<f32>>;
+
+/// Where the calibration scans come from.
+#[derive(Clone, Debug)]
+pub struct RolloutSpec {
+    /// The world.
+    pub env: BuiltinEnv,
+    /// The behaviour policy (`vxs eval --policy` syntax: `random`, `wall`, `frontier`,
+    /// `checkpoint:DIR`, ...).
+    pub drive: String,
+    /// Number of sequences.
+    pub sequences: usize,
+    /// Steps per sequence (shorter when the episode ends in a collision).
+    pub steps: usize,
+    /// Seed of the first episode; sequence `i` uses `seed + i`.
+    pub seed: u64,
+}
+
+/// Runs the behaviour policy and records what the LiDAR saw.
+pub fn rollouts(spec: &RolloutSpec) -> Result<Vec<Sequence>, ExportError> {
+    let args = EnvArgs {
+        env: spec.env,
+        map: None,
+        max_steps: spec.steps.max(1),
+        sensor_noise: 0.0,
+        actuator_noise: 0.0,
+        occlusion: 0.0,
+        obstacles: None,
+    };
+    let mut env = args.build()?;
+    let mut policy = policy_from_spec(&spec.drive)?;
+    let mut out = Vec::with_capacity(spec.sequences);
+    for i in 0..spec.sequences {
+        let seed = spec.seed.wrapping_add(i as u64);
+        let mut obs = env.reset(seed).map_err(vxs_trainer::cli::CliError::from)?;
+        policy.reset(seed);
+        let mut seq = Vec::with_capacity(spec.steps);
+        while seq.len() < spec.steps {
+            seq.push(obs.to_vec());
+            let a = policy.act(&obs, &PolicyContext::from_env(&env))?;
+            let s = env.step(a).map_err(vxs_trainer::cli::CliError::from)?;
+            if s.terminated || s.truncated {
+                break;
+            }
+            obs = s.obs;
+        }
+        out.push(seq);
+    }
+    Ok(out)
+}
+
+/// Up to `n` of the longest episodes in the checkpoint's replay buffer, each cut to at most
+/// `steps` scans. Errors when the checkpoint saved no buffer.
+pub fn from_replay(dir: &Path, n: usize, steps: usize) -> Result<Vec<Sequence>, ExportError> {
+    let ck = Checkpoint::load(dir, &candle_core::Device::Cpu)?;
+    let replay = ck.replay.ok_or_else(|| {
+        ExportError::Usage(format!(
+            "{}: the checkpoint has no replay buffer; use --calibration-source sim",
+            dir.display()
+        ))
+    })?;
+    let mut eps: Vec<_> = replay.iter().collect();
+    eps.sort_by_key(|e| std::cmp::Reverse(e.steps()));
+    Ok(eps
+        .into_iter()
+        .take(n)
+        .map(|e| {
+            (0..e.steps().min(steps))
+                .map(|k| e.scan_mm(k).iter().map(|&mm| mm as f32 / 1000.0).collect())
+                .collect()
+        })
+        .collect())
+}

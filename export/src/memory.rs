@@ -1,0 +1,66 @@
+//! Flash, RAM and time estimates for a Cortex-M7 class MCU, from figures measured on the
+//! emulated Cortex-M7 (docs/mcu.md): the firmware besides the model takes up to ~72 KB of
+//! flash, the step's peak stack is ~15 KB, and the paper int8 step runs 3.36 instructions
+//! per MAC (int4: 6.01). f32 was not run on the MCU; its figure is the faer matvec kernel's
+//! 3.77 instructions per MAC.
+
+use vxs_runtime::{Model, Precision};
+
+/// Flash taken by the firmware besides the model (code, faer, constants; docs/mcu.md).
+pub const CODE_FLASH: usize = 72 * 1024;
+/// Peak stack of a step plus the `Model` struct (docs/mcu.md: 15,212 B measured).
+pub const STACK_RAM: usize = 16 * 1024;
+/// The flash of a typical 480 MHz Cortex-M7 part (STM32H743: 2 MiB).
+pub const PART_FLASH: usize = 2 * 1024 * 1024;
+/// The RAM of such a part (1 MiB).
+pub const PART_RAM: usize = 1024 * 1024;
+/// Clock of such a part, Hz.
+pub const PART_CLOCK: f64 = 480e6;
+
+/// What a model needs on an MCU.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct McuEstimate {
+    /// The model file (stays in flash, read in place).
+    pub model_bytes: usize,
+    /// Model plus firmware.
+    pub flash_bytes: usize,
+    /// Workspace (`workspace_len` f32).
+    pub workspace_bytes: usize,
+    /// Workspace plus stack.
+    pub ram_bytes: usize,
+    /// Multiply-accumulates per policy step.
+    pub macs: usize,
+    /// Estimated instructions per step (measured instructions per MAC times MACs).
+    pub instructions: f64,
+}
+
+impl McuEstimate {
+    /// The estimate for a loaded model whose file is `file_len` bytes.
+    pub fn new(model: &Model<'_>, file_len: usize) -> Self {
+        let ipm = match model.precision() {
+            Precision::Int8 => 3.36,
+            Precision::Int4 => 6.01,
+            _ => 3.77,
+        };
+        let macs = model.macs_per_step();
+        let ws = model.workspace_len() * 4;
+        Self {
+            model_bytes: file_len,
+            flash_bytes: file_len + CODE_FLASH,
+            workspace_bytes: ws,
+            ram_bytes: ws + STACK_RAM,
+            macs,
+            instructions: macs as f64 * ipm,
+        }
+    }
+
+    /// Milliseconds per step at [`PART_CLOCK`] and one instruction per cycle.
+    pub fn step_ms(&self) -> f64 {
+        self.instructions / PART_CLOCK * 1e3
+    }
+
+    /// Does it fit a 2 MiB flash / 1 MiB RAM part?
+    pub fn fits(&self) -> bool {
+        self.flash_bytes <= PART_FLASH && self.ram_bytes <= PART_RAM
+    }
+}
