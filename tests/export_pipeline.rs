@@ -192,3 +192,13 @@ fn paper_size_export_figures() {
     }
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+/// Writes the tiny test checkpoint to `$VXS_TINY_CHECKPOINT` for trying the CLI by hand
+/// (docs/deployment.md): `VXS_TINY_CHECKPOINT=/tmp/tiny cargo test -p dreamer-vxs --test
+/// export_pipeline make_tiny -- --ignored`.
+#[test]
+#[ignore]
+fn make_tiny_checkpoint() {
+    let dir = std::env::var("VXS_TINY_CHECKPOINT").expect("set VXS_TINY_CHECKPOINT=DIR");
+    tiny_checkpoint(std::path::Path::new(&dir), 10, true, |_| {});
+}

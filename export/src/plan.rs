@@ -10,7 +10,7 @@
 //!   the paper network, and every error in it is an action error.
 //! - In int4 files, `gru.weight_ih` and `gru.weight_hh` stay **int8**: an error in the
 //!   recurrence is fed back every step, so it compounds (the drift figures of `vxs-export`
-//!   show it); int8 costs about 0.1 MB more than int4 on the paper network.
+//!   show it); int8 costs about 0.08 MB more than int4 on the paper network.
 
 use std::collections::BTreeMap;
 use vxs_runtime::Precision;
