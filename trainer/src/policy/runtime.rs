@@ -243,6 +243,25 @@ mod tests {
     }
 
     #[test]
+    fn a_non_360_scan_goes_through_the_laserscan_resampler() {
+        let bytes = file(Precision::F32);
+        let mut a = RuntimePolicy::from_bytes(bytes.clone(), "a".into()).unwrap();
+        let mut b = RuntimePolicy::from_bytes(bytes, "b".into()).unwrap();
+        for s in scans() {
+            // 720 half-degree beams whose odd beams saw no return (+inf, ignored by the
+            // resampler): every one-degree bin gets exactly the 360-beam value.
+            let half: Vec<f32> = s.iter().flat_map(|&r| [r, f32::INFINITY]).collect();
+            assert_eq!(a.step_scan(&s).unwrap(), b.step_scan(&half).unwrap());
+        }
+        // A 720-beam scan with real returns in between differs (min per bin).
+        let s = &scans()[1];
+        let half: Vec<f32> = s.iter().flat_map(|&r| [r, 0.4]).collect();
+        a.reset(0);
+        b.reset(0);
+        assert_ne!(a.step_scan(s).unwrap(), b.step_scan(&half).unwrap());
+    }
+
+    #[test]
     fn rejects_damaged_files_with_an_error() {
         let mut bytes = file(Precision::F32);
         let n = bytes.len();
