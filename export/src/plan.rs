@@ -113,3 +113,31 @@ impl PrecisionPlan {
         self.overrides.get(name).map(|o| o.0).unwrap_or(self.base)
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn defaults_only_widen_and_keep_parses() {
+        assert!(PrecisionPlan::with_defaults(Precision::F32)
+            .overrides
+            .is_empty());
+        let p8 = PrecisionPlan::with_defaults(Precision::Int8);
+        assert_eq!(p8.precision_of("enc.conv0.weight"), Precision::F32);
+        assert_eq!(p8.precision_of("gru.weight_hh"), Precision::Int8);
+        assert_eq!(p8.precision_of("enc.fc.weight"), Precision::Int8);
+        let p4 = PrecisionPlan::with_defaults(Precision::Int4);
+        assert_eq!(p4.precision_of("gru.weight_ih"), Precision::Int8);
+        assert_eq!(p4.precision_of("enc.fc.weight"), Precision::Int4);
+        let mut u = PrecisionPlan::uniform(Precision::Int4);
+        assert_eq!(u.precision_of("enc.conv0.weight"), Precision::Int4);
+        u.keep("enc.fc.weight=int8").unwrap();
+        assert_eq!(u.precision_of("enc.fc.weight"), Precision::Int8);
+        assert!(u.keep("enc.fc.weight").is_err());
+        assert!(u.keep("enc.fc.weight=int3").is_err());
+        assert!(u.keep("gru.bias_ih=f32").is_err());
+        assert_eq!(parse_precision("int4"), Ok(Precision::Int4));
+        assert_eq!(precision_name(Precision::Int8), "int8");
+    }
+}

@@ -265,3 +265,36 @@ pub fn verify(
     }
     Ok(v)
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn relative_errors_and_command_units() {
+        let mut l = LayerError::default();
+        l.add(&[1.0, 2.0, -1.0], &[1.0, 2.5, -2.0]);
+        assert!((l.max_abs - 1.0).abs() < 1e-12);
+        assert!((l.rel_max() - 0.4).abs() < 1e-12); // 1 / 2.5
+                                                    // sqrt((0 + 0.25 + 1) / (1 + 6.25 + 4))
+        assert!((l.rel_rms() - (1.25f64 / 11.25).sqrt()).abs() < 1e-12);
+        assert_eq!(LayerError::default().rel_max(), 0.0);
+
+        let arch = Arch::TINY; // v_max 0.5, w_max 1
+        let mut c = ActionError::default();
+        c.add([0.2, 0.0], [0.0, 0.05], &arch);
+        assert!((c.max_v - 0.05).abs() < 1e-7, "{}", c.max_v);
+        assert!((c.max_w - 0.05).abs() < 1e-7);
+        assert_eq!(c.over_5pct, 1); // 0.2 > 0.1 on a0
+        c.add([0.0, 0.0], [0.09, -0.09], &arch);
+        assert_eq!(c.over_5pct, 1);
+        assert!((c.frac_over_5pct() - 0.5).abs() < 1e-12);
+
+        let mut d = Drift::default();
+        d.add(0, &[0.0], &[0.0]);
+        d.add(3, &[1.1], &[1.0]);
+        assert_eq!(d.len(), 4);
+        assert!((d.rel_rms(1, 10).unwrap() - 0.1).abs() < 1e-6);
+        assert_eq!(d.rel_rms(10, 20), None);
+    }
+}
