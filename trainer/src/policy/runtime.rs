@@ -13,7 +13,7 @@ use crate::sim::{Scan, MAX_RANGE};
 use std::mem::ManuallyDrop;
 use std::path::Path;
 use std::ptr::NonNull;
-use vxs_runtime::{AlignedBytes, Arch, Heads, LaserScan, Model, Precision};
+use vxs_runtime::{AlignedBytes, Arch, Heads, Imagined, LaserScan, Model, Precision, StepReport};
 
 /// An exported model run by vxs-runtime.
 pub struct RuntimePolicy {
@@ -134,9 +134,30 @@ impl RuntimePolicy {
         self.file_len
     }
 
-    /// The runtime policy itself (for `step_report`, `imagine`, `deter`, `latent`, ...).
-    pub fn runtime(&mut self) -> &mut vxs_runtime::Policy<'static> {
-        &mut self.policy
+    // No accessor hands out the inner `Policy<'static>`: its `model()` would return a
+    // `&'static Model` that outlives this struct. The runtime's other entry points are
+    // wrapped one by one instead.
+
+    /// `Policy::step_report` on 360 one-degree beams (surprise, reward, continue per head).
+    pub fn step_report(&mut self, obs: &[f32]) -> Result<StepReport, PolicyError> {
+        self.policy
+            .step_report(obs)
+            .map_err(|e| failed(&self.name, e))
+    }
+
+    /// `Policy::imagine`: a look-ahead of `out.len()` steps (needs prior, reward, continue).
+    pub fn imagine(&mut self, out: &mut [Imagined]) -> Result<(), PolicyError> {
+        self.policy.imagine(out).map_err(|e| failed(&self.name, e))
+    }
+
+    /// The recurrent state `h` the next step starts from.
+    pub fn deter(&self) -> &[f32] {
+        self.policy.deter()
+    }
+
+    /// The last step's posterior mean `z`.
+    pub fn latent(&self) -> &[f32] {
+        self.policy.latent()
     }
 
     /// One step on a LaserScan (any beam count and angular layout).
@@ -233,6 +254,12 @@ mod tests {
             // 360 one-degree beams land one per bin: the resampler changes nothing.
             assert_eq!(a, c);
         }
+        assert_eq!(ours.deter(), direct.deter());
+        assert_eq!(ours.latent(), direct.latent());
+        // This file has no optional heads: the look-ahead is refused with an error.
+        let mut ahead = [Imagined::default(); 3];
+        assert!(ours.imagine(&mut ahead).is_err());
+        assert!(ours.step_report(&scans()[0]).unwrap().surprise.is_none());
         // Reset starts the episode again; a moved policy keeps working (no dangling borrow).
         ours.reset(0);
         let moved = Box::new(ours);
