@@ -38,12 +38,12 @@ pub enum ExportError {
     #[error(transparent)]
     Candle(#[from] candle_core::Error),
     /// A file could not be read or written.
-    #[error("{path}: {source}")]
+    #[error("{path}: {err}")]
     Io {
         /// The file.
         path: PathBuf,
-        /// The OS error.
-        source: std::io::Error,
+        /// The OS error (not a `source`: the message already shows it).
+        err: std::io::Error,
     },
     /// A command-line value is not valid.
     #[error("{0}")]
@@ -52,8 +52,8 @@ pub enum ExportError {
 
 /// Wraps an I/O error with its path.
 pub fn io(path: &std::path::Path) -> impl FnOnce(std::io::Error) -> ExportError + '_ {
-    move |source| ExportError::Io {
+    move |err| ExportError::Io {
         path: path.to_path_buf(),
-        source,
+        err,
     }
 }

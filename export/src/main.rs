@@ -4,6 +4,7 @@
 use anyhow::{bail, Context, Result};
 use clap::{Args, Parser, Subcommand};
 use std::path::PathBuf;
+use std::process::ExitCode;
 use vxs_export::calibration::RolloutSpec;
 use vxs_export::compare::{compare, table, CompareSpec};
 use vxs_export::error::io;
@@ -112,8 +113,18 @@ struct CompareArgs {
     json: Option<PathBuf>,
 }
 
-fn main() -> Result<()> {
-    let cli = Cli::parse();
+fn main() -> ExitCode {
+    match run(Cli::parse()) {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            // The chain names the file and the reason; one line, no backtrace.
+            eprintln!("error: {e:#}");
+            ExitCode::FAILURE
+        }
+    }
+}
+
+fn run(cli: Cli) -> Result<()> {
     match cli.command {
         Some(Command::Inspect { file }) => {
             let bytes = std::fs::read(&file).map_err(io(&file))?;
