@@ -7,7 +7,7 @@
 //! with the weight matrix `[c_out, k * c_in]`.
 
 use crate::linear::{Linear, Weights};
-use crate::quant::QScratch;
+use crate::quant::{Packing, QScratch};
 
 /// One encoder convolution.
 #[derive(Clone, Copy, Debug)]
@@ -44,10 +44,12 @@ impl Conv<'_> {
                 }
             }
             _ => {
-                let (q, p, sx) = qs.load(padded);
-                // The packed view needs windows starting on a group of four.
-                let packed = step & 3 == 0 && !p.is_empty();
-                let pw = win / 4 * 2;
+                let packing = self.lin.packing();
+                let (q, p, sx) = qs.load(padded, packing);
+                // The packed view needs windows starting on a whole packing group.
+                let unit = if packing == Packing::Quads { 8 } else { 4 };
+                let packed = step.is_multiple_of(unit) && !p.is_empty();
+                let pw = win / unit * unit / 2;
                 for (j, y) in outs.enumerate() {
                     let xp = if packed {
                         p.get(j * step / 2..j * step / 2 + pw).unwrap_or(&[])

@@ -54,6 +54,195 @@ pub fn dot_packed(w: &[i8], xp: &[u32]) -> i32 {
     acc0.wrapping_add(acc1)
 }
 
+/// `(w0 . x, w1 . x)` over the first `4 * (len / 4)` weights of two rows of equal length,
+/// reading `x` packed: both rows share every input load.
+///
+/// On ARM the bulk (8 columns per iteration) is an assembly loop: 2 `LDRD` (inputs),
+/// 4 `LDR` (weights), 8 `SXTB16`, 8 `SMLAD`, `SUBS` + `BNE`, i.e. 24 instructions for 16
+/// multiply-accumulates (a hand-allocated body needs 10 registers; Rust intrinsics for the
+/// same loop spill). The rest, and every other target, goes through [`dot_packed`].
+#[inline]
+pub fn dot2_packed(w0: &[i8], w1: &[i8], xp: &[u32]) -> (i32, i32) {
+    let n = w0.len().min(w1.len()).min(2 * xp.len());
+    #[cfg(target_arch = "arm")]
+    {
+        let iters = n / 8;
+        if iters > 0 {
+            let (a0, a1) = dot2_packed_asm(w0.as_ptr(), w1.as_ptr(), xp.as_ptr(), iters);
+            let done = 8 * iters;
+            if n - done < 4 {
+                return (a0, a1);
+            }
+            let xt = xp.get(done / 2..).unwrap_or(&[]);
+            let (t0, t1) = (
+                dot_packed(w0.get(done..n).unwrap_or(&[]), xt),
+                dot_packed(w1.get(done..n).unwrap_or(&[]), xt),
+            );
+            return (a0.wrapping_add(t0), a1.wrapping_add(t1));
+        }
+    }
+    let (h0, h1) = (w0.get(..n).unwrap_or(&[]), w1.get(..n).unwrap_or(&[]));
+    (dot_packed(h0, xp), dot_packed(h1, xp))
+}
+
+/// The assembly loop of [`dot2_packed`]: `iters` times 8 columns of two rows.
+///
+/// The caller guarantees `8 * iters` readable bytes at `p0` and at `p1` and `4 * iters`
+/// words at `xp` (which is word-aligned, as `LDRD` needs).
+#[cfg(target_arch = "arm")]
+#[inline(always)]
+fn dot2_packed_asm(p0: *const i8, p1: *const i8, xp: *const u32, iters: usize) -> (i32, i32) {
+    let (mut a0, mut a1) = (0i32, 0i32);
+    // SAFETY: by the caller's guarantee every load stays inside its slice (each iteration
+    // reads 8 bytes of each row and 16 bytes of `xp`, post-incrementing the pointers, which
+    // are copies). Unaligned LDR is allowed on ARMv7E-M; LDRD reads the aligned `xp`.
+    // The loop only reads memory and touches no stack.
+    unsafe {
+        core::arch::asm!(
+            "2:",
+            "ldrd {x0}, {x1}, [{xp}], #8",
+            "ldr {w}, [{p0}], #4",
+            "sxtb16 {t}, {w}",
+            "smlad {a0}, {t}, {x0}, {a0}",
+            "sxtb16 {t}, {w}, ror #8",
+            "smlad {a0}, {t}, {x1}, {a0}",
+            "ldr {w}, [{p1}], #4",
+            "sxtb16 {t}, {w}",
+            "smlad {a1}, {t}, {x0}, {a1}",
+            "sxtb16 {t}, {w}, ror #8",
+            "smlad {a1}, {t}, {x1}, {a1}",
+            "ldrd {x0}, {x1}, [{xp}], #8",
+            "ldr {w}, [{p0}], #4",
+            "sxtb16 {t}, {w}",
+            "smlad {a0}, {t}, {x0}, {a0}",
+            "sxtb16 {t}, {w}, ror #8",
+            "smlad {a0}, {t}, {x1}, {a0}",
+            "ldr {w}, [{p1}], #4",
+            "sxtb16 {t}, {w}",
+            "smlad {a1}, {t}, {x0}, {a1}",
+            "sxtb16 {t}, {w}, ror #8",
+            "smlad {a1}, {t}, {x1}, {a1}",
+            "subs {n}, {n}, #1",
+            "bne 2b",
+            xp = inout(reg) xp => _,
+            p0 = inout(reg) p0 => _,
+            p1 = inout(reg) p1 => _,
+            n = inout(reg) iters => _,
+            a0 = inout(reg) a0,
+            a1 = inout(reg) a1,
+            x0 = out(reg) _,
+            x1 = out(reg) _,
+            w = out(reg) _,
+            t = out(reg) _,
+            options(nostack, readonly),
+        );
+    }
+    (a0, a1)
+}
+
+/// Packs int8 activations for the int4 kernel: per 8 inputs four words
+/// `(x0, x4) (x2, x6) (x1, x5) (x3, x7)`, the order in which `SXTB16` takes the nibbles of
+/// one 32-bit word of int4 weights apart (see [`dot2_i4_block`]).
+pub fn pack_quads(q: &[i8], out: &mut [u32]) {
+    for (x, o) in q.chunks_exact(8).zip(out.chunks_exact_mut(4)) {
+        if let ([x0, x1, x2, x3, x4, x5, x6, x7], [a, b, c, d]) = (x, o) {
+            *a = half(*x0) | (half(*x4) << 16);
+            *b = half(*x2) | (half(*x6) << 16);
+            *c = half(*x1) | (half(*x5) << 16);
+            *d = half(*x3) | (half(*x7) << 16);
+        }
+    }
+}
+
+/// Bytes of one int4 block (32 weights).
+pub const I4_BLOCK_BYTES: usize = 16;
+/// Packed words ([`pack_quads`]) of one int4 block's 32 inputs.
+pub const I4_BLOCK_WORDS: usize = 16;
+
+/// Integer dot products of one block of 32 int4 weights (16 bytes, low nibble first) of two
+/// rows with 32 inputs packed by [`pack_quads`].
+///
+/// A weight word holds 8 nibbles; `(w << 4) & 0xF0F0_F0F0` and `w & 0xF0F0_F0F0` move them
+/// into the high half of each byte so `SXTB16` sign-extends `16 * w`: the sums come out
+/// times 16 and are shifted back (exact: every term is a multiple of 16).
+#[inline(always)]
+pub fn dot2_i4_block(
+    w0: &[u8; I4_BLOCK_BYTES],
+    w1: &[u8; I4_BLOCK_BYTES],
+    xp: &[u32; I4_BLOCK_WORDS],
+) -> (i32, i32) {
+    #[cfg(target_arch = "arm")]
+    {
+        let (mut a0, mut a1) = (0i32, 0i32);
+        // SAFETY: reads exactly the 16 bytes of `w0` and of `w1` and the 64 bytes of `xp`
+        // (word-aligned, for LDRD) through post-incremented copies of their pointers; no
+        // stack, no writes.
+        unsafe {
+            core::arch::asm!(
+                ".rept 4",
+                "ldr {w0}, [{p0}], #4",
+                "ldr {w1}, [{p1}], #4",
+                "ldrd {x0}, {x1}, [{xp}], #8",
+                "lsl {t}, {w0}, #4",
+                "and {t}, {t}, #0xF0F0F0F0",
+                "sxtb16 {u}, {t}",
+                "smlad {a0}, {u}, {x0}, {a0}",
+                "sxtb16 {u}, {t}, ror #8",
+                "smlad {a0}, {u}, {x1}, {a0}",
+                "lsl {t}, {w1}, #4",
+                "and {t}, {t}, #0xF0F0F0F0",
+                "sxtb16 {u}, {t}",
+                "smlad {a1}, {u}, {x0}, {a1}",
+                "sxtb16 {u}, {t}, ror #8",
+                "smlad {a1}, {u}, {x1}, {a1}",
+                "ldrd {x0}, {x1}, [{xp}], #8",
+                "and {t}, {w0}, #0xF0F0F0F0",
+                "sxtb16 {u}, {t}",
+                "smlad {a0}, {u}, {x0}, {a0}",
+                "sxtb16 {u}, {t}, ror #8",
+                "smlad {a0}, {u}, {x1}, {a0}",
+                "and {t}, {w1}, #0xF0F0F0F0",
+                "sxtb16 {u}, {t}",
+                "smlad {a1}, {u}, {x0}, {a1}",
+                "sxtb16 {u}, {t}, ror #8",
+                "smlad {a1}, {u}, {x1}, {a1}",
+                ".endr",
+                p0 = inout(reg) w0.as_ptr() => _,
+                p1 = inout(reg) w1.as_ptr() => _,
+                xp = inout(reg) xp.as_ptr() => _,
+                a0 = inout(reg) a0,
+                a1 = inout(reg) a1,
+                w0 = out(reg) _,
+                w1 = out(reg) _,
+                x0 = out(reg) _,
+                x1 = out(reg) _,
+                t = out(reg) _,
+                u = out(reg) _,
+                options(nostack, readonly),
+            );
+        }
+        (a0 >> 4, a1 >> 4)
+    }
+    #[cfg(not(target_arch = "arm"))]
+    {
+        let mut a = [0i32; 2];
+        for (acc, w) in a.iter_mut().zip([w0, w1]) {
+            for (wc, xc) in w.chunks_exact(4).zip(xp.chunks_exact(4)) {
+                if let ([b0, b1, b2, b3], &[x04, x26, x15, x37]) = (wc, xc) {
+                    let wv = u32::from_le_bytes([*b0, *b1, *b2, *b3]);
+                    let lo = (wv << 4) & 0xF0F0_F0F0;
+                    let hi = wv & 0xF0F0_F0F0;
+                    *acc = smlad(sxtb16(lo), x04, *acc);
+                    *acc = smlad(sxtb16_ror8(lo), x26, *acc);
+                    *acc = smlad(sxtb16(hi), x15, *acc);
+                    *acc = smlad(sxtb16_ror8(hi), x37, *acc);
+                }
+            }
+        }
+        (a[0] >> 4, a[1] >> 4)
+    }
+}
+
 #[cfg(target_arch = "arm")]
 #[inline(always)]
 fn sxtb16(x: u32) -> u32 {
@@ -129,6 +318,52 @@ mod tests {
             pack_pairs(&x, &mut xp);
             let want: i32 = w.iter().zip(&x).map(|(&a, &b)| a as i32 * b as i32).sum();
             assert_eq!(dot_packed(&w, &xp), want, "n = {n}");
+        }
+    }
+
+    #[test]
+    fn two_row_dot_equals_plain_dot() {
+        let mut s = 11u32;
+        let mut r = || {
+            s = s.wrapping_mul(1_664_525).wrapping_add(1_013_904_223);
+            (s >> 24) as u8 as i8
+        };
+        for n in [0usize, 4, 8, 12, 16, 20, 160, 11520] {
+            let w: Vec<i8> = (0..2 * n).map(|_| r()).collect();
+            let x: Vec<i8> = (0..n).map(|_| r()).collect();
+            let mut xp = vec![0u32; n / 2];
+            pack_pairs(&x, &mut xp);
+            let (w0, w1) = w.split_at(n);
+            let plain =
+                |w: &[i8]| -> i32 { w.iter().zip(&x).map(|(&a, &b)| a as i32 * b as i32).sum() };
+            assert_eq!(dot2_packed(w0, w1, &xp), (plain(w0), plain(w1)), "n = {n}");
+        }
+    }
+
+    #[test]
+    fn int4_block_equals_plain_dot() {
+        let mut s = 5u32;
+        let mut r = || {
+            s = s.wrapping_mul(1_664_525).wrapping_add(1_013_904_223);
+            s >> 8
+        };
+        for _ in 0..50 {
+            let v: Vec<i32> = (0..64).map(|_| (r() % 15) as i32 - 7).collect();
+            let mut x: Vec<i8> = (0..32).map(|_| (r() % 255) as i32 as u8 as i8).collect();
+            x[0] = -128;
+            let bytes: Vec<u8> = v
+                .chunks_exact(2)
+                .map(|p| (p[0] as u8 & 0xF) | ((p[1] as u8 & 0xF) << 4))
+                .collect();
+            let mut xp = [0u32; I4_BLOCK_WORDS];
+            pack_quads(&x, &mut xp);
+            let w0: [u8; 16] = bytes[..16].try_into().unwrap();
+            let w1: [u8; 16] = bytes[16..].try_into().unwrap();
+            let plain = |v: &[i32]| -> i32 { v.iter().zip(&x).map(|(&a, &b)| a * b as i32).sum() };
+            assert_eq!(
+                dot2_i4_block(&w0, &w1, &xp),
+                (plain(&v[..32]), plain(&v[32..]))
+            );
         }
     }
 }

@@ -12,7 +12,8 @@ pub enum Error {
     Truncated,
     /// The file does not start with [`crate::format::MAGIC`].
     BadMagic,
-    /// The file's format version is not [`crate::format::FORMAT_VERSION`].
+    /// The file's format version is not one this runtime reads
+    /// ([`crate::format::FORMAT_VERSION`] to [`crate::format::LATEST_FORMAT_VERSION`]).
     Version,
     /// The CRC-32 at the end of the file does not match its contents.
     Crc,
@@ -26,7 +27,8 @@ pub enum Error {
     UnexpectedTensor,
     /// A tensor's shape disagrees with the architecture.
     TensorShape,
-    /// A tensor's precision is not allowed for it (biases and scales are always f32).
+    /// A tensor's precision is not allowed for it (biases and scales are always f32), or
+    /// needs a newer format version than the file declares.
     TensorPrecision,
     /// A tensor's byte range or scale range is outside the payload or has the wrong length.
     TensorBounds,

@@ -10,8 +10,14 @@ use crate::arch::Arch;
 /// First eight bytes of every model file.
 pub const MAGIC: [u8; 8] = *b"VXSMODEL";
 
-/// Format version written after the magic (little-endian u32).
+/// Format version written after the magic (little-endian u32) by files that use only
+/// version-1 features: every such file is byte-identical to what earlier runtimes wrote.
 pub const FORMAT_VERSION: u32 = 1;
+
+/// Newest format version this runtime reads and writes. Version 2 adds
+/// [`Precision::Int4G64`]; the writer puts 2 in a file only when a tensor uses it, and the
+/// loader reads versions [`FORMAT_VERSION`] to `LATEST_FORMAT_VERSION`.
+pub const LATEST_FORMAT_VERSION: u32 = 2;
 
 /// Bytes before the header: magic, version, header length.
 pub const PREAMBLE_LEN: usize = 16;
@@ -19,8 +25,11 @@ pub const PREAMBLE_LEN: usize = 16;
 /// Alignment (bytes) of the payload start and of every tensor block inside it.
 pub const ALIGN: usize = 16;
 
-/// Number of input values sharing one int4 scale.
+/// Number of input values sharing one int4 scale in [`Precision::Int4`].
 pub const INT4_GROUP: usize = 32;
+
+/// Number of input values sharing one f16 scale in [`Precision::Int4G64`].
+pub const INT4_G64_GROUP: usize = 64;
 
 /// Largest number of tensors a header may list.
 pub const MAX_TENSORS: usize = 96;
@@ -36,6 +45,29 @@ pub enum Precision {
     /// Signed 4-bit in `-7..=7`, two per byte (low nibble first), groups of
     /// [`INT4_GROUP`] inputs with one f32 scale each; rows padded to whole groups.
     Int4,
+    /// Format version 2: int4 as [`Precision::Int4`] but in groups of [`INT4_G64_GROUP`]
+    /// inputs with one IEEE 754 half-precision (f16) scale each: 4.25 bits per weight
+    /// instead of 5, which is what lets the paper policy fit a 2 MB flash part.
+    Int4G64,
+}
+
+impl Precision {
+    /// The oldest format version that can hold a tensor of this precision.
+    pub const fn min_version(self) -> u32 {
+        match self {
+            Precision::Int4G64 => 2,
+            _ => FORMAT_VERSION,
+        }
+    }
+
+    /// `(inputs per group, f16 scales)` for the int4 precisions, `None` otherwise.
+    pub const fn int4_layout(self) -> Option<(usize, bool)> {
+        match self {
+            Precision::Int4 => Some((INT4_GROUP, false)),
+            Precision::Int4G64 => Some((INT4_G64_GROUP, true)),
+            _ => None,
+        }
+    }
 }
 
 /// Which optional heads a file carries (the encoder, posterior, GRU and actor are always there).
@@ -79,7 +111,7 @@ pub struct TensorEntry<'a> {
     pub offset: u32,
     /// Byte length of the values.
     pub len: u32,
-    /// Byte offset of the f32 scales (0 for f32 tensors).
+    /// Byte offset of the scales (f32, or f16 for [`Precision::Int4G64`]; 0 for f32 tensors).
     pub scale_offset: u32,
     /// Byte length of the scales (0 for f32 tensors).
     pub scale_len: u32,
@@ -103,19 +135,21 @@ pub const fn data_len(p: Precision, rows: usize, cols: usize) -> usize {
         Precision::F32 => rows * cols * 4,
         Precision::Int8 => rows * cols,
         Precision::Int4 => rows * int4_groups(cols) * (INT4_GROUP / 2),
+        Precision::Int4G64 => rows * cols.div_ceil(INT4_G64_GROUP) * (INT4_G64_GROUP / 2),
     }
 }
 
-/// Bytes of f32 scales one weight matrix carries.
+/// Bytes of scales one weight matrix carries.
 pub const fn scale_len(p: Precision, rows: usize, cols: usize) -> usize {
     match p {
         Precision::F32 => 0,
         Precision::Int8 => rows * 4,
         Precision::Int4 => rows * int4_groups(cols) * 4,
+        Precision::Int4G64 => rows * cols.div_ceil(INT4_G64_GROUP) * 2,
     }
 }
 
-/// Number of int4 groups per row.
+/// Number of [`Precision::Int4`] groups per row.
 pub const fn int4_groups(cols: usize) -> usize {
     cols.div_ceil(INT4_GROUP)
 }

@@ -27,6 +27,7 @@ mod dsp;
 mod error;
 pub mod format;
 mod gru;
+mod half;
 mod layout;
 mod linear;
 mod mlp;

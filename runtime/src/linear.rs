@@ -6,8 +6,50 @@
 use faer::linalg::matmul::matmul;
 use faer::{Accum, ColMut, ColRef, MatRef, Par};
 
-use crate::format::INT4_GROUP;
-use crate::quant::QScratch;
+use crate::dsp::{dot2_i4_block, dot2_packed, I4_BLOCK_BYTES, I4_BLOCK_WORDS};
+use crate::quant::{Packing, QScratch};
+
+/// Inputs per int4 block: the unit of the int4 kernels (every group is whole blocks).
+const I4_BLOCK: usize = 32;
+
+/// Per-group scales of an int4 matrix, as the file stores them.
+#[derive(Clone, Copy, Debug)]
+pub(crate) enum Scales<'a> {
+    /// f32 values (format version 1).
+    F32(&'a [f32]),
+    /// IEEE 754 half-precision bit patterns (format version 2).
+    F16(&'a [u16]),
+}
+
+impl<'a> Scales<'a> {
+    /// Bytes the scales take.
+    pub fn bytes(&self) -> usize {
+        match self {
+            Scales::F32(s) => 4 * s.len(),
+            Scales::F16(s) => 2 * s.len(),
+        }
+    }
+
+    /// The `n` scales from `start` (fewer if out of range; shapes are checked at load).
+    fn range(&self, start: usize, n: usize) -> Scales<'a> {
+        fn sub<T>(s: &[T], start: usize, n: usize) -> &[T] {
+            s.get(start..start + n).unwrap_or(&[])
+        }
+        match *self {
+            Scales::F32(s) => Scales::F32(sub(s, start, n)),
+            Scales::F16(s) => Scales::F16(sub(s, start, n)),
+        }
+    }
+
+    /// Scale `i` as f32 (0 when out of range).
+    #[inline(always)]
+    fn get(&self, i: usize) -> f32 {
+        match self {
+            Scales::F32(s) => s.get(i).copied().unwrap_or(0.0),
+            Scales::F16(s) => s.get(i).map_or(0.0, |&h| crate::half::f16_to_f32(h)),
+        }
+    }
+}
 
 /// A weight matrix in one of the file's precisions, rows contiguous.
 #[derive(Clone, Copy, Debug)]
@@ -16,8 +58,12 @@ pub(crate) enum Weights<'a> {
     F32(&'a [f32]),
     /// `rows * cols` values and one scale per row.
     Int8 { q: &'a [i8], scales: &'a [f32] },
-    /// `rows * groups * 16` bytes and `rows * groups` scales.
-    Int4 { q: &'a [u8], scales: &'a [f32] },
+    /// `rows * groups * group / 2` bytes and `rows * groups` scales, `group` a multiple of 32.
+    Int4 {
+        q: &'a [u8],
+        scales: Scales<'a>,
+        group: usize,
+    },
 }
 
 /// A dense layer; shapes were checked against the [`crate::Arch`] when the model loaded.
@@ -36,7 +82,16 @@ impl<'a> Linear<'a> {
         b + match self.w {
             Weights::F32(w) => w.len() * 4,
             Weights::Int8 { q, scales } => q.len() + scales.len() * 4,
-            Weights::Int4 { q, scales } => q.len() + scales.len() * 4,
+            Weights::Int4 { q, scales, .. } => q.len() + scales.bytes(),
+        }
+    }
+
+    /// How the quantised input must be packed for this layer's integer kernel.
+    pub fn packing(&self) -> Packing {
+        match self.w {
+            Weights::F32(_) => Packing::None,
+            Weights::Int8 { .. } => Packing::Pairs,
+            Weights::Int4 { .. } => Packing::Quads,
         }
     }
 
@@ -49,7 +104,7 @@ impl<'a> Linear<'a> {
         match self.w {
             Weights::F32(w) => self.forward_f32(w, x, y),
             _ => {
-                let (q, p, sx) = qs.load(x);
+                let (q, p, sx) = qs.load(x, self.packing());
                 self.forward_q(q, p, sx, y)
             }
         }
@@ -82,7 +137,8 @@ impl<'a> Linear<'a> {
     }
 
     /// Integer product on an already quantised input `xq` (scale `sx`); `xp` is its SMLAD
-    /// packing (used on ARM when it covers every whole group of four inputs, else empty).
+    /// packing in this layer's [`Linear::packing`] (int8: used when it covers every whole
+    /// group of four inputs; int4: every whole group of eight; else empty).
     pub fn forward_q(&self, xq: &[i8], xp: &[u32], sx: f32, y: &mut [f32]) -> usize {
         // Hosts built with `std` pick an AVX2 copy of the same loops at run time (integer
         // sums are exact, so the result is bit-identical).
@@ -110,29 +166,83 @@ impl<'a> Linear<'a> {
         match self.w {
             Weights::F32(_) => {}
             Weights::Int8 { q, scales } => {
-                let rows = q.chunks_exact(self.cols.max(1));
-                let n4 = self.cols / 4 * 4;
+                let cols = self.cols;
+                let n4 = cols / 4 * 4;
                 let packed = xp.len() == n4 / 2 && n4 > 0;
-                let (_, xtail) = xq.split_at(n4.min(xq.len()));
-                for (((yo, row), &s), &b) in y.iter_mut().zip(rows).zip(scales).zip(self.b) {
-                    let dot = if packed {
-                        let (wh, wt) = row.split_at(n4.min(row.len()));
-                        crate::dsp::dot_packed(wh, xp) + dot_i8(wt, xtail)
-                    } else {
-                        dot_i8(row, xq)
-                    };
-                    *yo = dot as f32 * (s * sx) + b;
-                    done += self.cols;
+                let xtail = xq.get(n4..).unwrap_or(&[]);
+                let pairs = y
+                    .chunks_mut(2)
+                    .zip(q.chunks(2 * cols.max(1)))
+                    .zip(scales.chunks(2))
+                    .zip(self.b.chunks(2));
+                for (((yc, wc), sc), bc) in pairs {
+                    let (r0, r1) = wc.split_at(cols.min(wc.len()));
+                    match (&mut *yc, sc, bc) {
+                        ([y0, y1], [s0, s1], [b0, b1]) if packed && r1.len() == cols => {
+                            let (h0, t0) = r0.split_at(n4);
+                            let (h1, t1) = r1.split_at(n4);
+                            let (mut d0, mut d1) = dot2_packed(h0, h1, xp);
+                            if !xtail.is_empty() {
+                                d0 = d0.wrapping_add(dot_i8(t0, xtail));
+                                d1 = d1.wrapping_add(dot_i8(t1, xtail));
+                            }
+                            *y0 = d0 as f32 * (s0 * sx) + b0;
+                            *y1 = d1 as f32 * (s1 * sx) + b1;
+                            done += 2 * cols;
+                        }
+                        _ => {
+                            for ((yo, row), (&s, &b)) in yc
+                                .iter_mut()
+                                .zip(wc.chunks_exact(cols.max(1)))
+                                .zip(sc.iter().zip(bc))
+                            {
+                                let dot = if packed {
+                                    let (wh, wt) = row.split_at(n4.min(row.len()));
+                                    crate::dsp::dot_packed(wh, xp).wrapping_add(dot_i8(wt, xtail))
+                                } else {
+                                    dot_i8(row, xq)
+                                };
+                                *yo = dot as f32 * (s * sx) + b;
+                                done += cols;
+                            }
+                        }
+                    }
                 }
             }
-            Weights::Int4 { q, scales } => {
-                let groups = self.cols.div_ceil(INT4_GROUP);
-                let row_bytes = groups * (INT4_GROUP / 2);
-                let rows = q.chunks_exact(row_bytes.max(1));
-                let srows = scales.chunks_exact(groups.max(1));
-                for (((yo, row), srow), &b) in y.iter_mut().zip(rows).zip(srows).zip(self.b) {
-                    *yo = dot_i4(row, srow, xq) * sx + b;
-                    done += self.cols;
+            Weights::Int4 { q, scales, group } => {
+                let cols = self.cols;
+                let group = group.max(I4_BLOCK);
+                let groups = cols.div_ceil(group);
+                let row_bytes = groups * group / 2;
+                let packed = xp.len() == cols / 8 * 4 && !xp.is_empty();
+                let pairs = y
+                    .chunks_mut(2)
+                    .zip(q.chunks(2 * row_bytes.max(1)))
+                    .zip(self.b.chunks(2))
+                    .enumerate();
+                for (i, ((yc, wc), bc)) in pairs {
+                    let (r0, r1) = wc.split_at(row_bytes.min(wc.len()));
+                    let s0 = scales.range(2 * i * groups, groups);
+                    let s1 = scales.range((2 * i + 1) * groups, groups);
+                    match (&mut *yc, bc) {
+                        ([y0, y1], [b0, b1]) if packed && r1.len() == row_bytes => {
+                            let (d0, d1) = dot2_i4(r0, r1, s0, s1, xq, xp, group);
+                            *y0 = d0 * sx + b0;
+                            *y1 = d1 * sx + b1;
+                            done += 2 * cols;
+                        }
+                        _ => {
+                            for ((yo, row), (k, &b)) in yc
+                                .iter_mut()
+                                .zip(wc.chunks_exact(row_bytes.max(1)))
+                                .zip(bc.iter().enumerate())
+                            {
+                                let s = if k == 0 { s0 } else { s1 };
+                                *yo = dot_i4(row, s, xq, group) * sx + b;
+                                done += cols;
+                            }
+                        }
+                    }
                 }
             }
         }
@@ -167,40 +277,214 @@ fn dot_i8(w: &[i8], x: &[i8]) -> i32 {
     acc.iter().sum::<i32>() + tail
 }
 
-/// Grouped int4 dot product: integer sum per group of 32, then one f32 multiply per group.
+/// Grouped int4 dot product: integer sum per group, then one f32 multiply per group.
 #[inline(always)]
-fn dot_i4(w: &[u8], scales: &[f32], x: &[i8]) -> f32 {
+fn dot_i4(w: &[u8], scales: Scales<'_>, x: &[i8], group: usize) -> f32 {
     let mut total = 0.0f32;
-    let half = INT4_GROUP / 2;
-    let wg = w.chunks_exact(half);
-    let mut xg = x.chunks(INT4_GROUP);
-    for (wb, &s) in wg.zip(scales) {
-        let Some(xb) = xg.next() else { break };
+    let mut xg = x.chunks(group.max(1));
+    for (g, wg) in w.chunks_exact((group / 2).max(1)).enumerate() {
+        let Some(xgv) = xg.next() else { break };
         let mut acc = 0i32;
-        if xb.len() == INT4_GROUP {
-            let mut lanes = [0i32; 16];
-            for ((l, &byte), xp) in lanes.iter_mut().zip(wb).zip(xb.chunks_exact(2)) {
-                let (lo, hi) = nibbles(byte);
-                if let [x0, x1] = *xp {
-                    *l = (lo as i16 as i32) * (x0 as i16 as i32)
-                        + (hi as i16 as i32) * (x1 as i16 as i32);
-                }
-            }
-            acc = lanes.iter().sum();
-        } else {
-            for (i, &xi) in xb.iter().enumerate() {
-                let byte = wb.get(i / 2).copied().unwrap_or(0);
-                let (lo, hi) = nibbles(byte);
-                acc += if i % 2 == 0 { lo } else { hi } * xi as i32;
-            }
+        for (wb, xb) in wg.chunks_exact(I4_BLOCK / 2).zip(xgv.chunks(I4_BLOCK)) {
+            acc = acc.wrapping_add(block_i4(wb, xb));
         }
-        total += acc as f32 * s;
+        total += acc as f32 * scales.get(g);
     }
     total
+}
+
+/// One block of up to 32 int4 weights (16 bytes) times int8 inputs.
+#[inline(always)]
+fn block_i4(wb: &[u8], xb: &[i8]) -> i32 {
+    if xb.len() == I4_BLOCK {
+        let mut lanes = [0i32; 16];
+        for ((l, &byte), xp) in lanes.iter_mut().zip(wb).zip(xb.chunks_exact(2)) {
+            let (lo, hi) = nibbles(byte);
+            if let [x0, x1] = *xp {
+                *l = (lo as i16 as i32) * (x0 as i16 as i32)
+                    + (hi as i16 as i32) * (x1 as i16 as i32);
+            }
+        }
+        lanes.iter().sum()
+    } else {
+        let mut acc = 0i32;
+        for (i, &xi) in xb.iter().enumerate() {
+            let byte = wb.get(i / 2).copied().unwrap_or(0);
+            let (lo, hi) = nibbles(byte);
+            acc += if i % 2 == 0 { lo } else { hi } * xi as i32;
+        }
+        acc
+    }
+}
+
+/// Two rows of grouped int4 weights against one input packed by [`crate::dsp::pack_quads`]:
+/// every whole block of 32 inputs goes through the SMLAD kernel; a block that the packing
+/// does not cover (the last, partial one) through [`block_i4`] on `xq`. Same integer sums
+/// and the same f32 operations in the same order as [`dot_i4`], so bit-identical results.
+#[inline(always)]
+fn dot2_i4(
+    r0: &[u8],
+    r1: &[u8],
+    s0: Scales<'_>,
+    s1: Scales<'_>,
+    xq: &[i8],
+    xp: &[u32],
+    group: usize,
+) -> (f32, f32) {
+    let (mut y0, mut y1) = (0.0f32, 0.0f32);
+    let gb = group / 2;
+    let groups = r0.chunks_exact(gb).zip(r1.chunks_exact(gb));
+    for (g, (w0g, w1g)) in groups.enumerate() {
+        let (mut a0, mut a1) = (0i32, 0i32);
+        let blocks = w0g
+            .chunks_exact(I4_BLOCK_BYTES)
+            .zip(w1g.chunks_exact(I4_BLOCK_BYTES));
+        for (b, (w0b, w1b)) in blocks.enumerate() {
+            let col = g * group + b * I4_BLOCK;
+            let xb = xp.get(col / 2..col / 2 + I4_BLOCK_WORDS);
+            let full = (
+                <&[u8; I4_BLOCK_BYTES]>::try_from(w0b),
+                <&[u8; I4_BLOCK_BYTES]>::try_from(w1b),
+                xb.map(<&[u32; I4_BLOCK_WORDS]>::try_from),
+            );
+            if let (Ok(w0), Ok(w1), Some(Ok(x))) = full {
+                let (d0, d1) = dot2_i4_block(w0, w1, x);
+                a0 = a0.wrapping_add(d0);
+                a1 = a1.wrapping_add(d1);
+            } else if let Some(xs) = xq.get(col..) {
+                let xs = xs.get(..I4_BLOCK).unwrap_or(xs);
+                a0 = a0.wrapping_add(block_i4(w0b, xs));
+                a1 = a1.wrapping_add(block_i4(w1b, xs));
+            }
+        }
+        y0 += a0 as f32 * s0.get(g);
+        y1 += a1 as f32 * s1.get(g);
+    }
+    (y0, y1)
 }
 
 /// Sign-extends the two 4-bit values of a byte (low nibble first).
 #[inline(always)]
 fn nibbles(b: u8) -> (i32, i32) {
     (((b << 4) as i8 >> 4) as i32, ((b as i8) >> 4) as i32)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn rng(seed: u32) -> impl FnMut() -> u32 {
+        let mut s = seed;
+        move || {
+            s = s.wrapping_mul(1_664_525).wrapping_add(1_013_904_223);
+            s >> 8
+        }
+    }
+
+    /// The packed two-row int8 and int4 paths (the ones ARM runs) give exactly the portable
+    /// per-row paths' outputs, for odd row counts and ragged columns too.
+    #[test]
+    fn packed_layers_equal_portable() {
+        let mut r = rng(9);
+        for (rows, cols) in [
+            (1usize, 8usize),
+            (3, 12),
+            (4, 32),
+            (5, 40),
+            (6, 96),
+            (7, 100),
+            (2, 7),
+        ] {
+            let x: Vec<f32> = (0..cols).map(|_| r() as f32 / 8_388_608.0 - 1.0).collect();
+            let b: Vec<f32> = (0..rows).map(|_| r() as f32 / 8_388_608.0 - 1.0).collect();
+            let q8: Vec<i8> = (0..rows * cols)
+                .map(|_| (r() % 255) as i32 as u8 as i8)
+                .collect();
+            let s8: Vec<f32> = (0..rows)
+                .map(|_| 0.001 + (r() % 100) as f32 * 1e-4)
+                .collect();
+            let mut layers = vec![Weights::Int8 {
+                q: &q8,
+                scales: &s8,
+            }];
+            let mut store = Vec::new();
+            for group in [32usize, 64] {
+                let groups = cols.div_ceil(group);
+                let q4: Vec<u8> = (0..rows * groups * group / 2).map(|_| r() as u8).collect();
+                let s4: Vec<f32> = (0..rows * groups)
+                    .map(|_| 0.01 + (r() % 100) as f32 * 1e-3)
+                    .collect();
+                let h4: Vec<u16> = s4.iter().map(|&v| crate::half::f32_to_f16(v)).collect();
+                store.push((q4, s4, h4, group));
+            }
+            for (q4, s4, h4, group) in &store {
+                layers.push(Weights::Int4 {
+                    q: q4,
+                    scales: Scales::F32(s4),
+                    group: *group,
+                });
+                layers.push(Weights::Int4 {
+                    q: q4,
+                    scales: Scales::F16(h4),
+                    group: *group,
+                });
+            }
+            for w in layers {
+                let lin = Linear {
+                    rows,
+                    cols,
+                    w,
+                    b: &b,
+                };
+                let (mut q1, mut p1) = (vec![0i8; cols], vec![0u32; cols / 2]);
+                let (mut q2, mut p2) = (vec![0i8; cols], Vec::<u32>::new());
+                let (mut y1, mut y2) = (vec![0.0; rows], vec![0.0; rows]);
+                let m1 = lin.forward(
+                    &x,
+                    &mut y1,
+                    &mut QScratch {
+                        q: &mut q1,
+                        p: &mut p1,
+                    },
+                );
+                let m2 = lin.forward(
+                    &x,
+                    &mut y2,
+                    &mut QScratch {
+                        q: &mut q2,
+                        p: &mut p2,
+                    },
+                );
+                assert_eq!(y1, y2, "{rows} x {cols} {w:?}");
+                assert_eq!((m1, m2), (rows * cols, rows * cols));
+                // And against a plain dequantised dot product (loose: activation rounding).
+                let (_, _, sx) = QScratch {
+                    q: &mut q1,
+                    p: &mut p1,
+                }
+                .load(&x, Packing::None);
+                for (ro, (yv, bv)) in y1.iter().zip(&b).enumerate() {
+                    let mut want = *bv;
+                    for (c, xv) in q1.iter().enumerate() {
+                        let wv = match w {
+                            Weights::Int8 { q, scales } => q[ro * cols + c] as f32 * scales[ro],
+                            Weights::Int4 { q, scales, group } => {
+                                let groups = cols.div_ceil(group);
+                                let byte = q[ro * groups * group / 2 + c / 2];
+                                let (lo, hi) = nibbles(byte);
+                                let n = if c % 2 == 0 { lo } else { hi };
+                                n as f32 * scales.get(ro * groups + c / group)
+                            }
+                            Weights::F32(_) => unreachable!(),
+                        };
+                        want += wv * (*xv as f32 * sx);
+                    }
+                    assert!(
+                        (yv - want).abs() <= 1e-4 * (1.0 + want.abs()),
+                        "{yv} vs {want}"
+                    );
+                }
+            }
+        }
+    }
 }

@@ -6,10 +6,11 @@ use crate::crc::crc32;
 use crate::error::Error;
 use crate::format::{
     data_len, head_slot, scale_len, slot_of, slot_spec, Head, Header, Heads, Precision, ALIGN,
-    FORMAT_VERSION, MAGIC, MAX_HEAD_LAYERS, PREAMBLE_LEN, SLOTS,
+    FORMAT_VERSION, INT4_G64_GROUP, INT4_GROUP, LATEST_FORMAT_VERSION, MAGIC, MAX_HEAD_LAYERS,
+    PREAMBLE_LEN, SLOTS,
 };
 use crate::layout::Layout;
-use crate::linear::{Linear, Weights};
+use crate::linear::{Linear, Scales, Weights};
 use crate::mlp::Mlp;
 
 #[cfg(target_endian = "big")]
@@ -48,7 +49,8 @@ impl<'a> Model<'a> {
         if pre.get(..8) != Some(&MAGIC[..]) {
             return Err(Error::BadMagic);
         }
-        if read_u32(pre, 8)? != FORMAT_VERSION {
+        let version = read_u32(pre, 8)?;
+        if !(FORMAT_VERSION..=LATEST_FORMAT_VERSION).contains(&version) {
             return Err(Error::Version);
         }
         let header_len = read_u32(pre, 12)? as usize;
@@ -72,10 +74,10 @@ impl<'a> Model<'a> {
         }
         let payload_start = header_end.div_ceil(ALIGN) * ALIGN;
         let payload = body.get(payload_start..).ok_or(Error::Truncated)?;
-        Self::resolve(header, payload)
+        Self::resolve(header, payload, version)
     }
 
-    fn resolve(header: Header<'a>, payload: &'a [u8]) -> Result<Self, Error> {
+    fn resolve(header: Header<'a>, payload: &'a [u8], version: u32) -> Result<Self, Error> {
         let arch = header.arch;
         let heads = header.heads;
         check_arch(&arch)?;
@@ -90,7 +92,7 @@ impl<'a> Model<'a> {
             if t.rows as usize != rows || t.cols as usize != cols {
                 return Err(Error::TensorShape);
             }
-            if !is_weight && t.precision != Precision::F32 {
+            if !is_weight && t.precision != Precision::F32 || t.precision.min_version() > version {
                 return Err(Error::TensorPrecision);
             }
             if t.len as usize != data_len(t.precision, rows, cols)
@@ -107,7 +109,21 @@ impl<'a> Model<'a> {
                 },
                 Precision::Int4 => Weights::Int4 {
                     q: data,
-                    scales: finite(as_f32(range(payload, t.scale_offset, t.scale_len)?)?)?,
+                    scales: Scales::F32(finite(as_f32(range(
+                        payload,
+                        t.scale_offset,
+                        t.scale_len,
+                    )?)?)?),
+                    group: INT4_GROUP,
+                },
+                Precision::Int4G64 => Weights::Int4 {
+                    q: data,
+                    scales: Scales::F16(finite_f16(as_u16(range(
+                        payload,
+                        t.scale_offset,
+                        t.scale_len,
+                    )?)?)?),
+                    group: INT4_G64_GROUP,
                 },
             };
             *cell = Some(w);
@@ -200,6 +216,10 @@ impl<'a> Model<'a> {
         match self.enc_fc.w {
             Weights::F32(_) => Precision::F32,
             Weights::Int8 { .. } => Precision::Int8,
+            Weights::Int4 {
+                scales: Scales::F16(_),
+                ..
+            } => Precision::Int4G64,
             Weights::Int4 { .. } => Precision::Int4,
         }
     }
@@ -259,6 +279,26 @@ fn as_f32(b: &[u8]) -> Result<&[f32], Error> {
     // checked above), every bit pattern is a valid f32, the target is little-endian (checked
     // at compile time, matching the file's byte order), and the result borrows `b`'s lifetime.
     Ok(unsafe { core::slice::from_raw_parts(b.as_ptr().cast::<f32>(), b.len() / 4) })
+}
+
+fn as_u16(b: &[u8]) -> Result<&[u16], Error> {
+    if b.is_empty() {
+        return Ok(&[]);
+    }
+    if (b.as_ptr() as usize) & 1 != 0 || b.len() & 1 != 0 {
+        return Err(Error::Misaligned);
+    }
+    // SAFETY: as `as_f32`, for the 2-byte alignment and size of u16.
+    Ok(unsafe { core::slice::from_raw_parts(b.as_ptr().cast::<u16>(), b.len() / 2) })
+}
+
+/// f16 bit patterns with an all-ones exponent are infinities or NaN.
+fn finite_f16(v: &[u16]) -> Result<&[u16], Error> {
+    if v.iter().all(|h| h & 0x7c00 != 0x7c00) {
+        Ok(v)
+    } else {
+        Err(Error::NonFiniteWeight)
+    }
 }
 
 fn as_i8(b: &[u8]) -> &[i8] {

@@ -22,6 +22,18 @@ pub fn quantize(x: &[f32], q: &mut [i8]) -> f32 {
     scale
 }
 
+/// How a layer's integer kernel wants its quantised input packed (see `crate::dsp`).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Packing {
+    /// No packing (f32 layers).
+    None,
+    /// int8 weights: per 4 inputs `(x0, x2) (x1, x3)` ([`crate::dsp::pack_pairs`]).
+    Pairs,
+    /// int4 weights: per 8 inputs `(x0, x4) (x2, x6) (x1, x5) (x3, x7)`
+    /// ([`crate::dsp::pack_quads`]).
+    Quads,
+}
+
 /// Scratch for quantised activations: int8 values and, on ARM, their SMLAD packing.
 pub struct QScratch<'s> {
     /// One int8 per input value.
@@ -32,19 +44,25 @@ pub struct QScratch<'s> {
 
 impl QScratch<'_> {
     /// Quantises `x`; returns `(q, packed, scale)` views of the first `x.len()` values.
-    /// The packing is only done where the DSP kernel uses it (ARM); elsewhere it is empty.
-    pub fn load(&mut self, x: &[f32]) -> (&[i8], &[u32], f32) {
+    /// The packing is only done where the DSP kernels use it (ARM); elsewhere it is empty.
+    pub fn load(&mut self, x: &[f32], packing: Packing) -> (&[i8], &[u32], f32) {
         let n = x.len().min(self.q.len());
         let (q, _) = self.q.split_at_mut(n);
         let sx = quantize(x, q);
         // Unit tests pack on the host too so the DSP path is checked against the portable one.
-        let words = if cfg!(any(target_arch = "arm", test)) {
-            (n / 4 * 2).min(self.p.len())
-        } else {
-            0
-        };
+        let words = match packing {
+            _ if !cfg!(any(target_arch = "arm", test)) => 0,
+            Packing::None => 0,
+            Packing::Pairs => n / 4 * 2,
+            Packing::Quads => n / 8 * 4,
+        }
+        .min(self.p.len());
         let (p, _) = self.p.split_at_mut(words);
-        crate::dsp::pack_pairs(q, p);
+        match packing {
+            Packing::Pairs => crate::dsp::pack_pairs(q, p),
+            Packing::Quads => crate::dsp::pack_quads(q, p),
+            Packing::None => {}
+        }
         (q, p, sx)
     }
 }

@@ -3,7 +3,8 @@
 //!
 //! Re-layouts done here: conv weights `[out, in, k]` -> `[out, k * in]` (channels-last
 //! windows), `enc.fc` columns from channel-major `c * L + l` to channels-last `l * C + c`.
-//! Quantisation done here: int8 per output row, int4 per group of 32 inputs.
+//! Quantisation done here: int8 per output row, int4 per group of 32 inputs (f32 scales) or
+//! of 64 inputs (f16 scales, format version 2).
 
 use std::collections::BTreeMap;
 use std::string::{String, ToString};
@@ -13,8 +14,8 @@ use std::vec::Vec;
 use crate::arch::{Arch, ArchError, ENC_LAYERS};
 use crate::crc::crc32;
 use crate::format::{
-    data_len, int4_groups, scale_len, Head, Header, Heads, Precision, TensorEntry, ALIGN,
-    FORMAT_VERSION, INT4_GROUP, MAGIC, PREAMBLE_LEN,
+    data_len, scale_len, Head, Header, Heads, Precision, TensorEntry, ALIGN, FORMAT_VERSION, MAGIC,
+    PREAMBLE_LEN,
 };
 
 /// Why a model file could not be written.
@@ -192,6 +193,8 @@ impl ModelWriter {
         let specs = tensor_specs(&self.arch, self.heads);
         let mut payload: Vec<u8> = Vec::new();
         let mut entries: Vec<(String, TensorEntry<'static>)> = Vec::new();
+        // The oldest version that holds every tensor (1 unless a version-2 precision is used).
+        let mut version = FORMAT_VERSION;
         for (name, shape) in &specs {
             let data = self
                 .tensors
@@ -203,14 +206,14 @@ impl ModelWriter {
             } else {
                 self.overrides.get(name).copied().unwrap_or(self.precision)
             };
-            let (bytes, scales) = encode(p, rows, cols, &m);
+            let (bytes, sb) = encode(p, rows, cols, &m);
             debug_assert_eq!(bytes.len(), data_len(p, rows, cols));
-            debug_assert_eq!(scales.len() * 4, scale_len(p, rows, cols));
+            debug_assert_eq!(sb.len(), scale_len(p, rows, cols));
+            version = version.max(p.min_version());
             let off = push_aligned(&mut payload, &bytes);
-            let (soff, slen) = if scales.is_empty() {
+            let (soff, slen) = if sb.is_empty() {
                 (0, 0)
             } else {
-                let sb: Vec<u8> = scales.iter().flat_map(|s| s.to_le_bytes()).collect();
                 (push_aligned(&mut payload, &sb), sb.len())
             };
             let u = |x: usize| u32::try_from(x).map_err(|_| WriteError::TooLarge);
@@ -244,7 +247,7 @@ impl ModelWriter {
             .len();
         let mut out = Vec::with_capacity(PREAMBLE_LEN + hlen + ALIGN + payload.len() + 4);
         out.extend_from_slice(&MAGIC);
-        out.extend_from_slice(&FORMAT_VERSION.to_le_bytes());
+        out.extend_from_slice(&version.to_le_bytes());
         out.extend_from_slice(&(hlen as u32).to_le_bytes());
         out.extend_from_slice(&hbuf[..hlen]);
         out.resize(out.len().div_ceil(ALIGN) * ALIGN, 0);
@@ -290,10 +293,13 @@ impl ModelWriter {
     }
 }
 
-/// Encodes a row-major matrix: `(payload bytes, f32 scales)`.
-fn encode(p: Precision, rows: usize, cols: usize, m: &[f32]) -> (Vec<u8>, Vec<f32>) {
+/// Encodes a row-major matrix: `(payload bytes, scale bytes)`.
+fn encode(p: Precision, rows: usize, cols: usize, m: &[f32]) -> (Vec<u8>, Vec<u8>) {
+    let le = |v: &[f32]| -> Vec<u8> { v.iter().flat_map(|s| s.to_le_bytes()).collect() };
+    if let Some((group, f16)) = p.int4_layout() {
+        return encode_int4(rows, cols, m, group, f16);
+    }
     match p {
-        Precision::F32 => (m.iter().flat_map(|v| v.to_le_bytes()).collect(), Vec::new()),
         Precision::Int8 => {
             let mut q = Vec::with_capacity(rows * cols);
             let mut scales = Vec::with_capacity(rows);
@@ -307,29 +313,41 @@ fn encode(p: Precision, rows: usize, cols: usize, m: &[f32]) -> (Vec<u8>, Vec<f3
                 );
                 scales.push(s);
             }
-            (q, scales)
+            (q, le(&scales))
         }
-        Precision::Int4 => {
-            let groups = int4_groups(cols);
-            let mut q = Vec::with_capacity(rows * groups * INT4_GROUP / 2);
-            let mut scales = Vec::with_capacity(rows * groups);
-            for row in m.chunks_exact(cols) {
-                for g in 0..groups {
-                    let vals = &row[g * INT4_GROUP..((g + 1) * INT4_GROUP).min(cols)];
-                    let amax = vals.iter().fold(0.0f32, |a, v| a.max(v.abs()));
-                    let s = amax / 7.0;
-                    let inv = if s > 0.0 { 1.0 / s } else { 0.0 };
-                    let mut nib = [0u8; INT4_GROUP];
-                    for (n, v) in nib.iter_mut().zip(vals) {
-                        *n = ((v * inv).round().clamp(-7.0, 7.0) as i8 as u8) & 0x0F;
-                    }
-                    q.extend(nib.chunks_exact(2).map(|p| p[0] | (p[1] << 4)));
-                    scales.push(s);
-                }
+        _ => (le(m), Vec::new()),
+    }
+}
+
+/// int4 in groups of `group` inputs (a multiple of 32), scales f32 or f16. With f16 scales
+/// the weights are quantised against the rounded scale, so `q * scale` is what the file
+/// means; scales beyond f16's range saturate (their `q` clamp to +-7).
+fn encode_int4(rows: usize, cols: usize, m: &[f32], group: usize, f16: bool) -> (Vec<u8>, Vec<u8>) {
+    let groups = cols.div_ceil(group);
+    let mut q = Vec::with_capacity(rows * groups * group / 2);
+    let mut sb = Vec::with_capacity(rows * groups * if f16 { 2 } else { 4 });
+    let mut nib = vec![0u8; group];
+    for row in m.chunks_exact(cols) {
+        for g in 0..groups {
+            let vals = &row[g * group..((g + 1) * group).min(cols)];
+            let amax = vals.iter().fold(0.0f32, |a, v| a.max(v.abs()));
+            let mut s = amax / 7.0;
+            if f16 {
+                let h = crate::half::f32_to_f16(s);
+                sb.extend_from_slice(&h.to_le_bytes());
+                s = crate::half::f16_to_f32(h);
+            } else {
+                sb.extend_from_slice(&s.to_le_bytes());
             }
-            (q, scales)
+            let inv = if s > 0.0 { 1.0 / s } else { 0.0 };
+            nib.fill(0);
+            for (n, v) in nib.iter_mut().zip(vals) {
+                *n = ((v * inv).round().clamp(-7.0, 7.0) as i8 as u8) & 0x0F;
+            }
+            q.extend(nib.chunks_exact(2).map(|p| p[0] | (p[1] << 4)));
         }
     }
+    (q, sb)
 }
 
 fn push_aligned(payload: &mut Vec<u8>, bytes: &[u8]) -> usize {

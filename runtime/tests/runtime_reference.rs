@@ -75,9 +75,13 @@ fn quantized_action_error_is_bounded() {
     for (arch, name, steps) in [(Arch::TINY, "tiny", 12), (Arch::PAPER, "paper", 3)] {
         let (_, _, e8) = compare(arch, Precision::Int8, steps, 3);
         let (_, _, e4) = compare(arch, Precision::Int4, steps, 3);
-        eprintln!("{name}: max |action - f32 reference|: int8 {e8:.4}, int4 {e4:.4}");
+        let (_, _, e64) = compare(arch, Precision::Int4G64, steps, 3);
+        eprintln!(
+            "{name}: max |action - f32 reference|: int8 {e8:.4}, int4 {e4:.4}, int4g64 {e64:.4}"
+        );
         assert!(e8 <= 0.02, "{name} int8 action error {e8}");
         assert!(e4 <= 0.10, "{name} int4 action error {e4}");
+        assert!(e64 <= 0.10, "{name} int4g64 action error {e64}");
     }
 }
 
@@ -127,4 +131,21 @@ fn reset_restarts_the_episode() {
     );
     let rep = policy.step_report(&s[0]).unwrap();
     assert_eq!((rep.surprise, rep.reward, rep.cont), (None, None, None));
+}
+
+/// Larger sample of the quantisation error (several seeds); run by hand:
+/// `cargo test -p vxs-runtime --release --test runtime_reference -- --ignored --nocapture`.
+#[test]
+#[ignore]
+fn quantized_action_error_survey() {
+    for (arch, name, steps) in [(Arch::TINY, "tiny", 12), (Arch::PAPER, "paper", 4)] {
+        for p in [Precision::Int8, Precision::Int4, Precision::Int4G64] {
+            let errs: Vec<f32> = (10..16)
+                .map(|seed| compare(arch, p, steps, seed).2)
+                .collect();
+            let mean = errs.iter().sum::<f32>() / errs.len() as f32;
+            let max = errs.iter().fold(0.0f32, |m, &e| m.max(e));
+            eprintln!("survey {name} {p:?}: mean of per-seed max |da| {mean:.4}, max {max:.4}");
+        }
+    }
 }

@@ -1,0 +1,92 @@
+//! IEEE 754 half precision -> f32, for the f16 int4 scales of format version 2.
+
+/// Converts the bit pattern of an f16 to the f32 with the same value (exact: every f16 is
+/// an f32). Infinities and NaN convert too; the loader rejects them in scales anyway.
+#[inline(always)]
+pub fn f16_to_f32(h: u16) -> f32 {
+    let sign = ((h & 0x8000) as u32) << 16;
+    let exp = ((h >> 10) & 0x1f) as u32;
+    let man = (h & 0x3ff) as u32;
+    let bits = match exp {
+        // Zero and subnormals: man * 2^-24, exact in f32.
+        0 => (man as f32 * (1.0 / 16_777_216.0)).to_bits(),
+        0x1f => 0x7f80_0000 | (man << 13),
+        // Normal: rebias the exponent from 15 to 127.
+        _ => ((exp + 112) << 23) | (man << 13),
+    };
+    f32::from_bits(sign | bits)
+}
+
+/// Nearest f16 bit pattern to `x` (round to nearest even), saturating at the largest
+/// finite f16. Host side: the writer's f16 scales.
+#[cfg(feature = "std")]
+pub fn f32_to_f16(x: f32) -> u16 {
+    let bits = x.to_bits();
+    let sign = ((bits >> 16) & 0x8000) as u16;
+    let a = x.abs();
+    if a.is_nan() {
+        return sign | 0x7e00;
+    }
+    if a >= 65520.0 {
+        // Rounds past the largest finite f16 (65504): saturate.
+        return sign | 0x7bff;
+    }
+    if a < 6.103_515_6e-5 {
+        // Subnormal range: multiples of 2^-24, round half to even.
+        let m = a * 16_777_216.0;
+        let r = m.round();
+        let r = if (r - m).abs() == 0.5 && r % 2.0 != 0.0 {
+            r - 1.0
+        } else {
+            r
+        };
+        return sign | r as u16;
+    }
+    let b = a.to_bits();
+    let exp = (b >> 23) as i32 - 127 + 15;
+    let man = b & 0x7f_ffff;
+    let mut h = ((exp as u32) << 10) | (man >> 13);
+    let rest = man & 0x1fff;
+    if rest > 0x1000 || (rest == 0x1000 && h & 1 == 1) {
+        h += 1;
+    }
+    sign | h as u16
+}
+
+#[cfg(all(test, feature = "std"))]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn every_finite_f16_round_trips() {
+        for h in 0..=u16::MAX {
+            let f = f16_to_f32(h);
+            if !f.is_finite() {
+                continue;
+            }
+            // Zero keeps its sign bit through both directions.
+            assert_eq!(f32_to_f16(f), h, "h = {h:#06x}, f = {f:e}");
+        }
+        assert_eq!(f16_to_f32(0x3c00), 1.0);
+        assert_eq!(f16_to_f32(0xc000), -2.0);
+        assert_eq!(f16_to_f32(0x0001), 2f32.powi(-24));
+        assert_eq!(f16_to_f32(0x7bff), 65504.0);
+    }
+
+    #[test]
+    fn rounding_is_to_nearest() {
+        // Between 1 and the next f16 (1 + 2^-10): below, at (ties to even) and above half.
+        let ulp = 2f32.powi(-10);
+        assert_eq!(f32_to_f16(1.0 + 0.4 * ulp), 0x3c00);
+        assert_eq!(f32_to_f16(1.0 + 0.5 * ulp), 0x3c00);
+        assert_eq!(f32_to_f16(1.0 + 1.5 * ulp), 0x3c02);
+        assert_eq!(f32_to_f16(1.0 + 0.6 * ulp), 0x3c01);
+        assert_eq!(f32_to_f16(1e9), 0x7bff);
+        // Rounding up out of the subnormal range and across an exponent.
+        assert_eq!(
+            f32_to_f16(f16_to_f32(0x03ff) + 0.75 * 2f32.powi(-24)),
+            0x0400
+        );
+        assert_eq!(f32_to_f16(2.0 - 0.25 * ulp), 0x4000);
+    }
+}
