@@ -68,7 +68,9 @@ pub fn dot2_packed(w0: &[i8], w1: &[i8], xp: &[u32]) -> (i32, i32) {
     {
         let iters = n / 8;
         if iters > 0 {
-            let (a0, a1) = dot2_packed_asm(w0.as_ptr(), w1.as_ptr(), xp.as_ptr(), iters);
+            // SAFETY: `8 * iters <= n` bytes of each row and `4 * iters <= n / 2` words of
+            // `xp` exist (`n` is the shortest of the three).
+            let (a0, a1) = unsafe { dot2_packed_asm(w0.as_ptr(), w1.as_ptr(), xp.as_ptr(), iters) };
             let done = 8 * iters;
             if n - done < 4 {
                 return (a0, a1);
@@ -85,15 +87,65 @@ pub fn dot2_packed(w0: &[i8], w1: &[i8], xp: &[u32]) -> (i32, i32) {
     (dot_packed(h0, xp), dot_packed(h1, xp))
 }
 
+/// `y[r] = (w_r . x) as f32` for every row of the row-major int8 matrix `w` (`y.len()`
+/// rows of `cols`), `x` packed by [`pack_pairs`]. Rows go in pairs through the assembly
+/// loop of [`dot2_packed`] with the shape checks done once per matrix, not per row (a
+/// per-pair setup of slices and iterators cost as much as a 160-column row pair itself).
+///
+/// Needs `cols` a positive multiple of 8, `rows * cols` weights and `cols / 2` packed words;
+/// returns `false` and leaves `y` alone otherwise.
+pub fn matvec_packed(w: &[i8], cols: usize, xp: &[u32], y: &mut [f32]) -> bool {
+    let rows = y.len();
+    if cols == 0 || !cols.is_multiple_of(8) || w.len() < rows * cols || 2 * xp.len() < cols {
+        return false;
+    }
+    let (pairs, last) = y.split_at_mut(rows / 2 * 2);
+    #[cfg(target_arch = "arm")]
+    {
+        let mut p = w.as_ptr();
+        for o in pairs.chunks_exact_mut(2) {
+            // SAFETY: the two rows at `p` and `p + cols` lie inside `w` (`w.len() >= rows *
+            // cols`, checked above, and `p` advances by two rows per pair), and `xp` holds
+            // the `cols / 2` words the loop reads.
+            let (a0, a1) = unsafe { dot2_packed_asm(p, p.add(cols), xp.as_ptr(), cols / 8) };
+            if let [y0, y1] = o {
+                *y0 = a0 as f32;
+                *y1 = a1 as f32;
+            }
+            p = p.wrapping_add(2 * cols);
+        }
+    }
+    #[cfg(not(target_arch = "arm"))]
+    for (o, wr) in pairs.chunks_exact_mut(2).zip(w.chunks_exact(2 * cols)) {
+        let (r0, r1) = wr.split_at(cols);
+        let (a0, a1) = dot2_packed(r0, r1, xp);
+        if let [y0, y1] = o {
+            *y0 = a0 as f32;
+            *y1 = a1 as f32;
+        }
+    }
+    if let Some(y) = last.first_mut() {
+        let r = w.get((rows - 1) * cols..rows * cols).unwrap_or(&[]);
+        *y = dot_packed(r, xp) as f32;
+    }
+    true
+}
+
 /// The assembly loop of [`dot2_packed`]: `iters` times 8 columns of two rows.
 ///
-/// The caller guarantees `8 * iters` readable bytes at `p0` and at `p1` and `4 * iters`
-/// words at `xp` (which is word-aligned, as `LDRD` needs).
+/// # Safety
+/// `8 * iters` readable bytes at `p0` and at `p1`, `4 * iters` words at `xp` (word-aligned,
+/// as `LDRD` needs), `iters > 0`.
 #[cfg(target_arch = "arm")]
 #[inline(always)]
-fn dot2_packed_asm(p0: *const i8, p1: *const i8, xp: *const u32, iters: usize) -> (i32, i32) {
+unsafe fn dot2_packed_asm(
+    p0: *const i8,
+    p1: *const i8,
+    xp: *const u32,
+    iters: usize,
+) -> (i32, i32) {
     let (mut a0, mut a1) = (0i32, 0i32);
-    // SAFETY: by the caller's guarantee every load stays inside its slice (each iteration
+    // SAFETY: by the caller's contract every load stays inside its slice (each iteration
     // reads 8 bytes of each row and 16 bytes of `xp`, post-incrementing the pointers, which
     // are copies). Unaligned LDR is allowed on ARMv7E-M; LDRD reads the aligned `xp`.
     // The loop only reads memory and touches no stack.

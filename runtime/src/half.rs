@@ -2,6 +2,9 @@
 
 /// Converts the bit pattern of an f16 to the f32 with the same value (exact: every f16 is
 /// an f32). Infinities and NaN convert too; the loader rejects them in scales anyway.
+/// Integer arithmetic on every target (an inline-asm `VCVTB` did not assemble with
+/// `target-cpu=cortex-m7`: "out of range pc-relative fixup value"); it runs once per group
+/// of 64 weights.
 #[inline(always)]
 pub fn f16_to_f32(h: u16) -> f32 {
     let sign = ((h & 0x8000) as u32) << 16;

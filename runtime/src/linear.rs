@@ -22,6 +22,14 @@ pub(crate) enum Scales<'a> {
 }
 
 impl<'a> Scales<'a> {
+    /// Number of scales.
+    fn count(&self) -> usize {
+        match self {
+            Scales::F32(s) => s.len(),
+            Scales::F16(s) => s.len(),
+        }
+    }
+
     /// Bytes the scales take.
     pub fn bytes(&self) -> usize {
         match self {
@@ -169,6 +177,13 @@ impl<'a> Linear<'a> {
                 let cols = self.cols;
                 let n4 = cols / 4 * 4;
                 let packed = xp.len() == n4 / 2 && n4 > 0;
+                if packed && crate::dsp::matvec_packed(q, cols, xp, y) {
+                    // `y` holds the integer dots; the same f32 operations as below.
+                    for ((yo, &s), &b) in y.iter_mut().zip(scales).zip(self.b) {
+                        *yo = *yo * (s * sx) + b;
+                    }
+                    return self.rows * cols;
+                }
                 let xtail = xq.get(n4..).unwrap_or(&[]);
                 let pairs = y
                     .chunks_mut(2)
@@ -215,6 +230,12 @@ impl<'a> Linear<'a> {
                 let groups = cols.div_ceil(group);
                 let row_bytes = groups * group / 2;
                 let packed = xp.len() == cols / 8 * 4 && !xp.is_empty();
+                if packed && matvec_i4_packed(q, scales, group, cols, xp, y) {
+                    for (yo, &b) in y.iter_mut().zip(self.b) {
+                        *yo = *yo * sx + b;
+                    }
+                    return self.rows * cols;
+                }
                 let pairs = y
                     .chunks_mut(2)
                     .zip(q.chunks(2 * row_bytes.max(1)))
@@ -315,6 +336,98 @@ fn block_i4(wb: &[u8], xb: &[i8]) -> i32 {
         }
         acc
     }
+}
+
+/// `y[r] = sum_g scale[r][g] * (w_r . x over group g)` for a whole grouped int4 matrix,
+/// `x` packed by [`crate::dsp::pack_quads`], rows in pairs through [`dot2_i4_block`], with
+/// the shape checks done once. Needs `cols` a positive multiple of 32 (every block of real
+/// inputs whole; blocks past `cols` in the last group are padding and skipped, as in
+/// [`dot_i4`]); returns `false` and leaves `y` alone otherwise. Bit-identical to [`dot_i4`].
+fn matvec_i4_packed(
+    q: &[u8],
+    scales: Scales<'_>,
+    group: usize,
+    cols: usize,
+    xp: &[u32],
+    y: &mut [f32],
+) -> bool {
+    let rows = y.len();
+    let groups = cols.div_ceil(group.max(1));
+    let row_bytes = groups * group / 2;
+    let fits = cols > 0
+        && cols.is_multiple_of(I4_BLOCK)
+        && group.is_multiple_of(I4_BLOCK)
+        && 2 * xp.len() >= cols
+        && q.len() >= rows * row_bytes
+        && scales.count() >= rows * groups;
+    if !fits {
+        return false;
+    }
+    let bpg = group / I4_BLOCK;
+    let blocks = cols / I4_BLOCK;
+    let (pairs, last) = y.split_at_mut(rows / 2 * 2);
+    for (i, (o, wr)) in pairs
+        .chunks_exact_mut(2)
+        .zip(q.chunks_exact(2 * row_bytes))
+        .enumerate()
+    {
+        let (r0, r1) = wr.split_at(row_bytes);
+        let (s0, s1) = (
+            scales.range(2 * i * groups, groups),
+            scales.range((2 * i + 1) * groups, groups),
+        );
+        let (mut y0, mut y1) = (0.0f32, 0.0f32);
+        let (mut a0, mut a1) = (0i32, 0i32);
+        let it = r0
+            .chunks_exact(I4_BLOCK_BYTES)
+            .zip(r1.chunks_exact(I4_BLOCK_BYTES))
+            .zip(xp.chunks_exact(I4_BLOCK_WORDS))
+            .take(blocks)
+            .enumerate();
+        for (k, ((w0, w1), x)) in it {
+            if let (Ok(w0), Ok(w1), Ok(x)) = (w0.try_into(), w1.try_into(), x.try_into()) {
+                let (d0, d1) = dot2_i4_block(w0, w1, x);
+                a0 = a0.wrapping_add(d0);
+                a1 = a1.wrapping_add(d1);
+            }
+            if (k + 1) % bpg == 0 || k + 1 == blocks {
+                let g = k / bpg;
+                y0 += a0 as f32 * s0.get(g);
+                y1 += a1 as f32 * s1.get(g);
+                (a0, a1) = (0, 0);
+            }
+        }
+        if let [o0, o1] = o {
+            *o0 = y0;
+            *o1 = y1;
+        }
+    }
+    if let Some(yl) = last.first_mut() {
+        let r = q
+            .get((rows - 1) * row_bytes..rows * row_bytes)
+            .unwrap_or(&[]);
+        let s = scales.range((rows - 1) * groups, groups);
+        // dot_i4 reads the int8 input; rebuild it is not possible here, so pair the last
+        // row with itself (same sums, the second copy is discarded).
+        let mut acc = 0.0f32;
+        let mut a = 0i32;
+        let it = r
+            .chunks_exact(I4_BLOCK_BYTES)
+            .zip(xp.chunks_exact(I4_BLOCK_WORDS))
+            .take(blocks)
+            .enumerate();
+        for (k, (w, x)) in it {
+            if let (Ok(w), Ok(x)) = (w.try_into(), x.try_into()) {
+                a = a.wrapping_add(dot2_i4_block(w, w, x).0);
+            }
+            if (k + 1) % bpg == 0 || k + 1 == blocks {
+                acc += a as f32 * s.get(k / bpg);
+                a = 0;
+            }
+        }
+        *yl = acc;
+    }
+    true
 }
 
 /// Two rows of grouped int4 weights against one input packed by [`crate::dsp::pack_quads`]:

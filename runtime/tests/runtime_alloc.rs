@@ -39,6 +39,7 @@ fn steps_never_allocate() {
         (Arch::PAPER, Precision::F32),
         (Arch::PAPER, Precision::Int8),
         (Arch::TINY, Precision::Int4),
+        (Arch::TINY, Precision::Int4G64),
     ] {
         let mut w = ModelWriter::random(arch, Heads::ALL, 11).unwrap();
         w.set_precision(p);

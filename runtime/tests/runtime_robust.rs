@@ -32,7 +32,12 @@ fn exercise(bytes: &[u8]) -> Result<(), Error> {
 
 #[test]
 fn every_flipped_byte_is_rejected() {
-    for p in [Precision::F32, Precision::Int8, Precision::Int4] {
+    for p in [
+        Precision::F32,
+        Precision::Int8,
+        Precision::Int4,
+        Precision::Int4G64,
+    ] {
         let good = micro_file(p);
         assert!(exercise(&good).is_ok());
         for i in 0..good.len() {
@@ -64,6 +69,10 @@ fn flips_behind_a_valid_crc_never_panic() {
 
 #[test]
 fn every_truncation_is_rejected() {
+    let v2 = micro_file(Precision::Int4G64);
+    for n in 0..v2.len() {
+        assert!(exercise(&v2[..n]).is_err(), "v2 truncation to {n} accepted");
+    }
     let good = micro_file(Precision::Int4);
     for n in 0..good.len() {
         assert!(exercise(&good[..n]).is_err(), "truncation to {n} accepted");
@@ -132,7 +141,12 @@ fn unaligned_bytes_are_an_error_not_a_copy() {
 
 #[test]
 fn hostile_scans_give_defined_results_and_fixed_work() {
-    for p in [Precision::F32, Precision::Int8, Precision::Int4] {
+    for p in [
+        Precision::F32,
+        Precision::Int8,
+        Precision::Int4,
+        Precision::Int4G64,
+    ] {
         let mut w = ModelWriter::random(Arch::TINY, Heads::ALL, 8).unwrap();
         w.set_precision(p);
         let bytes = w.to_aligned().unwrap();

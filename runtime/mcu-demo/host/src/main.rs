@@ -5,10 +5,10 @@
 //! - `scans.bin`: a fixed sequence of 360-beam scans (f32 little-endian, metres) from a robot
 //!   driving through a rectangular room, with REP 117 specials (NaN, +inf) mixed in;
 //! - `actions.bin`: the host policy's normalised action `[a0, a1]` for each scan (f32 LE);
-//! - `sizes.txt`: model file sizes of the paper network at f32 / int8 / int4, with and
+//! - `sizes.txt`: model file sizes of the paper network at f32 / int8 / int4 / int4g64, with and
 //!   without the optional heads (for the flash budget in docs/mcu.md).
 //!
-//! Usage: `vxs-mcu-host OUT_DIR [--precision int8|int4|f32] [--steps N] [--seed S]`
+//! Usage: `vxs-mcu-host OUT_DIR [--precision int8|int4|int4g64|f32] [--steps N] [--seed S]`
 
 use std::{env, fs, path::PathBuf, process::ExitCode};
 use vxs_runtime::{writer::ModelWriter, Arch, Heads, Model, Policy, Precision};
@@ -59,7 +59,8 @@ fn parse_precision(s: &str) -> Result<Precision, String> {
         "f32" => Ok(Precision::F32),
         "int8" => Ok(Precision::Int8),
         "int4" => Ok(Precision::Int4),
-        _ => Err(format!("unknown precision {s} (f32, int8, int4)")),
+        "int4g64" => Ok(Precision::Int4G64),
+        _ => Err(format!("unknown precision {s} (f32, int8, int4, int4g64)")),
     }
 }
 
@@ -150,6 +151,7 @@ fn run() -> Result<(), String> {
         ("f32", Precision::F32),
         ("int8", Precision::Int8),
         ("int4", Precision::Int4),
+        ("int4g64", Precision::Int4G64),
     ] {
         for (hname, h) in [("policy_only", Heads::NONE), ("all_heads", Heads::ALL)] {
             let n = if p == a.precision && h == Heads::NONE {
