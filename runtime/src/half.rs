@@ -1,23 +1,18 @@
 //! IEEE 754 half precision -> f32, for the f16 int4 scales of format version 2.
 
-/// Converts the bit pattern of an f16 to the f32 with the same value (exact: every f16 is
-/// an f32). Infinities and NaN convert too; the loader rejects them in scales anyway.
-/// Integer arithmetic on every target (an inline-asm `VCVTB` did not assemble with
-/// `target-cpu=cortex-m7`: "out of range pc-relative fixup value"); it runs once per group
-/// of 64 weights.
+/// Converts the bit pattern of a finite f16 to the f32 with the same value (exact: every
+/// f16 is an f32). Branch-free, about five instructions: the f16's exponent and mantissa
+/// bits placed at the bottom of an f32's (`<< 13`) read as an f32 `2^-112` times too small
+/// (subnormal f16 become subnormal f32, which the multiply brings back exactly, on the
+/// host and on a Cortex-M FPU in its default non-flush-to-zero mode). Infinities and NaN
+/// come out as finite garbage; the loader rejects them in scales.
 #[inline(always)]
 pub fn f16_to_f32(h: u16) -> f32 {
-    let sign = ((h & 0x8000) as u32) << 16;
-    let exp = ((h >> 10) & 0x1f) as u32;
-    let man = (h & 0x3ff) as u32;
-    let bits = match exp {
-        // Zero and subnormals: man * 2^-24, exact in f32.
-        0 => (man as f32 * (1.0 / 16_777_216.0)).to_bits(),
-        0x1f => 0x7f80_0000 | (man << 13),
-        // Normal: rebias the exponent from 15 to 127.
-        _ => ((exp + 112) << 23) | (man << 13),
-    };
-    f32::from_bits(sign | bits)
+    let h = h as u32;
+    let bits = ((h & 0x8000) << 16) | ((h & 0x7fff) << 13);
+    // 2^112, exactly.
+    const SCALE: f32 = f32::from_bits((127 + 112) << 23);
+    f32::from_bits(bits) * SCALE
 }
 
 /// Nearest f16 bit pattern to `x` (round to nearest even), saturating at the largest
@@ -63,10 +58,10 @@ mod tests {
     #[test]
     fn every_finite_f16_round_trips() {
         for h in 0..=u16::MAX {
-            let f = f16_to_f32(h);
-            if !f.is_finite() {
-                continue;
+            if h & 0x7c00 == 0x7c00 {
+                continue; // infinities and NaN: not scales
             }
+            let f = f16_to_f32(h);
             // Zero keeps its sign bit through both directions.
             assert_eq!(f32_to_f16(f), h, "h = {h:#06x}, f = {f:e}");
         }

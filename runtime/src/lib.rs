@@ -21,6 +21,8 @@ extern crate std;
 
 mod activation;
 pub mod arch;
+#[cfg(all(feature = "std", target_arch = "x86_64"))]
+mod avx2;
 mod conv;
 mod crc;
 mod dsp;

@@ -152,6 +152,15 @@ impl<'a> Linear<'a> {
         // sums are exact, so the result is bit-identical).
         #[cfg(all(feature = "std", target_arch = "x86_64"))]
         if std::is_x86_feature_detected!("avx2") {
+            if let Weights::Int8 { q, scales } = self.w {
+                // SAFETY: the CPU supports AVX2, checked just above.
+                if xq.len() == self.cols && unsafe { crate::avx2::matvec_i8(q, xq, y) } {
+                    for ((yo, &s), &b) in y.iter_mut().zip(scales).zip(self.b) {
+                        *yo = *yo * (s * sx) + b;
+                    }
+                    return self.rows * self.cols;
+                }
+            }
             // SAFETY: the CPU supports AVX2, checked just above.
             return unsafe { self.forward_q_avx2(xq, xp, sx, y) };
         }
@@ -363,71 +372,75 @@ fn matvec_i4_packed(
     if !fits {
         return false;
     }
+    // One monomorphised loop per scale type, so the per-group work is a load and a convert.
+    match scales {
+        Scales::F32(s) => i4_rows(q, s, |v| v, group, cols, xp, y),
+        Scales::F16(s) => i4_rows(q, s, crate::half::f16_to_f32, group, cols, xp, y),
+    }
+    true
+}
+
+/// The loop of [`matvec_i4_packed`] (shapes already checked) over scales of type `T`.
+#[inline(always)]
+fn i4_rows<T: Copy>(
+    q: &[u8],
+    scales: &[T],
+    to_f32: impl Fn(T) -> f32,
+    group: usize,
+    cols: usize,
+    xp: &[u32],
+    y: &mut [f32],
+) {
+    let groups = cols.div_ceil(group);
+    let row_bytes = groups * group / 2;
     let bpg = group / I4_BLOCK;
     let blocks = cols / I4_BLOCK;
+    // The integer sums of one row pair, group by group, through the SMLAD block kernel.
+    let pair = |r0: &[u8], r1: &[u8], s0: &[T], s1: &[T]| -> (f32, f32) {
+        let (mut y0, mut y1) = (0.0f32, 0.0f32);
+        let mut w0 = r0.chunks_exact(I4_BLOCK_BYTES);
+        let mut w1 = r1.chunks_exact(I4_BLOCK_BYTES);
+        let mut xs = xp.chunks_exact(I4_BLOCK_WORDS);
+        let mut left = blocks;
+        for (&sc0, &sc1) in s0.iter().zip(s1) {
+            let nb = left.min(bpg);
+            left -= nb;
+            let (mut a0, mut a1) = (0i32, 0i32);
+            for ((b0, b1), x) in (&mut w0).zip(&mut w1).zip(&mut xs).take(nb) {
+                if let (Ok(b0), Ok(b1), Ok(x)) = (b0.try_into(), b1.try_into(), x.try_into()) {
+                    let (d0, d1) = dot2_i4_block(b0, b1, x);
+                    a0 = a0.wrapping_add(d0);
+                    a1 = a1.wrapping_add(d1);
+                }
+            }
+            y0 += a0 as f32 * to_f32(sc0);
+            y1 += a1 as f32 * to_f32(sc1);
+        }
+        (y0, y1)
+    };
+    let rows = y.len();
     let (pairs, last) = y.split_at_mut(rows / 2 * 2);
-    for (i, (o, wr)) in pairs
+    let it = pairs
         .chunks_exact_mut(2)
         .zip(q.chunks_exact(2 * row_bytes))
-        .enumerate()
-    {
+        .zip(scales.chunks_exact(2 * groups));
+    for ((o, wr), sr) in it {
         let (r0, r1) = wr.split_at(row_bytes);
-        let (s0, s1) = (
-            scales.range(2 * i * groups, groups),
-            scales.range((2 * i + 1) * groups, groups),
-        );
-        let (mut y0, mut y1) = (0.0f32, 0.0f32);
-        let (mut a0, mut a1) = (0i32, 0i32);
-        let it = r0
-            .chunks_exact(I4_BLOCK_BYTES)
-            .zip(r1.chunks_exact(I4_BLOCK_BYTES))
-            .zip(xp.chunks_exact(I4_BLOCK_WORDS))
-            .take(blocks)
-            .enumerate();
-        for (k, ((w0, w1), x)) in it {
-            if let (Ok(w0), Ok(w1), Ok(x)) = (w0.try_into(), w1.try_into(), x.try_into()) {
-                let (d0, d1) = dot2_i4_block(w0, w1, x);
-                a0 = a0.wrapping_add(d0);
-                a1 = a1.wrapping_add(d1);
-            }
-            if (k + 1) % bpg == 0 || k + 1 == blocks {
-                let g = k / bpg;
-                y0 += a0 as f32 * s0.get(g);
-                y1 += a1 as f32 * s1.get(g);
-                (a0, a1) = (0, 0);
-            }
-        }
+        let (s0, s1) = sr.split_at(groups);
         if let [o0, o1] = o {
-            *o0 = y0;
-            *o1 = y1;
+            (*o0, *o1) = pair(r0, r1, s0, s1);
         }
     }
     if let Some(yl) = last.first_mut() {
+        // The last of an odd number of rows, paired with itself (second result dropped).
         let r = q
             .get((rows - 1) * row_bytes..rows * row_bytes)
             .unwrap_or(&[]);
-        let s = scales.range((rows - 1) * groups, groups);
-        // dot_i4 reads the int8 input; rebuild it is not possible here, so pair the last
-        // row with itself (same sums, the second copy is discarded).
-        let mut acc = 0.0f32;
-        let mut a = 0i32;
-        let it = r
-            .chunks_exact(I4_BLOCK_BYTES)
-            .zip(xp.chunks_exact(I4_BLOCK_WORDS))
-            .take(blocks)
-            .enumerate();
-        for (k, (w, x)) in it {
-            if let (Ok(w), Ok(x)) = (w.try_into(), x.try_into()) {
-                a = a.wrapping_add(dot2_i4_block(w, w, x).0);
-            }
-            if (k + 1) % bpg == 0 || k + 1 == blocks {
-                acc += a as f32 * s.get(k / bpg);
-                a = 0;
-            }
-        }
-        *yl = acc;
+        let s = scales
+            .get((rows - 1) * groups..rows * groups)
+            .unwrap_or(&[]);
+        *yl = pair(r, r, s, s).0;
     }
-    true
 }
 
 /// Two rows of grouped int4 weights against one input packed by [`crate::dsp::pack_quads`]:
