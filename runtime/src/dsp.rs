@@ -211,6 +211,151 @@ pub const I4_BLOCK_BYTES: usize = 16;
 /// Packed words ([`pack_quads`]) of one int4 block's 32 inputs.
 pub const I4_BLOCK_WORDS: usize = 16;
 
+/// A quarter of [`dot2_i4_block`]'s assembly (8 columns of two rows). Written out four
+/// times rather than with `.rept`: LLVM sizes inline assembly by its source lines, and a
+/// `.rept` four times longer than it looks put nearby branches and literal loads out of
+/// range ("out of range pc-relative fixup value") in large inlined callers.
+#[cfg(target_arch = "arm")]
+macro_rules! i4_quarter {
+    () => {
+        concat!(
+            "ldr {w0}, [{p0}], #4\n",
+            "ldr {w1}, [{p1}], #4\n",
+            "ldrd {x0}, {x1}, [{xp}], #8\n",
+            "lsl {t}, {w0}, #4\n",
+            "and {t}, {t}, #0xF0F0F0F0\n",
+            "sxtb16 {u}, {t}\n",
+            "smlad {a0}, {u}, {x0}, {a0}\n",
+            "sxtb16 {u}, {t}, ror #8\n",
+            "smlad {a0}, {u}, {x1}, {a0}\n",
+            "lsl {t}, {w1}, #4\n",
+            "and {t}, {t}, #0xF0F0F0F0\n",
+            "sxtb16 {u}, {t}\n",
+            "smlad {a1}, {u}, {x0}, {a1}\n",
+            "sxtb16 {u}, {t}, ror #8\n",
+            "smlad {a1}, {u}, {x1}, {a1}\n",
+            "ldrd {x0}, {x1}, [{xp}], #8\n",
+            "and {t}, {w0}, #0xF0F0F0F0\n",
+            "sxtb16 {u}, {t}\n",
+            "smlad {a0}, {u}, {x0}, {a0}\n",
+            "sxtb16 {u}, {t}, ror #8\n",
+            "smlad {a0}, {u}, {x1}, {a0}\n",
+            "and {t}, {w1}, #0xF0F0F0F0\n",
+            "sxtb16 {u}, {t}\n",
+            "smlad {a1}, {u}, {x0}, {a1}\n",
+            "sxtb16 {u}, {t}, ror #8\n",
+            "smlad {a1}, {u}, {x1}, {a1}\n",
+        )
+    };
+}
+
+/// The assembly loop of [`dot2_i4_run`] on raw pointers that it advances past the `n`
+/// blocks it reads, so a caller walking a matrix group by group does no slicing.
+///
+/// # Safety
+/// `n > 0`; `16 * n` readable bytes at `*p0` and at `*p1` and `16 * n` words at `*xp`
+/// (word-aligned, for `LDRD`).
+#[cfg(target_arch = "arm")]
+#[inline(always)]
+pub unsafe fn dot2_i4_run_raw(
+    p0: &mut *const u8,
+    p1: &mut *const u8,
+    xp: &mut *const u32,
+    n: usize,
+) -> (i32, i32) {
+    let (mut a0, mut a1) = (0i32, 0i32);
+    // SAFETY: by the caller's contract every load stays inside the caller's slices; the
+    // loop only reads memory and touches no stack.
+    unsafe {
+        core::arch::asm!(
+            "2:",
+            i4_quarter!(),
+            i4_quarter!(),
+            i4_quarter!(),
+            i4_quarter!(),
+            "subs {n}, {n}, #1",
+            "bne 2b",
+            p0 = inout(reg) *p0,
+            p1 = inout(reg) *p1,
+            xp = inout(reg) *xp,
+            n = inout(reg) n => _,
+            a0 = inout(reg) a0,
+            a1 = inout(reg) a1,
+            w0 = out(reg) _,
+            w1 = out(reg) _,
+            x0 = out(reg) _,
+            x1 = out(reg) _,
+            t = out(reg) _,
+            u = out(reg) _,
+            options(nostack, readonly),
+        );
+    }
+    (a0 >> 4, a1 >> 4)
+}
+
+/// [`dot2_i4_block`] over every whole block the three slices share (`min(w0.len() / 16,
+/// w1.len() / 16, xp.len() / 16)` blocks), summed. On ARM one assembly loop runs them all
+/// (12 registers: pointers, count, sums, two weight words, two input words, two temps), so
+/// the caller's per-group work is only slicing and the scale.
+#[inline(always)]
+pub fn dot2_i4_run(w0: &[u8], w1: &[u8], xp: &[u32]) -> (i32, i32) {
+    let n = (w0.len() / I4_BLOCK_BYTES)
+        .min(w1.len() / I4_BLOCK_BYTES)
+        .min(xp.len() / I4_BLOCK_WORDS);
+    #[cfg(target_arch = "arm")]
+    {
+        if n == 0 {
+            return (0, 0);
+        }
+        let (mut a0, mut a1) = (0i32, 0i32);
+        // SAFETY: `n` blocks of 16 bytes exist in `w0` and `w1` and of 16 words in `xp`
+        // (word-aligned for LDRD), so every load stays inside its slice; the pointers are
+        // copies advanced by post-increment; no stack, no writes.
+        unsafe {
+            core::arch::asm!(
+                "2:",
+                i4_quarter!(),
+                i4_quarter!(),
+                i4_quarter!(),
+                i4_quarter!(),
+                "subs {n}, {n}, #1",
+                "bne 2b",
+                p0 = inout(reg) w0.as_ptr() => _,
+                p1 = inout(reg) w1.as_ptr() => _,
+                xp = inout(reg) xp.as_ptr() => _,
+                n = inout(reg) n => _,
+                a0 = inout(reg) a0,
+                a1 = inout(reg) a1,
+                w0 = out(reg) _,
+                w1 = out(reg) _,
+                x0 = out(reg) _,
+                x1 = out(reg) _,
+                t = out(reg) _,
+                u = out(reg) _,
+                options(nostack, readonly),
+            );
+        }
+        (a0 >> 4, a1 >> 4)
+    }
+    #[cfg(not(target_arch = "arm"))]
+    {
+        let (mut a0, mut a1) = (0i32, 0i32);
+        let blocks = w0
+            .chunks_exact(I4_BLOCK_BYTES)
+            .zip(w1.chunks_exact(I4_BLOCK_BYTES))
+            .zip(xp.chunks_exact(I4_BLOCK_WORDS))
+            .take(n);
+        for ((b0, b1), x) in blocks {
+            if let (Ok(b0), Ok(b1), Ok(x)) = (b0.try_into(), b1.try_into(), x.try_into()) {
+                let (d0, d1) = dot2_i4_block(b0, b1, x);
+                a0 = a0.wrapping_add(d0);
+                a1 = a1.wrapping_add(d1);
+            }
+        }
+        (a0, a1)
+    }
+}
+
 /// Integer dot products of one block of 32 int4 weights (16 bytes, low nibble first) of two
 /// rows with 32 inputs packed by [`pack_quads`].
 ///
@@ -231,34 +376,10 @@ pub fn dot2_i4_block(
         // stack, no writes.
         unsafe {
             core::arch::asm!(
-                ".rept 4",
-                "ldr {w0}, [{p0}], #4",
-                "ldr {w1}, [{p1}], #4",
-                "ldrd {x0}, {x1}, [{xp}], #8",
-                "lsl {t}, {w0}, #4",
-                "and {t}, {t}, #0xF0F0F0F0",
-                "sxtb16 {u}, {t}",
-                "smlad {a0}, {u}, {x0}, {a0}",
-                "sxtb16 {u}, {t}, ror #8",
-                "smlad {a0}, {u}, {x1}, {a0}",
-                "lsl {t}, {w1}, #4",
-                "and {t}, {t}, #0xF0F0F0F0",
-                "sxtb16 {u}, {t}",
-                "smlad {a1}, {u}, {x0}, {a1}",
-                "sxtb16 {u}, {t}, ror #8",
-                "smlad {a1}, {u}, {x1}, {a1}",
-                "ldrd {x0}, {x1}, [{xp}], #8",
-                "and {t}, {w0}, #0xF0F0F0F0",
-                "sxtb16 {u}, {t}",
-                "smlad {a0}, {u}, {x0}, {a0}",
-                "sxtb16 {u}, {t}, ror #8",
-                "smlad {a0}, {u}, {x1}, {a0}",
-                "and {t}, {w1}, #0xF0F0F0F0",
-                "sxtb16 {u}, {t}",
-                "smlad {a1}, {u}, {x0}, {a1}",
-                "sxtb16 {u}, {t}, ror #8",
-                "smlad {a1}, {u}, {x1}, {a1}",
-                ".endr",
+                i4_quarter!(),
+                i4_quarter!(),
+                i4_quarter!(),
+                i4_quarter!(),
                 p0 = inout(reg) w0.as_ptr() => _,
                 p1 = inout(reg) w1.as_ptr() => _,
                 xp = inout(reg) xp.as_ptr() => _,

@@ -6,7 +6,7 @@
 use faer::linalg::matmul::matmul;
 use faer::{Accum, ColMut, ColRef, MatRef, Par};
 
-use crate::dsp::{dot2_i4_block, dot2_packed, I4_BLOCK_BYTES, I4_BLOCK_WORDS};
+use crate::dsp::{dot2_i4_block, dot2_i4_run, dot2_packed, I4_BLOCK_BYTES, I4_BLOCK_WORDS};
 use crate::quant::{Packing, QScratch};
 
 /// Inputs per int4 block: the unit of the int4 kernels (every group is whole blocks).
@@ -393,32 +393,31 @@ fn i4_rows<T: Copy>(
 ) {
     let groups = cols.div_ceil(group);
     let row_bytes = groups * group / 2;
-    let bpg = group / I4_BLOCK;
     let blocks = cols / I4_BLOCK;
     // The integer sums of one row pair, group by group, through the SMLAD block kernel.
+    let gb = group / 2;
+    let gw = group / 2;
+    let real = blocks * I4_BLOCK_BYTES;
     let pair = |r0: &[u8], r1: &[u8], s0: &[T], s1: &[T]| -> (f32, f32) {
         let (mut y0, mut y1) = (0.0f32, 0.0f32);
-        let mut w0 = r0.chunks_exact(I4_BLOCK_BYTES);
-        let mut w1 = r1.chunks_exact(I4_BLOCK_BYTES);
-        let mut xs = xp.chunks_exact(I4_BLOCK_WORDS);
-        let mut left = blocks;
-        for (&sc0, &sc1) in s0.iter().zip(s1) {
-            let nb = left.min(bpg);
-            left -= nb;
-            let (mut a0, mut a1) = (0i32, 0i32);
-            for ((b0, b1), x) in (&mut w0).zip(&mut w1).zip(&mut xs).take(nb) {
-                if let (Ok(b0), Ok(b1), Ok(x)) = (b0.try_into(), b1.try_into(), x.try_into()) {
-                    let (d0, d1) = dot2_i4_block(b0, b1, x);
-                    a0 = a0.wrapping_add(d0);
-                    a1 = a1.wrapping_add(d1);
-                }
-            }
+        // Group g: bytes g * gb.. of each row (only the real blocks), words g * gw.. of xp.
+        let it = s0.iter().zip(s1).enumerate();
+        for (g, (&sc0, &sc1)) in it {
+            let (b, e) = (g * gb, (g * gb + gb).min(real));
+            let w0 = r0.get(b..e).unwrap_or(&[]);
+            let w1 = r1.get(b..e).unwrap_or(&[]);
+            let x = xp.get(g * gw..).unwrap_or(&[]);
+            let (a0, a1) = dot2_i4_run(w0, w1, x);
             y0 += a0 as f32 * to_f32(sc0);
             y1 += a1 as f32 * to_f32(sc1);
         }
         (y0, y1)
     };
     let rows = y.len();
+    #[cfg(target_arch = "arm")]
+    if let Some(()) = i4_rows_arm(q, scales, &to_f32, group, cols, xp, y) {
+        return;
+    }
     let (pairs, last) = y.split_at_mut(rows / 2 * 2);
     let it = pairs
         .chunks_exact_mut(2)
@@ -441,6 +440,68 @@ fn i4_rows<T: Copy>(
             .unwrap_or(&[]);
         *yl = pair(r, r, s, s).0;
     }
+}
+
+/// ARM twin of [`i4_rows`]'s loop for an even number of rows: raw pointers walk the rows
+/// group by group through [`crate::dsp::dot2_i4_run_raw`] (a slice-per-group version spent
+/// ~95 instructions per group on bookkeeping, as much as a 64-input block pair itself).
+/// The same integer sums and f32 operations in the same order as the portable loop.
+/// `None` (nothing written) for an odd row count or short buffers.
+#[cfg(target_arch = "arm")]
+#[inline(always)]
+fn i4_rows_arm<T: Copy>(
+    q: &[u8],
+    scales: &[T],
+    to_f32: &impl Fn(T) -> f32,
+    group: usize,
+    cols: usize,
+    xp: &[u32],
+    y: &mut [f32],
+) -> Option<()> {
+    let rows = y.len();
+    let groups = cols.div_ceil(group);
+    let row_bytes = groups * group / 2;
+    let bpg = group / I4_BLOCK;
+    let blocks = cols / I4_BLOCK;
+    let full = blocks / bpg;
+    let rem = blocks % bpg;
+    let ok = rows.is_multiple_of(2)
+        && q.len() >= rows * row_bytes
+        && scales.len() >= rows * groups
+        && xp.len() * 2 >= cols
+        && bpg > 0;
+    if !ok {
+        return None;
+    }
+    let it = y
+        .chunks_exact_mut(2)
+        .zip(scales.chunks_exact(2 * groups))
+        .enumerate();
+    for (i, (o, sr)) in it {
+        let (s0, s1) = sr.split_at(groups);
+        let mut p0 = q.as_ptr().wrapping_add(2 * i * row_bytes);
+        let mut p1 = p0.wrapping_add(row_bytes);
+        let mut x = xp.as_ptr();
+        let (mut y0, mut y1) = (0.0f32, 0.0f32);
+        for (g, (&sc0, &sc1)) in s0.iter().zip(s1).enumerate() {
+            let nb = if g < full { bpg } else { rem };
+            if nb == 0 {
+                break;
+            }
+            // SAFETY: group g's `nb` real blocks lie inside rows 2i and 2i + 1 of `q`
+            // (checked above: rows * row_bytes bytes) and inside `xp` (cols / 2 words); the
+            // pointers advance by exactly the blocks read, and only the last group can be
+            // partial, after which the loop ends.
+            let (a0, a1) = unsafe { crate::dsp::dot2_i4_run_raw(&mut p0, &mut p1, &mut x, nb) };
+            y0 += a0 as f32 * to_f32(sc0);
+            y1 += a1 as f32 * to_f32(sc1);
+        }
+        if let [o0, o1] = o {
+            *o0 = y0;
+            *o1 = y1;
+        }
+    }
+    Some(())
 }
 
 /// Two rows of grouped int4 weights against one input packed by [`crate::dsp::pack_quads`]:
