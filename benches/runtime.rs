@@ -128,7 +128,12 @@ fn main() {
 
 /// Precisions to run; `VXS_BENCH_PRECISION=int8` restricts to one.
 fn bench_precisions() -> Vec<Precision> {
-    let all = [Precision::F32, Precision::Int8, Precision::Int4];
+    let all = [
+        Precision::F32,
+        Precision::Int8,
+        Precision::Int4,
+        Precision::Int4G64,
+    ];
     match std::env::var("VXS_BENCH_PRECISION") {
         Ok(p) => all
             .into_iter()
