@@ -1,7 +1,8 @@
 //! Prototype matrix-vector kernels for the Cortex-M7, measured by the `kernels` binary.
 //!
-//! They are here to find a kernel design below 2 instructions per multiply-accumulate; the
-//! runtime owns the kernels it ships. Layout: weights row-major `[rows, cols]`, `cols` a
+//! They were written to find a kernel design below 2 instructions per multiply-accumulate
+//! and stay as the measured record; the runtime ships its own copies of the winners
+//! (`runtime/src/dsp.rs`: `dot2_packed`, `dot2_i4_run`), which every firmware gets. Layout: weights row-major `[rows, cols]`, `cols` a
 //! multiple of 4 and `rows` a multiple of 4 for the blocked kernels.
 //!
 //! The int8 design: the input vector is quantised once per matrix-vector product to i16
