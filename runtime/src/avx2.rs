@@ -1,13 +1,17 @@
 //! Host int8 matrix-vector kernel (x86-64 with AVX2, picked at run time under `std`).
 //!
-//! Four rows share every input load: per 16 columns one sign-extending load of the inputs
-//! and, per row, one of the weights, a `VPMADDWD` (16 products summed in pairs into 8 i32
-//! lanes) and an add. Integer sums are exact, so the result is bit-identical to the
-//! portable kernel whatever the summation order.
+//! Four rows share every input load. Per 32 columns and row: `VPMADDUBSW` on `|w|`
+//! (unsigned, at most 128) and `x` carrying the sign of `w` (`VPSIGNB`) gives 16 pair sums
+//! `w0 x0 + w1 x1`, exact because `|x| <= 127` (no pair exceeds 2 * 128 * 127 = 32,512 <
+//! 2^15), then `VPMADDWD` by ones widens them into 8 i32 lanes: 5 instructions per 32 MACs.
+//! An input holding -128 (never produced by `quant::quantize`, which maps into
+//! `[-127, 127]`) takes the 16-column sign-extend + `VPMADDWD` path instead. Integer sums
+//! are exact, so the result is bit-identical to the portable kernel whatever the order.
 
 use core::arch::x86_64::{
-    __m128i, __m256i, _mm256_add_epi32, _mm256_castsi256_si128, _mm256_cvtepi8_epi16,
-    _mm256_extracti128_si256, _mm256_madd_epi16, _mm256_setzero_si256, _mm_add_epi32,
+    __m128i, __m256i, _mm256_abs_epi8, _mm256_add_epi32, _mm256_castsi256_si128,
+    _mm256_cvtepi8_epi16, _mm256_extracti128_si256, _mm256_loadu_si256, _mm256_madd_epi16,
+    _mm256_maddubs_epi16, _mm256_set1_epi16, _mm256_setzero_si256, _mm256_sign_epi8, _mm_add_epi32,
     _mm_cvtsi128_si32, _mm_loadu_si128, _mm_shuffle_epi32,
 };
 
@@ -24,6 +28,13 @@ pub unsafe fn matvec_i8(w: &[i8], x: &[i8], y: &mut [f32]) -> bool {
         return false;
     }
     let n16 = cols / 16 * 16;
+    // The VPMADDUBSW path needs |x| <= 127.
+    let n32 = if x.contains(&i8::MIN) {
+        0
+    } else {
+        cols / 32 * 32
+    };
+    let ones = _mm256_set1_epi16(1);
     let (quads, rest) = y.split_at_mut(rows / 4 * 4);
     let xs = x.as_ptr();
     for (i, o) in quads.chunks_exact_mut(4).enumerate() {
@@ -31,6 +42,19 @@ pub unsafe fn matvec_i8(w: &[i8], x: &[i8], y: &mut [f32]) -> bool {
         let p = w.as_ptr().wrapping_add(base);
         let mut acc = [_mm256_setzero_si256(); 4];
         let mut c = 0;
+        while c < n32 {
+            // SAFETY: c + 32 <= n32 <= cols, so the 32 bytes read from each of the four rows
+            // and from `x` lie inside `w` and `x`; unaligned loads are allowed.
+            unsafe {
+                let xv = _mm256_loadu_si256(xs.add(c).cast::<__m256i>());
+                for (r, a) in acc.iter_mut().enumerate() {
+                    let wv = _mm256_loadu_si256(p.add(r * cols + c).cast::<__m256i>());
+                    let pairs = _mm256_maddubs_epi16(_mm256_abs_epi8(wv), _mm256_sign_epi8(xv, wv));
+                    *a = _mm256_add_epi32(*a, _mm256_madd_epi16(pairs, ones));
+                }
+            }
+            c += 32;
+        }
         while c < n16 {
             // SAFETY: c + 16 <= n16 <= cols, so the 16 bytes read from each of the four rows
             // (base + r * cols + c, r < 4) lie inside `w` (w.len() >= rows * cols) and those
@@ -57,6 +81,16 @@ pub unsafe fn matvec_i8(w: &[i8], x: &[i8], y: &mut [f32]) -> bool {
             .unwrap_or(&[]);
         let mut a = _mm256_setzero_si256();
         let mut c = 0;
+        while c < n32 {
+            // SAFETY: as above, for one row.
+            unsafe {
+                let xv = _mm256_loadu_si256(xs.add(c).cast::<__m256i>());
+                let wv = _mm256_loadu_si256(row.as_ptr().add(c).cast::<__m256i>());
+                let pairs = _mm256_maddubs_epi16(_mm256_abs_epi8(wv), _mm256_sign_epi8(xv, wv));
+                a = _mm256_add_epi32(a, _mm256_madd_epi16(pairs, ones));
+            }
+            c += 32;
+        }
         while c < n16 {
             // SAFETY: as above, for one row.
             unsafe {
