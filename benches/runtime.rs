@@ -94,23 +94,31 @@ fn bench(c: &mut Criterion) {
             })
         });
         // A direct timing for the summary line (criterion prints its own estimate above).
+        // Mean over n steps, and the fastest single step: on a shared machine the minimum is
+        // the figure least disturbed by other jobs.
         let n = 200;
+        let mut best = f64::INFINITY;
         let t = Instant::now();
         for k in 0..n {
+            let t1 = Instant::now();
             black_box(policy.step(&inputs[k % inputs.len()]).ok());
+            best = best.min(t1.elapsed().as_secs_f64());
         }
         let step = t.elapsed().as_secs_f64() / n as f64;
         println!(
             "{name}: file_bytes={} macs_per_step={macs} weight_bytes_per_step={wbytes} \
              bw_at_weight_size={:.1}GB/s compute_floor={:.1}us memory_floor={:.1}us \
-             roofline_floor={:.1}us step={:.1}us ratio_to_floor={:.2}",
+             roofline_floor={:.1}us step={:.1}us ratio_to_floor={:.2} \
+             step_min={:.1}us min_ratio_to_compute_floor={:.2}",
             bytes.len(),
             bw / 1e9,
             t_compute * 1e6,
             t_mem * 1e6,
             floor * 1e6,
             step * 1e6,
-            step / floor
+            step / floor,
+            best * 1e6,
+            best / t_compute
         );
     }
 }
