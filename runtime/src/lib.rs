@@ -21,12 +21,15 @@ extern crate std;
 
 mod activation;
 pub mod arch;
+#[cfg(all(feature = "std", target_arch = "x86_64"))]
+mod avx2;
 mod conv;
 mod crc;
 mod dsp;
 mod error;
 pub mod format;
 mod gru;
+mod half;
 mod layout;
 mod linear;
 mod mlp;
