@@ -1,4 +1,4 @@
-//! End to end: a tiny checkpoint trained here -> export at f32 / int8 / int4 -> the runtime's
+//! End to end: a tiny checkpoint trained here -> export at f32 / int8 / int4 / int4g64 -> the runtime's
 //! step sequence against candle's `LearnedPolicy::step_trace` -> `inspect` round trip ->
 //! `--policy runtime:FILE` drives the simulator like the float policy -> the closed-loop
 //! comparison runs.
@@ -41,7 +41,12 @@ fn export_at_each_precision_matches_the_float_policy_and_inspects_back() {
     let dir = tmpdir("pipeline");
     tiny_checkpoint(&dir, 10, true, |_| {});
     let mut action_rms = Vec::new();
-    for p in [Precision::F32, Precision::Int8, Precision::Int4] {
+    for p in [
+        Precision::F32,
+        Precision::Int8,
+        Precision::Int4,
+        Precision::Int4G64,
+    ] {
         let plan = PrecisionPlan::with_defaults(p);
         let e = export(&dir, &plan, HeadSet::All, &calibration(4, 150)).unwrap();
         let text = report(&e);

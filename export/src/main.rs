@@ -51,7 +51,8 @@ struct ExportArgs {
     /// Checkpoint directory (holding checkpoint.json, or a `vxs train` run directory).
     #[arg(long)]
     checkpoint: Option<PathBuf>,
-    /// Weight precision: f32, int8 (per output channel) or int4 (groups of 32).
+    /// Weight precision: f32, int8 (per output channel), int4 (groups of 32) or int4g64
+    /// (groups of 64 with f16 scales; the paper-size policy then fits 2 MiB of flash).
     #[arg(long, default_value = "int8", value_parser = parse_precision)]
     precision: Precision,
     /// Output model file.

@@ -15,14 +15,16 @@
 use std::collections::BTreeMap;
 use vxs_runtime::Precision;
 
-/// Parses `f32`, `int8` or `int4`.
+/// Parses `f32`, `int8`, `int4` (groups of 32, f32 scales) or `int4g64` (groups of 64, f16
+/// scales; format version 2, the one paper-size file that fits a 2 MiB flash part).
 pub fn parse_precision(s: &str) -> Result<Precision, String> {
     match s {
         "f32" => Ok(Precision::F32),
         "int8" => Ok(Precision::Int8),
         "int4" => Ok(Precision::Int4),
+        "int4g64" => Ok(Precision::Int4G64),
         _ => Err(format!(
-            "unknown precision '{s}' (expected f32, int8 or int4)"
+            "unknown precision '{s}' (expected f32, int8, int4 or int4g64)"
         )),
     }
 }
@@ -33,6 +35,7 @@ pub fn precision_name(p: Precision) -> &'static str {
         Precision::F32 => "f32",
         Precision::Int8 => "int8",
         Precision::Int4 => "int4",
+        Precision::Int4G64 => "int4g64",
         _ => "?",
     }
 }
@@ -40,7 +43,7 @@ pub fn precision_name(p: Precision) -> &'static str {
 /// Bits per weight, for ordering precisions from narrow to wide.
 fn bits(p: Precision) -> u32 {
     match p {
-        Precision::Int4 => 4,
+        Precision::Int4 | Precision::Int4G64 => 4,
         Precision::Int8 => 8,
         _ => 32,
     }
@@ -138,6 +141,7 @@ mod tests {
         assert!(u.keep("enc.fc.weight=int3").is_err());
         assert!(u.keep("gru.bias_ih=f32").is_err());
         assert_eq!(parse_precision("int4"), Ok(Precision::Int4));
+        assert_eq!(parse_precision("int4g64"), Ok(Precision::Int4G64));
         assert_eq!(precision_name(Precision::Int8), "int8");
     }
 }
