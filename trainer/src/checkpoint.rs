@@ -193,6 +193,21 @@ fn read_verified(dir: &Path, d: &FileDigest) -> Result<Vec<u8>, CheckpointError>
     Ok(bytes)
 }
 
+fn optim_state(
+    main: &Adam,
+    extra: &[(&str, &Adam)],
+) -> Result<HashMap<String, Tensor>, CheckpointError> {
+    let mut map = main.state();
+    for (name, adam) in extra {
+        for (k, v) in adam.state() {
+            map.insert(format!("{name}/{k}"), v);
+        }
+        let steps = Tensor::new(&[adam.steps() as i64], &Device::Cpu)?;
+        map.insert(format!("{name}/steps"), steps);
+    }
+    Ok(map)
+}
+
 fn var_tensors(varmap: &VarMap) -> Result<HashMap<String, Tensor>, CheckpointError> {
     let data = varmap
         .data()
@@ -225,6 +240,17 @@ impl Checkpoint {
 
     /// Saves a checkpoint into `dir` (created if missing), atomically.
     pub fn save(dir: &Path, req: &SaveRequest) -> Result<CheckpointMeta, CheckpointError> {
+        Self::save_with_optims(dir, req, &[])
+    }
+
+    /// [`Checkpoint::save`] with further optimisers (e.g. an actor's and a temperature's next
+    /// to `req.adam`): optimiser `name`'s moments are stored as `name/m.*`, `name/v.*` and
+    /// its step count as `name/steps`, in the same optimiser file.
+    pub fn save_with_optims(
+        dir: &Path,
+        req: &SaveRequest,
+        extra: &[(&str, &Adam)],
+    ) -> Result<CheckpointMeta, CheckpointError> {
         std::fs::create_dir_all(dir).map_err(io(dir))?;
         let generation = Self::read_meta(dir).map(|m| m.generation + 1).unwrap_or(1);
         let model = write_atomic(
@@ -235,7 +261,7 @@ impl Checkpoint {
         let optim = write_atomic(
             dir,
             &format!("optim.g{generation}.safetensors"),
-            &tensors_bytes(&req.adam.state())?,
+            &tensors_bytes(&optim_state(req.adam, extra)?)?,
         )?;
         let replay = match req.replay {
             Some(r) => {
@@ -402,6 +428,27 @@ impl Checkpoint {
     /// Restores the optimiser moments and step count.
     pub fn apply_optim(&self, adam: &mut Adam) -> Result<(), CheckpointError> {
         adam.load_state(&self.optim, self.meta.adam_steps)
+            .map_err(|e| CheckpointError::Mismatch(e.to_string()))
+    }
+
+    /// Restores optimiser `name` saved by [`Checkpoint::save_with_optims`].
+    pub fn apply_optim_named(&self, name: &str, adam: &mut Adam) -> Result<(), CheckpointError> {
+        let pre = format!("{name}/");
+        let state: HashMap<String, Tensor> = self
+            .optim
+            .iter()
+            .filter_map(|(k, v)| k.strip_prefix(&pre).map(|k| (k.to_string(), v.clone())))
+            .collect();
+        let steps = state
+            .get("steps")
+            .ok_or_else(|| CheckpointError::Mismatch(format!("no optimiser `{name}`")))?
+            .flatten_all()
+            .and_then(|t| t.to_vec1::<i64>())?;
+        let steps = steps.first().copied().unwrap_or(-1);
+        if steps < 0 {
+            return Err(CheckpointError::Mismatch(format!("optimiser `{name}`: bad step count")));
+        }
+        adam.load_state(&state, steps as u64)
             .map_err(|e| CheckpointError::Mismatch(e.to_string()))
     }
 

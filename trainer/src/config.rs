@@ -144,6 +144,139 @@ impl Default for TrainConfig {
     }
 }
 
+/// Off-policy baseline loop settings (SAC, TD3; `docs/baselines.md`). Defaults follow
+/// Haarnoja et al. 2018 / CleanRL; the `trainer/presets/off_policy/*.toml` overlays shrink them.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct OffPolicyConfig {
+    /// Which agent the run trains: `sac` or `td3` (empty for DREAMer-VXS runs).
+    pub algo: String,
+    /// Transitions per update batch (SAC paper: 256).
+    pub batch: usize,
+    /// Parallel environments used for collection.
+    pub envs: usize,
+    /// Uniformly random actions for this many env steps before learning (CleanRL: 5000).
+    pub warmup: usize,
+    /// Train after every this many env steps (papers: 1).
+    pub train_every: usize,
+    /// Gradient updates per training round (papers: 1).
+    pub updates_per_train: usize,
+    /// Total env steps.
+    pub total_steps: usize,
+    /// Evaluate the deterministic actor every this many env steps (0: never).
+    pub eval_every: usize,
+    /// Episodes per evaluation (fixed seeds disjoint from training).
+    pub eval_episodes: usize,
+    /// Checkpoint every this many env steps (0: only at the end).
+    pub checkpoint_every: usize,
+    /// Hand running episodes to the replay buffer every this many transitions.
+    pub chunk: usize,
+    /// Stop with an error after this many consecutive non-finite updates.
+    pub max_nonfinite: usize,
+}
+
+impl Default for OffPolicyConfig {
+    fn default() -> Self {
+        Self {
+            algo: String::new(),
+            batch: 256,
+            envs: 1,
+            warmup: 5000,
+            train_every: 1,
+            updates_per_train: 1,
+            total_steps: 1_000_000,
+            eval_every: 10_000,
+            eval_episodes: 5,
+            checkpoint_every: 50_000,
+            chunk: 100,
+            max_nonfinite: 10,
+        }
+    }
+}
+
+/// SAC hyperparameters (Haarnoja et al. 2018, "SAC algorithms and applications", table 1).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct SacConfig {
+    /// Discount.
+    pub gamma: f64,
+    /// Polyak coefficient of the target critics (and target encoder).
+    pub tau: f64,
+    /// Actor learning rate.
+    pub actor_lr: f64,
+    /// Critic (and encoder) learning rate.
+    pub critic_lr: f64,
+    /// Temperature learning rate.
+    pub alpha_lr: f64,
+    /// Initial temperature alpha.
+    pub init_alpha: f64,
+    /// Entropy target; `None` means `-dim(A)` = -2.
+    pub target_entropy: Option<f64>,
+    /// Lower clamp of the actor's log-std (CleanRL: -5).
+    pub log_std_min: f64,
+    /// Upper clamp of the actor's log-std (CleanRL: 2).
+    pub log_std_max: f64,
+    /// Global gradient-norm clip of every optimiser (0: none, as in the paper).
+    pub clip_norm: f64,
+}
+
+impl Default for SacConfig {
+    fn default() -> Self {
+        Self {
+            gamma: 0.99,
+            tau: 0.005,
+            actor_lr: 3e-4,
+            critic_lr: 3e-4,
+            alpha_lr: 3e-4,
+            init_alpha: 1.0,
+            target_entropy: None,
+            log_std_min: -5.0,
+            log_std_max: 2.0,
+            clip_norm: 0.0,
+        }
+    }
+}
+
+/// TD3 hyperparameters (Fujimoto et al. 2018, section 6 and the authors' updated code).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct Td3Config {
+    /// Discount.
+    pub gamma: f64,
+    /// Polyak coefficient of the targets.
+    pub tau: f64,
+    /// Actor learning rate.
+    pub actor_lr: f64,
+    /// Critic (and encoder) learning rate.
+    pub critic_lr: f64,
+    /// Actor and target updates happen every this many critic updates (d = 2).
+    pub policy_delay: usize,
+    /// Std of the target policy smoothing noise (0.2, normalised actions).
+    pub policy_noise: f64,
+    /// Clip of the smoothing noise (0.5).
+    pub noise_clip: f64,
+    /// Std of the Gaussian exploration noise (0.1).
+    pub expl_noise: f64,
+    /// Global gradient-norm clip (0: none, as in the paper).
+    pub clip_norm: f64,
+}
+
+impl Default for Td3Config {
+    fn default() -> Self {
+        Self {
+            gamma: 0.99,
+            tau: 0.005,
+            actor_lr: 3e-4,
+            critic_lr: 3e-4,
+            policy_delay: 2,
+            policy_noise: 0.2,
+            noise_clip: 0.5,
+            expl_noise: 0.1,
+            clip_norm: 0.0,
+        }
+    }
+}
+
 /// A whole run configuration.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
@@ -160,6 +293,12 @@ pub struct Config {
     pub replay: ReplayConfig,
     /// Training loop.
     pub train: TrainConfig,
+    /// Off-policy baseline loop (SAC, TD3).
+    pub off_policy: OffPolicyConfig,
+    /// SAC.
+    pub sac: SacConfig,
+    /// TD3.
+    pub td3: Td3Config,
 }
 
 impl Default for Config {
@@ -171,6 +310,9 @@ impl Default for Config {
             world_model: WorldModelConfig::default(),
             replay: ReplayConfig::default(),
             train: TrainConfig::default(),
+            off_policy: OffPolicyConfig::default(),
+            sac: SacConfig::default(),
+            td3: Td3Config::default(),
         }
     }
 }
@@ -254,6 +396,24 @@ impl Config {
         }
         if self.replay.capacity < t.seq_len {
             return bad("replay.capacity must hold at least one sequence");
+        }
+        let o = &self.off_policy;
+        if o.batch == 0 || o.envs == 0 || o.train_every == 0 || o.chunk == 0 {
+            return bad("off_policy: batch, envs, train_every, chunk must be >= 1");
+        }
+        let (s, d) = (&self.sac, &self.td3);
+        let unit = [s.gamma, s.tau, d.gamma, d.tau];
+        let pos = [s.actor_lr, s.critic_lr, s.alpha_lr, s.init_alpha, d.actor_lr, d.critic_lr];
+        let nonneg = [s.clip_norm, d.clip_norm, d.policy_noise, d.noise_clip, d.expl_noise];
+        if unit.iter().any(|x| !(x.is_finite() && *x > 0.0 && *x <= 1.0))
+            || pos.iter().any(|x| !(x.is_finite() && *x > 0.0))
+            || nonneg.iter().any(|x| !(x.is_finite() && *x >= 0.0))
+            || !(s.log_std_min.is_finite() && s.log_std_min < s.log_std_max)
+            || !s.log_std_max.is_finite()
+            || s.target_entropy.is_some_and(|x| !x.is_finite())
+            || d.policy_delay == 0
+        {
+            return bad("sac/td3: gamma, tau in (0, 1]; rates > 0; noises >= 0; policy_delay >= 1");
         }
         Ok(())
     }

@@ -1,6 +1,7 @@
 //! Policies: anything that maps a scan (plus, for classical planners, privileged state) to
 //! an action `[v, w]`. Object safe, so the CLI holds a `Box<dyn Policy>`.
 
+pub mod baseline;
 pub mod frontier;
 pub mod learned;
 pub mod random_walk;
@@ -78,7 +79,11 @@ pub fn policy_from_spec(spec: &str) -> Result<Box<dyn Policy>, PolicyError> {
         "wall" => Ok(Box::new(WallFollower::default())),
         "frontier" => Ok(Box::new(FrontierExplorer::default())),
         "checkpoint" if !arg.is_empty() => {
-            Ok(Box::new(LearnedPolicy::load(std::path::Path::new(arg))?))
+            let dir = std::path::Path::new(arg);
+            if crate::baselines::detect(dir).is_some() {
+                return baseline::load_policy(dir);
+            }
+            Ok(Box::new(LearnedPolicy::load(dir)?))
         }
         // "runtime" => ...  (issue 6)
         _ => Err(PolicyError::Unknown(spec.to_string())),

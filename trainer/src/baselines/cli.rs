@@ -1,0 +1,114 @@
+//! The entry point `vxs train --agent {sac,td3}` calls: resolve the config, build the
+//! world, run [`OffPolicyTrainer`] under a progress bar.
+
+use super::{preset_overlay, Algo, OffPolicyTrainer};
+use crate::cli::{CliError, EnvArgs};
+use crate::config::{Config, ConfigError};
+use crate::wm::TrainError;
+use indicatif::{ProgressBar, ProgressStyle};
+use std::path::Path;
+
+/// Why a baseline run failed.
+#[derive(Debug, thiserror::Error)]
+pub enum BaselineError {
+    /// Building the world or reading a file.
+    #[error(transparent)]
+    Cli(#[from] CliError),
+    /// Config.
+    #[error(transparent)]
+    Config(#[from] ConfigError),
+    /// Training.
+    #[error(transparent)]
+    Train(#[from] TrainError),
+}
+
+/// Resolves preset `preset` (paper, cpu, quick, debug) plus its off-policy overlay
+/// (`trainer/presets/off_policy/PRESET.toml`) plus an optional user TOML overlay.
+pub fn resolve_config(preset: &str, user: Option<&str>) -> Result<Config, ConfigError> {
+    let mut overlays = vec![];
+    if let Some(o) = preset_overlay(preset) {
+        overlays.push(("off-policy preset", o));
+    }
+    if let Some(u) = user {
+        overlays.push(("--config", u));
+    }
+    Config::resolve(preset, &overlays)
+}
+
+/// Trains `algo` on `env` into `out` (`out/checkpoint/`, `out/log.jsonl`, `out/curves.png`,
+/// `out/config.toml`). `steps` overrides `off_policy.total_steps` (also on `resume`);
+/// `config` is a TOML overlay file; with `resume` the saved config is used and `preset`,
+/// `seed` and `config` are ignored.
+#[allow(clippy::too_many_arguments)]
+pub fn train_cli(
+    algo: Algo,
+    env: &EnvArgs,
+    preset: &str,
+    config: Option<&Path>,
+    seed: u64,
+    out: &Path,
+    steps: Option<usize>,
+    resume: bool,
+) -> Result<(), BaselineError> {
+    let mut t = if resume {
+        let t = OffPolicyTrainer::resume(out)?;
+        if t.algo != algo {
+            return Err(TrainError::Source(format!(
+                "{} holds a {} run, not {}",
+                out.display(),
+                t.algo.name(),
+                algo.name()
+            ))
+            .into());
+        }
+        t
+    } else {
+        let user = match config {
+            Some(p) => Some(std::fs::read_to_string(p).map_err(|source| CliError::Io {
+                path: p.to_path_buf(),
+                source,
+            })?),
+            None => None,
+        };
+        let mut cfg = resolve_config(preset, user.as_deref())?;
+        cfg.seed = seed;
+        OffPolicyTrainer::new(cfg, algo)?
+    };
+    if let Some(s) = steps {
+        t.config.off_policy.total_steps = s;
+    }
+    let one = env.build()?;
+    let total = t.config.off_policy.total_steps as u64;
+    let pb = ProgressBar::new(total);
+    pb.set_style(
+        ProgressStyle::with_template("{bar:30} {pos}/{len} steps {elapsed_precise} {msg}")
+            .unwrap_or_else(|_| ProgressStyle::default_bar()),
+    );
+    pb.set_position(t.counters.env_steps);
+    let name = algo.name();
+    let res = t.run(one.world().clone(), *one.config(), out, |p| {
+        pb.set_position(p.counters.env_steps);
+        let g = |k: &str| p.terms.get(k).copied().unwrap_or(f64::NAN);
+        let ev = p
+            .eval
+            .map(|(r, c)| format!(" eval ret {r:.1} cov {c:.3}"))
+            .unwrap_or_default();
+        pb.set_message(format!(
+            "{name} upd {} critic {:.3} actor {:.3} ep ret {:.1}{ev}",
+            p.counters.updates,
+            g("loss/critic"),
+            g("loss/actor"),
+            p.train_return.unwrap_or(f64::NAN),
+        ));
+    });
+    pb.finish();
+    res?;
+    println!(
+        "{name}: {} env steps, {} updates ({} skipped non-finite); checkpoint/, log.jsonl and curves.png in {}",
+        t.counters.env_steps,
+        t.counters.updates,
+        t.counters.nonfinite_skips,
+        out.display()
+    );
+    Ok(())
+}
