@@ -7,7 +7,9 @@ use candle_nn::VarMap;
 use std::path::PathBuf;
 use std::sync::Arc;
 use vxs_runtime::Arch;
-use vxs_trainer::baselines::{cli::resolve_config, detect, Algo, OffPolicyTrainer, Sac, Td3, Transitions};
+use vxs_trainer::baselines::{
+    cli::resolve_config, detect, Algo, OffPolicyTrainer, Sac, Td3, Transitions,
+};
 use vxs_trainer::config::{SacConfig, Td3Config};
 use vxs_trainer::nn::ConvOps;
 use vxs_trainer::policy::{policy_from_spec, PolicyContext};
@@ -22,7 +24,10 @@ fn batch() -> Transitions {
     let dev = Device::Cpu;
     let mut rng = seeded(11);
     let noise = normal(&mut rng, (B, 360), &dev).unwrap();
-    let obs = ((noise * 0.1).unwrap() + 0.5).unwrap().clamp(0.0, 1.0).unwrap();
+    let obs = ((noise * 0.1).unwrap() + 0.5)
+        .unwrap()
+        .clamp(0.0, 1.0)
+        .unwrap();
     let next = obs.roll(3, 1).unwrap();
     let action = normal(&mut rng, (B, 2), &dev).unwrap().tanh().unwrap();
     let reward = action.sum(1).unwrap();
@@ -55,7 +60,9 @@ fn var(vm: &VarMap, name: &str) -> Vec<f32> {
 }
 
 fn close(a: &[f32], b: &[f32]) -> bool {
-    a.iter().zip(b).all(|(x, y)| (x - y).abs() <= 1e-6 * (1.0 + y.abs()))
+    a.iter()
+        .zip(b)
+        .all(|(x, y)| (x - y).abs() <= 1e-6 * (1.0 + y.abs()))
 }
 
 #[test]
@@ -129,7 +136,11 @@ fn sac_targets_follow_polyak_after_every_update() {
         ("sac.q1.fc0.weight", "sac.q1_target.fc0.weight"),
         ("sac.enc.conv1.weight", "sac.enc_target.conv1.weight"),
     ] {
-        assert_eq!(var(&vm, online), var(&vm, target), "targets start as copies");
+        assert_eq!(
+            var(&vm, online),
+            var(&vm, target),
+            "targets start as copies"
+        );
     }
     for _ in 0..2 {
         let old: Vec<Vec<f32>> = ["sac.q1_target.fc0.weight", "sac.enc_target.conv1.weight"]
@@ -179,7 +190,11 @@ fn td3_actor_and_targets_move_only_every_policy_delay_updates() {
     let s0 = snap(&vm);
     let q0 = var(&vm, "td3.q1.out.weight");
     td3.update(&t, &mut rng).unwrap();
-    assert_ne!(var(&vm, "td3.q1.out.weight"), q0, "the critic moves every update");
+    assert_ne!(
+        var(&vm, "td3.q1.out.weight"),
+        q0,
+        "the critic moves every update"
+    );
     assert_eq!(snap(&vm), s0, "update 1: actor and targets unchanged");
     td3.update(&t, &mut rng).unwrap();
     assert_eq!(td3.critic_updates(), 2);
@@ -224,7 +239,12 @@ fn weights(t: &OffPolicyTrainer) -> Vec<(String, Vec<f32>)> {
     let data = t.varmap().data().lock().unwrap();
     let mut v: Vec<(String, Vec<f32>)> = data
         .iter()
-        .map(|(k, x)| (k.clone(), x.as_tensor().flatten_all().unwrap().to_vec1().unwrap()))
+        .map(|(k, x)| {
+            (
+                k.clone(),
+                x.as_tensor().flatten_all().unwrap().to_vec1().unwrap(),
+            )
+        })
         .collect();
     v.sort_by(|a, b| a.0.cmp(&b.0));
     v
@@ -235,13 +255,21 @@ fn tiny_run_checkpoints_and_resumes_bit_exactly(algo: Algo) {
     let cfg = resolve_config("debug", None).unwrap();
     assert_eq!(cfg.arch, Arch::TINY);
     assert_eq!(cfg.off_policy.checkpoint_every, 128);
-    let (a, b) = (tmpdir(&format!("{}-a", algo.name())), tmpdir(&format!("{}-b", algo.name())));
+    let (a, b) = (
+        tmpdir(&format!("{}-a", algo.name())),
+        tmpdir(&format!("{}-b", algo.name())),
+    );
 
     let mut full = OffPolicyTrainer::new(cfg.clone(), algo).unwrap();
     full.run(world.clone(), env, &a, |_| {}).unwrap();
     assert_eq!(full.counters.env_steps, 256);
     assert!(full.counters.updates > 50, "{:?}", full.counters);
-    for f in ["checkpoint/checkpoint.json", "log.jsonl", "curves.png", "config.toml"] {
+    for f in [
+        "checkpoint/checkpoint.json",
+        "log.jsonl",
+        "curves.png",
+        "config.toml",
+    ] {
         assert!(a.join(f).is_file(), "{f}");
     }
     let log = std::fs::read_to_string(a.join("log.jsonl")).unwrap();
@@ -257,7 +285,10 @@ fn tiny_run_checkpoints_and_resumes_bit_exactly(algo: Algo) {
     resumed.config.off_policy.total_steps = 256;
     resumed.run(world, env, &b, |_| {}).unwrap();
     assert_eq!(resumed.counters, full.counters);
-    assert!(weights(&resumed) == weights(&full), "resume is not bit-exact");
+    assert!(
+        weights(&resumed) == weights(&full),
+        "resume is not bit-exact"
+    );
 
     // The run loads as a policy and acts deterministically within the limits.
     assert_eq!(detect(&a), Some(algo));
@@ -269,7 +300,10 @@ fn tiny_run_checkpoints_and_resumes_bit_exactly(algo: Algo) {
     let x = p.act(&obs, &PolicyContext::from_env(&e)).unwrap();
     let y = p.act(&obs, &PolicyContext::from_env(&e)).unwrap();
     assert_eq!(x, y);
-    assert!((0.0..=0.5).contains(&x[0]) && (-1.0..=1.0).contains(&x[1]), "{x:?}");
+    assert!(
+        (0.0..=0.5).contains(&x[0]) && (-1.0..=1.0).contains(&x[1]),
+        "{x:?}"
+    );
     // A DREAMer-VXS-style or missing directory is not taken for a baseline.
     assert_eq!(detect(&b.join("nope")), None);
     let _ = std::fs::remove_dir_all(&a);

@@ -58,7 +58,12 @@ enum Cmd {
     },
 }
 
+// As in the `vxs` binary: mimalloc (glibc's mmap churn) and candle's thread pool off.
+#[global_allocator]
+static GLOBAL: mimalloc::MiMalloc = mimalloc::MiMalloc;
+
 fn main() -> anyhow::Result<()> {
+    vxs_trainer::tuning::configure_threads();
     match Args::parse().cmd {
         Cmd::Train {
             algo,
@@ -69,7 +74,16 @@ fn main() -> anyhow::Result<()> {
             out,
             steps,
             resume,
-        } => train_cli(algo, &env, &preset, config.as_deref(), seed, &out, steps, resume)?,
+        } => train_cli(
+            algo,
+            &env,
+            &preset,
+            config.as_deref(),
+            seed,
+            &out,
+            steps,
+            resume,
+        )?,
         Cmd::Bench {
             algo,
             preset,

@@ -446,7 +446,9 @@ impl Checkpoint {
             .and_then(|t| t.to_vec1::<i64>())?;
         let steps = steps.first().copied().unwrap_or(-1);
         if steps < 0 {
-            return Err(CheckpointError::Mismatch(format!("optimiser `{name}`: bad step count")));
+            return Err(CheckpointError::Mismatch(format!(
+                "optimiser `{name}`: bad step count"
+            )));
         }
         adam.load_state(&state, steps as u64)
             .map_err(|e| CheckpointError::Mismatch(e.to_string()))

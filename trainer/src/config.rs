@@ -403,9 +403,24 @@ impl Config {
         }
         let (s, d) = (&self.sac, &self.td3);
         let unit = [s.gamma, s.tau, d.gamma, d.tau];
-        let pos = [s.actor_lr, s.critic_lr, s.alpha_lr, s.init_alpha, d.actor_lr, d.critic_lr];
-        let nonneg = [s.clip_norm, d.clip_norm, d.policy_noise, d.noise_clip, d.expl_noise];
-        if unit.iter().any(|x| !(x.is_finite() && *x > 0.0 && *x <= 1.0))
+        let pos = [
+            s.actor_lr,
+            s.critic_lr,
+            s.alpha_lr,
+            s.init_alpha,
+            d.actor_lr,
+            d.critic_lr,
+        ];
+        let nonneg = [
+            s.clip_norm,
+            d.clip_norm,
+            d.policy_noise,
+            d.noise_clip,
+            d.expl_noise,
+        ];
+        if unit
+            .iter()
+            .any(|x| !(x.is_finite() && *x > 0.0 && *x <= 1.0))
             || pos.iter().any(|x| !(x.is_finite() && *x > 0.0))
             || nonneg.iter().any(|x| !(x.is_finite() && *x >= 0.0))
             || !(s.log_std_min.is_finite() && s.log_std_min < s.log_std_max)

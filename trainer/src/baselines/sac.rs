@@ -112,8 +112,9 @@ impl Sac {
         varmap: &VarMap,
         rng: &mut Rng,
     ) -> Result<Self> {
-        let vb = VarBuilder::from_varmap(varmap, candle_core::DType::F32, &candle_core::Device::Cpu)
-            .pp("sac");
+        let vb =
+            VarBuilder::from_varmap(varmap, candle_core::DType::F32, &candle_core::Device::Cpu)
+                .pp("sac");
         let enc = Encoder::new(arch, ops, vb.pp("enc"))?;
         let enc_t = Encoder::new(arch, ops, vb.pp("enc_target"))?;
         let actor = SacActor::new(arch, cfg, vb.pp("actor"))?;
@@ -129,13 +130,25 @@ impl Sac {
             .lock()
             .map_err(|_| candle_core::Error::msg("poisoned varmap"))?["sac.log_alpha"]
             .clone();
-        log_alpha.set(&Tensor::new(&[cfg.init_alpha.ln() as f32], log_alpha.device())?)?;
-        for (o, t) in [("enc", "enc_target"), ("q1", "q1_target"), ("q2", "q2_target")] {
+        log_alpha.set(&Tensor::new(
+            &[cfg.init_alpha.ln() as f32],
+            log_alpha.device(),
+        )?)?;
+        for (o, t) in [
+            ("enc", "enc_target"),
+            ("q1", "q1_target"),
+            ("q2", "q2_target"),
+        ] {
             polyak(varmap, &format!("sac.{o}"), &format!("sac.{t}"), 1.0)?;
         }
         let clip = cfg.clip_norm;
         Ok(Self {
-            critic_opt: adam(varmap, cfg.critic_lr, clip, &["sac.enc.", "sac.q1.", "sac.q2."])?,
+            critic_opt: adam(
+                varmap,
+                cfg.critic_lr,
+                clip,
+                &["sac.enc.", "sac.q1.", "sac.q2."],
+            )?,
             actor_opt: adam(varmap, cfg.actor_lr, clip, &["sac.actor."])?,
             alpha_opt: adam(varmap, cfg.alpha_lr, clip, &["sac.log_alpha"])?,
             target_entropy: cfg.target_entropy.unwrap_or(-(arch.action as f64)),
@@ -196,7 +209,11 @@ impl Sac {
     /// The critic half of an update: one step of the critics and encoder on `t`. Returns
     /// the embedding of `t.obs` (before the step) and the terms, or `None` if the loss or
     /// gradient was not finite (nothing changed).
-    pub fn critic_step(&mut self, t: &Transitions, rng: &mut Rng) -> Result<Option<(Tensor, Terms)>> {
+    pub fn critic_step(
+        &mut self,
+        t: &Transitions,
+        rng: &mut Rng,
+    ) -> Result<Option<(Tensor, Terms)>> {
         let mut terms = Terms::new();
         let e = self.enc.forward(&t.obs)?;
         let y = self.target(t, rng)?;
@@ -217,7 +234,12 @@ impl Sac {
 
     /// The actor loss `alpha * log pi(a|e) - min Q(e, a)` on the detached embedding `ed`,
     /// and the log-probabilities `[B]`.
-    pub fn actor_loss(&self, ed: &Tensor, t: &Transitions, rng: &mut Rng) -> Result<(Tensor, Tensor)> {
+    pub fn actor_loss(
+        &self,
+        ed: &Tensor,
+        t: &Transitions,
+        rng: &mut Rng,
+    ) -> Result<(Tensor, Tensor)> {
         let alpha = self.alpha()?;
         let (a, lp) = self.actor.sample(ed, rng)?;
         let q = self.q[0]
@@ -228,7 +250,12 @@ impl Sac {
 
     /// The actor and temperature half of an update, on the detached embedding `ed` with
     /// the current critics; `None` if a loss or gradient was not finite.
-    pub fn actor_step(&mut self, ed: &Tensor, t: &Transitions, rng: &mut Rng) -> Result<Option<Terms>> {
+    pub fn actor_step(
+        &mut self,
+        ed: &Tensor,
+        t: &Transitions,
+        rng: &mut Rng,
+    ) -> Result<Option<Terms>> {
         let mut terms = Terms::new();
         let alpha = self.alpha()?;
         let (actor, lp) = self.actor_loss(ed, t, rng)?;
@@ -257,8 +284,17 @@ impl Sac {
 
     /// Polyak-averages the target encoder and critics towards the online ones (tau).
     pub fn update_targets(&self) -> Result<()> {
-        for (o, tg) in [("enc", "enc_target"), ("q1", "q1_target"), ("q2", "q2_target")] {
-            polyak(&self.varmap, &format!("sac.{o}"), &format!("sac.{tg}"), self.cfg.tau)?;
+        for (o, tg) in [
+            ("enc", "enc_target"),
+            ("q1", "q1_target"),
+            ("q2", "q2_target"),
+        ] {
+            polyak(
+                &self.varmap,
+                &format!("sac.{o}"),
+                &format!("sac.{tg}"),
+                self.cfg.tau,
+            )?;
         }
         Ok(())
     }

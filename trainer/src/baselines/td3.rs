@@ -81,8 +81,9 @@ impl Td3 {
         varmap: &VarMap,
         rng: &mut Rng,
     ) -> Result<Self> {
-        let vb = VarBuilder::from_varmap(varmap, candle_core::DType::F32, &candle_core::Device::Cpu)
-            .pp("td3");
+        let vb =
+            VarBuilder::from_varmap(varmap, candle_core::DType::F32, &candle_core::Device::Cpu)
+                .pp("td3");
         let enc = Encoder::new(arch, ops, vb.pp("enc"))?;
         let enc_t = Encoder::new(arch, ops, vb.pp("enc_target"))?;
         let actor = Td3Actor::new(arch, vb.pp("actor"))?;
@@ -98,7 +99,12 @@ impl Td3 {
         }
         let clip = cfg.clip_norm;
         Ok(Self {
-            critic_opt: adam(varmap, cfg.critic_lr, clip, &["td3.enc.", "td3.q1.", "td3.q2."])?,
+            critic_opt: adam(
+                varmap,
+                cfg.critic_lr,
+                clip,
+                &["td3.enc.", "td3.q1.", "td3.q2."],
+            )?,
             actor_opt: adam(varmap, cfg.actor_lr, clip, &["td3.actor."])?,
             cfg: cfg.clone(),
             varmap: varmap.clone(),
@@ -143,7 +149,8 @@ impl Td3 {
         let e2 = self.enc_t.forward(&t.next_obs)?.detach();
         let mu = self.actor_t.forward(&e2)?;
         let c = self.cfg.noise_clip;
-        let noise = (normal(rng, mu.shape(), mu.device())? * self.cfg.policy_noise)?.clamp(-c, c)?;
+        let noise =
+            (normal(rng, mu.shape(), mu.device())? * self.cfg.policy_noise)?.clamp(-c, c)?;
         let a2 = (mu + noise)?.clamp(-1.0, 1.0)?;
         let q = self.q_t[0]
             .forward(&e2, &a2)?
@@ -162,7 +169,11 @@ impl Td3 {
 impl Td3 {
     /// The critic half of an update on `t`: returns the detached embedding of `t.obs` and
     /// the terms, or `None` if the loss or gradient was not finite (nothing changed).
-    pub fn critic_step(&mut self, t: &Transitions, rng: &mut Rng) -> Result<Option<(Tensor, Terms)>> {
+    pub fn critic_step(
+        &mut self,
+        t: &Transitions,
+        rng: &mut Rng,
+    ) -> Result<Option<(Tensor, Terms)>> {
         let mut terms = Terms::new();
         let e = self.enc.forward(&t.obs)?;
         let y = self.target(t, rng)?;

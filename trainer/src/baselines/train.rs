@@ -64,7 +64,11 @@ fn src(e: impl std::fmt::Display) -> TrainError {
     TrainError::Source(e.to_string())
 }
 
-fn build(config: &Config, algo: Algo, rng: &mut Rng) -> Result<(VarMap, Box<dyn Agent>), TrainError> {
+fn build(
+    config: &Config,
+    algo: Algo,
+    rng: &mut Rng,
+) -> Result<(VarMap, Box<dyn Agent>), TrainError> {
     let varmap = VarMap::new();
     let ops = conv_op(&config.world_model.conv_op)?;
     let agent: Box<dyn Agent> = match algo {
@@ -291,7 +295,11 @@ impl OffPolicyTrainer {
             let step = venv.step(&cmds).map_err(src)?;
             for i in 0..n {
                 let ended = step.terminated[i] || step.truncated[i];
-                let scan = if ended { &step.final_obs[i] } else { &step.obs[i] };
+                let scan = if ended {
+                    &step.final_obs[i]
+                } else {
+                    &step.obs[i]
+                };
                 open[i].push(acts[i], step.reward[i], scan)?;
                 if ended || open[i].transitions() >= o.chunk {
                     let mut ep = std::mem::replace(&mut open[i], Episode::new(&step.obs[i]));
@@ -331,7 +339,9 @@ impl OffPolicyTrainer {
                     prog.terms = terms;
                 }
             }
-            if o.eval_every > 0 && before / o.eval_every as u64 != self.counters.env_steps / o.eval_every as u64 {
+            if o.eval_every > 0
+                && before / o.eval_every as u64 != self.counters.env_steps / o.eval_every as u64
+            {
                 let s = self.evaluate(world.clone(), env_cfg, o.eval_episodes)?;
                 prog.eval = Some((s.mean.ret, s.mean.coverage));
                 line(serde_json::json!({
@@ -391,7 +401,10 @@ pub fn plot_curves(dir: &Path) -> Result<(), String> {
             Some("episode") => 1,
             _ => continue,
         };
-        let x = v.get("env_steps").and_then(|x| x.as_f64()).unwrap_or(f64::NAN);
+        let x = v
+            .get("env_steps")
+            .and_then(|x| x.as_f64())
+            .unwrap_or(f64::NAN);
         for (j, key) in ["return", "coverage"].iter().enumerate() {
             let y = v.get(*key).and_then(|y| y.as_f64()).unwrap_or(f64::NAN);
             pts[j][which].push((x, y));

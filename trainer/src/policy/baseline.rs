@@ -35,9 +35,8 @@ impl BaselinePolicy {
     /// Loads the encoder and actor of the SAC/TD3 checkpoint in `dir` (or `dir/checkpoint`).
     pub fn load(dir: &Path) -> Result<Self, PolicyError> {
         let cdir = checkpoint_dir(dir);
-        let algo = detect(dir).ok_or_else(|| {
-            failed(format!("{}: not a SAC or TD3 checkpoint", cdir.display()))
-        })?;
+        let algo = detect(dir)
+            .ok_or_else(|| failed(format!("{}: not a SAC or TD3 checkpoint", cdir.display())))?;
         let ck = Checkpoint::load_weights(&cdir, &Device::Cpu)
             .map_err(|e| failed(format!("{}: {e}", cdir.display())))?;
         let arch = ck.meta.arch;
@@ -46,7 +45,9 @@ impl BaselinePolicy {
         let ops = conv_op(&ck.config.world_model.conv_op).map_err(failed)?;
         let enc = Encoder::new(&arch, ops, vb.pp("enc")).map_err(failed)?;
         let head = match algo {
-            Algo::Sac => Head::Sac(SacActor::new(&arch, &ck.config.sac, vb.pp("actor")).map_err(failed)?),
+            Algo::Sac => {
+                Head::Sac(SacActor::new(&arch, &ck.config.sac, vb.pp("actor")).map_err(failed)?)
+            }
             Algo::Td3 => Head::Td3(Td3Actor::new(&arch, vb.pp("actor")).map_err(failed)?),
         };
         ck.apply_weights_subset(&varmap)
@@ -80,7 +81,9 @@ impl BaselinePolicy {
             .iter()
             .map(|&r| crate::wm::preprocess_range(r, self.arch.max_range))
             .collect();
-        let e = self.enc.forward(&Tensor::from_vec(scan, (1, beams), &Device::Cpu)?)?;
+        let e = self
+            .enc
+            .forward(&Tensor::from_vec(scan, (1, beams), &Device::Cpu)?)?;
         let a = match &self.head {
             Head::Sac(h) => h.mode(&e)?,
             Head::Td3(h) => h.forward(&e)?,
