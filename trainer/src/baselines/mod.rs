@@ -169,7 +169,7 @@ pub enum Update {
 }
 
 pub(crate) fn scalar(t: &Tensor) -> Result<f64> {
-    Ok(t.to_dtype(candle_core::DType::F64)?.to_scalar::<f64>()?)
+    t.to_dtype(candle_core::DType::F64)?.to_scalar::<f64>()
 }
 
 /// What the training loop needs from an agent.

@@ -218,7 +218,11 @@ impl Agent for Td3 {
         let Some((ed, mut terms)) = self.critic_step(t, rng)? else {
             return Ok(Update::Skipped);
         };
-        if self.critic_opt.steps() % self.cfg.policy_delay as u64 == 0 {
+        if self
+            .critic_opt
+            .steps()
+            .is_multiple_of(self.cfg.policy_delay as u64)
+        {
             let Some(al) = self.actor_step(&ed, t)? else {
                 return Ok(Update::Skipped);
             };
