@@ -326,7 +326,7 @@ impl OffPolicyTrainer {
                 && self.counters.updates + self.counters.nonfinite_skips < due
             {
                 if let Update::Applied(terms) = self.update()? {
-                    if self.counters.updates % LOG_EVERY == 1 || LOG_EVERY == 1 {
+                    if self.counters.updates % LOG_EVERY == 0 || self.counters.updates == 1 {
                         let mut rec = serde_json::Map::new();
                         rec.insert("kind".into(), "update".into());
                         rec.insert("env_steps".into(), self.counters.env_steps.into());
