@@ -326,7 +326,8 @@ impl OffPolicyTrainer {
                 && self.counters.updates + self.counters.nonfinite_skips < due
             {
                 if let Update::Applied(terms) = self.update()? {
-                    if self.counters.updates % LOG_EVERY == 0 || self.counters.updates == 1 {
+                    if self.counters.updates.is_multiple_of(LOG_EVERY) || self.counters.updates == 1
+                    {
                         let mut rec = serde_json::Map::new();
                         rec.insert("kind".into(), "update".into());
                         rec.insert("env_steps".into(), self.counters.env_steps.into());
