@@ -319,3 +319,64 @@ fn sac_tiny_run_checkpoints_and_resumes_bit_exactly() {
 fn td3_tiny_run_checkpoints_and_resumes_bit_exactly() {
     tiny_run_checkpoints_and_resumes_bit_exactly(Algo::Td3);
 }
+
+/// Pairs cut from the episode replay: real transitions keep their action, reward and
+/// termination; pairs across two stored episodes (or the wrap-around) are masked out.
+#[test]
+fn transitions_from_replay_mask_episode_boundaries_and_keep_terminals() {
+    use vxs_trainer::replay::{Episode, Replay};
+    let scan = |r: f32| vec![r; 360];
+    let mut replay = Replay::new(360, 100);
+    let mut a = Episode::new(&scan(1.0));
+    for k in 1..=3 {
+        a.push([0.1 * k as f32, 0.0], k as f32, &scan(1.0 + 0.1 * k as f32))
+            .unwrap();
+    }
+    a.set_terminated(true);
+    let mut b = Episode::new(&scan(2.0));
+    for k in 1..=2 {
+        b.push(
+            [-0.1 * k as f32, 0.5],
+            10.0 + k as f32,
+            &scan(2.0 + 0.1 * k as f32),
+        )
+        .unwrap();
+    }
+    replay.add(a).unwrap();
+    replay.add(b).unwrap();
+    let batch = replay
+        .sample(200, 2, 5.0, &mut seeded(4), &Device::Cpu)
+        .unwrap();
+    let t = Transitions::from_batch(&batch).unwrap();
+    let first = |x: &Tensor| -> Vec<f32> {
+        let v: Vec<Vec<f32>> = x.to_vec2().unwrap();
+        v.iter().map(|r| (r[0] * 50.0).round() / 10.0).collect()
+    };
+    let (o, o2) = (first(&t.obs), first(&t.next_obs));
+    let act: Vec<Vec<f32>> = t.action.to_vec2().unwrap();
+    let rew: Vec<f32> = t.reward.to_vec1().unwrap();
+    let cont: Vec<f32> = t.cont.to_vec1().unwrap();
+    let mask: Vec<f32> = t.mask.to_vec1().unwrap();
+    let mut seen_masked = 0;
+    for i in 0..200 {
+        // Real transitions step 0.1 m within an episode (1.x or 2.x).
+        let real = (o2[i] - o[i] - 0.1).abs() < 1e-3 && o[i].floor() == o2[i].floor();
+        assert_eq!(mask[i] == 1.0, real, "pair {} -> {}", o[i], o2[i]);
+        if !real {
+            seen_masked += 1;
+            continue;
+        }
+        let k = ((o2[i] - o2[i].floor()) * 10.0).round();
+        if o[i] < 2.0 {
+            assert_eq!((act[i][0] * 10.0).round(), k);
+            assert_eq!(rew[i], k);
+            assert_eq!(cont[i] == 0.0, k == 3.0, "only the collision step ends");
+        } else {
+            assert_eq!((act[i][0] * -10.0).round(), k);
+            assert_eq!(rew[i], 10.0 + k);
+            assert_eq!(cont[i], 1.0, "truncation bootstraps");
+        }
+    }
+    assert!(seen_masked > 0 && seen_masked < 200);
+    assert_eq!(t.valid, (200 - seen_masked) as f64);
+}
