@@ -108,6 +108,14 @@ pub struct CheckpointMeta {
     pub optim: FileDigest,
     /// Replay buffer, if saved.
     pub replay: Option<FileDigest>,
+    /// Update counts of further optimisers saved with [`Checkpoint::save_with`] (e.g. the
+    /// agent's `actor` and `critic`); their moments share the optim file (parameter names
+    /// are disjoint). Empty in world-model-only checkpoints.
+    #[serde(default, skip_serializing_if = "BTreeMap::is_empty")]
+    pub extra_adam_steps: BTreeMap<String, u64>,
+    /// Further run state a trainer needs to continue exactly (e.g. the agent's return scale).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub extra_state: Option<serde_json::Value>,
 }
 
 /// What a run saves.
@@ -225,7 +233,31 @@ impl Checkpoint {
 
     /// Saves a checkpoint into `dir` (created if missing), atomically.
     pub fn save(dir: &Path, req: &SaveRequest) -> Result<CheckpointMeta, CheckpointError> {
+        Self::save_with(dir, req, &[], None)
+    }
+
+    /// [`Checkpoint::save`] plus further named optimisers (over parameters disjoint from
+    /// `req.adam`'s) and trainer state, restored by [`Checkpoint::apply_optim_named`] and
+    /// read back from [`CheckpointMeta::extra_state`].
+    pub fn save_with(
+        dir: &Path,
+        req: &SaveRequest,
+        extra: &[(&str, &Adam)],
+        extra_state: Option<serde_json::Value>,
+    ) -> Result<CheckpointMeta, CheckpointError> {
         std::fs::create_dir_all(dir).map_err(io(dir))?;
+        let mut moments = req.adam.state();
+        let mut extra_adam_steps = BTreeMap::new();
+        for (name, adam) in extra {
+            for (k, v) in adam.state() {
+                if moments.insert(k.clone(), v).is_some() {
+                    return Err(CheckpointError::Mismatch(format!(
+                        "optimiser `{name}` shares parameter moments `{k}` with another"
+                    )));
+                }
+            }
+            extra_adam_steps.insert(name.to_string(), adam.steps());
+        }
         let generation = Self::read_meta(dir).map(|m| m.generation + 1).unwrap_or(1);
         let model = write_atomic(
             dir,
@@ -235,7 +267,7 @@ impl Checkpoint {
         let optim = write_atomic(
             dir,
             &format!("optim.g{generation}.safetensors"),
-            &tensors_bytes(&req.adam.state())?,
+            &tensors_bytes(&moments)?,
         )?;
         let replay = match req.replay {
             Some(r) => {
@@ -264,6 +296,8 @@ impl Checkpoint {
             model,
             optim,
             replay,
+            extra_adam_steps,
+            extra_state,
         };
         let json = serde_json::to_string_pretty(&meta).map_err(candle_core::Error::wrap)?;
         write_atomic(dir, META, json.as_bytes())?;
@@ -402,6 +436,18 @@ impl Checkpoint {
     /// Restores the optimiser moments and step count.
     pub fn apply_optim(&self, adam: &mut Adam) -> Result<(), CheckpointError> {
         adam.load_state(&self.optim, self.meta.adam_steps)
+            .map_err(|e| CheckpointError::Mismatch(e.to_string()))
+    }
+
+    /// Restores the moments and step count of the further optimiser `name` saved by
+    /// [`Checkpoint::save_with`]; a checkpoint without it (e.g. world-model-only) is refused.
+    pub fn apply_optim_named(&self, name: &str, adam: &mut Adam) -> Result<(), CheckpointError> {
+        let steps = self.meta.extra_adam_steps.get(name).ok_or_else(|| {
+            CheckpointError::Mismatch(format!(
+                "no `{name}` optimiser state (a world-model-only checkpoint?)"
+            ))
+        })?;
+        adam.load_state(&self.optim, *steps)
             .map_err(|e| CheckpointError::Mismatch(e.to_string()))
     }
 

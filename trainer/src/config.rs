@@ -144,6 +144,81 @@ impl Default for TrainConfig {
     }
 }
 
+/// Behaviour learning (actor-critic in imagination) and the agent's training loop
+/// (paper Algorithm 1, SPEC section 3). docs/agent.md explains every switch.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct AgentConfig {
+    /// Imagination horizon H (paper: 15; the "H = 5" ablation sets 5).
+    pub horizon: usize,
+    /// lambda of the lambda-returns (paper: 0.95).
+    pub lambda: f64,
+    /// Discount gamma, multiplied by the predicted continue probability (paper: 0.99).
+    pub gamma: f64,
+    /// Entropy bonus eta of the actor (paper: 1e-3).
+    pub entropy: f64,
+    /// Optimiser of the actor (paper: lr 8e-5, clip 100).
+    pub actor_adam: AdamConfig,
+    /// Optimiser of the critic (paper: lr 8e-5, clip 100).
+    pub critic_adam: AdamConfig,
+    /// Behaviour (actor + critic) updates per training round (paper: 10).
+    pub behaviour_updates: usize,
+    /// Std of the Gaussian noise added to the normalised action while collecting (paper: 0.3).
+    pub expl_noise: f64,
+    /// The noise decays linearly to this value...
+    pub expl_noise_min: f64,
+    /// ...over this many environment steps (0: no annealing).
+    pub expl_anneal_steps: usize,
+    /// Collect with a sample of the actor (plus the noise) instead of its mode.
+    pub collect_sample: bool,
+    /// Stability switch `slow_critic`: lambda-return targets read a slow copy of the critic
+    /// (`critic_target.*`), updated as an exponential moving average.
+    pub slow_critic: bool,
+    /// EMA rate of the slow critic per behaviour update.
+    pub slow_critic_tau: f64,
+    /// Stability switch `return_norm`: the actor objective is divided by max(1, S), S an EMA
+    /// of the 95th minus 5th percentile of the lambda-returns (DreamerV3).
+    pub return_norm: bool,
+    /// EMA decay of the return scale S.
+    pub return_norm_decay: f64,
+    /// Stability switch `actor_out_scale`: the actor's output layer starts at this fraction
+    /// of its He initialisation, so the first policy is not saturated (1: plain He).
+    pub actor_out_scale: f64,
+    /// Evaluate the deterministic actor every this many environment steps (0: never).
+    pub eval_every: usize,
+    /// Episodes per evaluation (on seeds never used for training).
+    pub eval_episodes: usize,
+}
+
+impl Default for AgentConfig {
+    fn default() -> Self {
+        let adam = AdamConfig {
+            lr: 8e-5,
+            ..AdamConfig::default()
+        };
+        Self {
+            horizon: 15,
+            lambda: 0.95,
+            gamma: 0.99,
+            entropy: 1e-3,
+            actor_adam: adam,
+            critic_adam: adam,
+            behaviour_updates: 10,
+            expl_noise: 0.3,
+            expl_noise_min: 0.0,
+            expl_anneal_steps: 500_000,
+            collect_sample: true,
+            slow_critic: true,
+            slow_critic_tau: 0.02,
+            return_norm: true,
+            return_norm_decay: 0.99,
+            actor_out_scale: 0.1,
+            eval_every: 50_000,
+            eval_episodes: 5,
+        }
+    }
+}
+
 /// A whole run configuration.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
@@ -160,6 +235,8 @@ pub struct Config {
     pub replay: ReplayConfig,
     /// Training loop.
     pub train: TrainConfig,
+    /// Behaviour learning and the agent's loop.
+    pub agent: AgentConfig,
 }
 
 impl Default for Config {
@@ -171,6 +248,7 @@ impl Default for Config {
             world_model: WorldModelConfig::default(),
             replay: ReplayConfig::default(),
             train: TrainConfig::default(),
+            agent: AgentConfig::default(),
         }
     }
 }
@@ -251,6 +329,25 @@ impl Config {
         let t = &self.train;
         if t.batch == 0 || t.seq_len == 0 || t.envs == 0 || t.train_every == 0 {
             return bad("train: batch, seq_len, envs, train_every must be >= 1");
+        }
+        let g = &self.agent;
+        let unit = [g.lambda, g.gamma, g.slow_critic_tau, g.return_norm_decay];
+        if unit.iter().any(|x| !(0.0..=1.0).contains(x)) {
+            return bad(
+                "agent: lambda, gamma, slow_critic_tau, return_norm_decay must be in [0, 1]",
+            );
+        }
+        let nonneg = [g.entropy, g.expl_noise, g.expl_noise_min, g.actor_out_scale];
+        if nonneg.iter().any(|x| !x.is_finite() || *x < 0.0) {
+            return bad("agent: entropy, noise and scales must be finite and >= 0");
+        }
+        for a in [&g.actor_adam, &g.critic_adam] {
+            if !(a.lr.is_finite() && a.lr > 0.0) || !a.clip_norm.is_finite() || a.clip_norm < 0.0 {
+                return bad("agent: learning rates must be > 0 and clip norms >= 0");
+            }
+        }
+        if g.horizon == 0 {
+            return bad("agent.horizon must be >= 1");
         }
         if self.replay.capacity < t.seq_len {
             return bad("replay.capacity must hold at least one sequence");

@@ -5,34 +5,34 @@ use std::io::BufWriter;
 use std::path::Path;
 
 /// An RGB image.
-struct Canvas {
+pub(crate) struct Canvas {
     w: usize,
     h: usize,
     px: Vec<u8>,
 }
 
 impl Canvas {
-    fn new(w: usize, h: usize) -> Self {
+    pub(crate) fn new(w: usize, h: usize) -> Self {
         Self {
             w,
             h,
             px: vec![255; w * h * 3],
         }
     }
-    fn put(&mut self, x: i64, y: i64, c: [u8; 3]) {
+    pub(crate) fn put(&mut self, x: i64, y: i64, c: [u8; 3]) {
         if x >= 0 && y >= 0 && (x as usize) < self.w && (y as usize) < self.h {
             let i = (y as usize * self.w + x as usize) * 3;
             self.px[i..i + 3].copy_from_slice(&c);
         }
     }
-    fn dot(&mut self, x: f64, y: f64, c: [u8; 3]) {
+    pub(crate) fn dot(&mut self, x: f64, y: f64, c: [u8; 3]) {
         for dy in -1..=1 {
             for dx in -1..=1 {
                 self.put(x.round() as i64 + dx, y.round() as i64 + dy, c);
             }
         }
     }
-    fn line(&mut self, a: (f64, f64), b: (f64, f64), c: [u8; 3]) {
+    pub(crate) fn line(&mut self, a: (f64, f64), b: (f64, f64), c: [u8; 3]) {
         let n = ((b.0 - a.0).abs().max((b.1 - a.1).abs()).ceil() as usize).max(1);
         for k in 0..=n {
             let t = k as f64 / n as f64;
@@ -43,7 +43,7 @@ impl Canvas {
             );
         }
     }
-    fn save(&self, path: &Path) -> Result<(), String> {
+    pub(crate) fn save(&self, path: &Path) -> Result<(), String> {
         let f = std::fs::File::create(path).map_err(|e| format!("{}: {e}", path.display()))?;
         let mut enc = png::Encoder::new(BufWriter::new(f), self.w as u32, self.h as u32);
         enc.set_color(png::ColorType::Rgb);
@@ -53,7 +53,7 @@ impl Canvas {
     }
 }
 
-const COLORS: [[u8; 3]; 6] = [
+pub(crate) const COLORS: [[u8; 3]; 6] = [
     [0, 0, 0],
     [214, 39, 40],
     [31, 119, 180],

@@ -83,7 +83,8 @@ pub struct WmTrainer {
     streak: usize,
 }
 
-fn is_wm(name: &str) -> bool {
+/// Whether a parameter belongs to the world model (see [`WM_PREFIXES`]).
+pub fn is_wm(name: &str) -> bool {
     WM_PREFIXES.iter().any(|p| name.starts_with(p))
 }
 
@@ -105,6 +106,29 @@ impl WmTrainer {
             counters: Counters::default(),
             streak: 0,
         })
+    }
+
+    /// A run from its parts (e.g. a var map that also holds the agent's networks, with
+    /// `adam` over the world model's parameters only).
+    pub fn from_parts(
+        config: Config,
+        varmap: VarMap,
+        model: WorldModel,
+        adam: Adam,
+        replay: Replay,
+        rng: Rng,
+        counters: Counters,
+    ) -> Self {
+        Self {
+            config,
+            varmap,
+            model,
+            adam,
+            replay,
+            rng,
+            counters,
+            streak: 0,
+        }
     }
 
     /// Continues the run saved in `dir` exactly where it stopped.

@@ -223,7 +223,7 @@ impl WorldModel {
 
     /// `is_first` with the first step of every sequence set: a replayed sequence starts from
     /// h = 0 like an episode does.
-    fn reset_mask(&self, batch: &Batch) -> Result<Tensor> {
+    pub fn reset_mask(&self, batch: &Batch) -> Result<Tensor> {
         let (b, t) = (batch.batch(), batch.len());
         let first: Vec<f32> = (0..b * t)
             .map(|i| if i % t == 0 { 1.0 } else { 0.0 })

@@ -1,0 +1,168 @@
+//! Behaviour learning: lambda-returns against hand-computed values, and gradients reaching
+//! only the networks they should (stop-gradient on the critic's states and targets, the
+//! actor's gradient through the dynamics, no optimiser touching the world model).
+
+use candle_core::{DType, Device, Tensor};
+use candle_nn::{VarBuilder, VarMap};
+use vxs_trainer::agent::{lambda_return, Behaviour};
+use vxs_trainer::config::Config;
+use vxs_trainer::nn::he_init;
+use vxs_trainer::rng::{normal, seeded};
+use vxs_trainer::wm::{RssmState, WorldModel};
+
+#[test]
+fn lambda_return_matches_a_hand_computed_case() {
+    // H = 2, one rollout: r = [1, 2], d = [0.9, 0.5], v = [10, 20, 30].
+    //   lambda 0.5: R2 = 30, R1 = 2 + 0.5 (0.5*30 + 0.5*30) = 17,
+    //               R0 = 1 + 0.9 (0.5*20 + 0.5*17) = 17.65
+    //   lambda 1 (Monte Carlo + bootstrap): R1 = 2 + 0.5*30 = 17, R0 = 1 + 0.9*17 = 16.3
+    //   lambda 0 (one-step TD): R1 = 17, R0 = 1 + 0.9*20 = 19
+    let dev = Device::Cpu;
+    let r = Tensor::new(&[[1f32], [2.0]], &dev).unwrap();
+    let d = Tensor::new(&[[0.9f32], [0.5]], &dev).unwrap();
+    let v = Tensor::new(&[[10f32], [20.0], [30.0]], &dev).unwrap();
+    for (lambda, want) in [
+        (0.5, [17.65, 17.0]),
+        (1.0, [16.3, 17.0]),
+        (0.0, [19.0, 17.0]),
+    ] {
+        let got: Vec<Vec<f32>> = lambda_return(&r, &d, &v, lambda)
+            .unwrap()
+            .to_vec2()
+            .unwrap();
+        for k in 0..2 {
+            assert!(
+                (got[k][0] as f64 - want[k]).abs() < 1e-5,
+                "lambda {lambda} step {k}: {} vs {}",
+                got[k][0],
+                want[k]
+            );
+        }
+    }
+    // Wrong lengths are an error, not a panic.
+    assert!(lambda_return(&r, &d, &r, 0.5).is_err());
+}
+
+struct Setup {
+    varmap: VarMap,
+    wm: WorldModel,
+    beh: Behaviour,
+    start: RssmState,
+}
+
+fn setup(slow_critic: bool) -> Setup {
+    let dev = Device::Cpu;
+    let mut cfg = Config::preset("debug").unwrap();
+    cfg.agent.slow_critic = slow_critic;
+    cfg.agent.horizon = 4;
+    let varmap = VarMap::new();
+    let vb = VarBuilder::from_varmap(&varmap, DType::F32, &dev);
+    let wm = WorldModel::new(&cfg.arch, &cfg.world_model, vb.clone()).unwrap();
+    let beh = Behaviour::new(&cfg.arch, &cfg.agent, &varmap, vb).unwrap();
+    let mut rng = seeded(11);
+    he_init(&varmap, &mut rng).unwrap();
+    beh.after_init().unwrap();
+    let a = cfg.arch;
+    let start = RssmState {
+        h: normal(&mut rng, (6, a.deter as usize), &dev).unwrap(),
+        z: normal(&mut rng, (6, a.stoch as usize), &dev).unwrap(),
+    };
+    Setup {
+        varmap,
+        wm,
+        beh,
+        start,
+    }
+}
+
+fn with_grad(varmap: &VarMap, grads: &candle_core::backprop::GradStore) -> Vec<String> {
+    let data = varmap.data().lock().unwrap();
+    let mut v: Vec<String> = data
+        .iter()
+        .filter(|(_, var)| {
+            grads.get(var.as_tensor()).is_some_and(|g| {
+                g.abs()
+                    .unwrap()
+                    .sum_all()
+                    .unwrap()
+                    .to_scalar::<f32>()
+                    .unwrap()
+                    > 0.0
+            })
+        })
+        .map(|(k, _)| k.clone())
+        .collect();
+    v.sort();
+    v
+}
+
+#[test]
+fn gradients_reach_only_where_they_should() {
+    for slow in [true, false] {
+        let s = setup(slow);
+        let l = s.beh.losses(&s.wm, &s.start, &mut seeded(2)).unwrap();
+        assert!(l.terms.values().all(|v| v.is_finite()), "{:?}", l.terms);
+
+        // Critic loss: states and targets are stop-gradient, so only critic.* moves.
+        let g = l.critic.backward().unwrap();
+        let names = with_grad(&s.varmap, &g);
+        assert!(!names.is_empty());
+        assert!(names.iter().all(|n| n.starts_with("critic.")), "{names:?}");
+
+        // Actor loss: the actor gets gradients (through its actions and the dynamics); so do
+        // the dynamics and heads it flows through, but never the encoder/decoder/posterior.
+        let g = l.actor.backward().unwrap();
+        let names = with_grad(&s.varmap, &g);
+        assert!(
+            names.iter().any(|n| n.starts_with("actor.out")),
+            "{names:?}"
+        );
+        assert!(names.iter().any(|n| n.starts_with("gru.")), "{names:?}");
+        assert!(names.iter().any(|n| n.starts_with("reward.")), "{names:?}");
+        for bad in ["enc.", "dec.", "post."] {
+            assert!(
+                !names.iter().any(|n| n.starts_with(bad)),
+                "{bad}: {names:?}"
+            );
+        }
+        let value_net = if slow { "critic_target." } else { "critic." };
+        assert!(names.iter().any(|n| n.starts_with(value_net)), "{names:?}");
+    }
+}
+
+fn snapshot(varmap: &VarMap) -> Vec<(String, Vec<f32>)> {
+    let data = varmap.data().lock().unwrap();
+    let mut v: Vec<(String, Vec<f32>)> = data
+        .iter()
+        .map(|(k, var)| (k.clone(), var.flatten_all().unwrap().to_vec1().unwrap()))
+        .collect();
+    v.sort_by(|a, b| a.0.cmp(&b.0));
+    v
+}
+
+#[test]
+fn an_update_changes_only_the_actor_and_the_critics() {
+    let mut s = setup(true);
+    let before = snapshot(&s.varmap);
+    let terms = s
+        .beh
+        .update(&s.wm, &s.start, &mut seeded(3))
+        .unwrap()
+        .expect("finite update");
+    assert!(terms["grad/actor"] > 0.0 && terms["grad/critic"] > 0.0);
+    let after = snapshot(&s.varmap);
+    for ((name, a), (_, b)) in before.iter().zip(after.iter()) {
+        let changed = a != b;
+        let should = name.starts_with("actor.")
+            || name.starts_with("critic.")
+            || name.starts_with("critic_target.");
+        // Biases start at zero and may stay there if unused; weights must move.
+        if should && name.ends_with("weight") {
+            assert!(changed, "{name} did not change");
+        }
+        if !should {
+            assert!(!changed, "{name} changed");
+        }
+    }
+    assert!(s.beh.return_scale > 0.0);
+}

@@ -1,0 +1,233 @@
+//! The agent acting in a vector of simulated environments: batched filtering
+//! (encode, `h = f(h, z, a)`, posterior mean), the actor's action plus exploration noise,
+//! and the episodes cut for the replay buffer; plus deterministic evaluation on fresh seeds.
+//!
+//! One step is the computation `LearnedPolicy::step_trace` does for one robot, batched.
+
+use super::Actor;
+use crate::metrics::EpisodeMetrics;
+use crate::policy::learned::command;
+use crate::replay::Episode;
+use crate::rng::{normal, Rng};
+use crate::sim::{EnvConfig, Scan, VecEnv, World};
+use crate::wm::{normalise_action, preprocess_range, RssmState, WorldModel};
+use candle_core::{Result, Tensor};
+use rand::Rng as _;
+use std::sync::Arc;
+use vxs_runtime::Arch;
+
+/// How the collector chooses actions.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum ActMode {
+    /// Uniform random actions (prefill).
+    Random,
+    /// `tanh(mean)` plus Gaussian noise of this std, clamped to `[-1, 1]`.
+    Mode(f64),
+    /// A sample of the actor plus Gaussian noise of this std, clamped.
+    Sample(f64),
+}
+
+/// Per-environment recurrent state of the acting agent.
+pub struct Runner {
+    state: RssmState,
+    action: Tensor,
+    arch: Arch,
+}
+
+impl Runner {
+    /// Zero state for `n` environments.
+    pub fn new(wm: &WorldModel, n: usize) -> Result<Self> {
+        let arch = *wm.arch();
+        Ok(Self {
+            state: wm.initial(n)?,
+            action: Tensor::zeros(
+                (n, arch.action as usize),
+                candle_core::DType::F32,
+                wm.device(),
+            )?,
+            arch,
+        })
+    }
+
+    /// The normalised actions for `scans` (metres); `first[i]` starts env `i` from h = 0.
+    /// Returns actions as the replay buffer stores them (normalised, clamped).
+    pub fn act(
+        &mut self,
+        wm: &WorldModel,
+        actor: &Actor,
+        scans: &[Scan],
+        first: &[bool],
+        mode: ActMode,
+        rng: &mut Rng,
+    ) -> Result<Vec<[f32; 2]>> {
+        let n = scans.len();
+        let beams = self.arch.beams as usize;
+        let dev = wm.device().clone();
+        let obs: Vec<f32> = scans
+            .iter()
+            .flat_map(|s| s.iter().map(|&r| preprocess_range(r, self.arch.max_range)))
+            .collect();
+        let obs = Tensor::from_vec(obs, (n, beams), &dev)?;
+        let keep: Vec<f32> = first.iter().map(|&f| if f { 0.0 } else { 1.0 }).collect();
+        let keep = Tensor::from_vec(keep, (n, 1), &dev)?;
+        let e = wm.encode(&obs)?;
+        let rssm = wm.rssm();
+        let prev = RssmState {
+            h: self.state.h.broadcast_mul(&keep)?,
+            z: self.state.z.broadcast_mul(&keep)?,
+        };
+        let a_prev = self.action.broadcast_mul(&keep)?;
+        let h = rssm.deter_step(&prev, &a_prev)?.broadcast_mul(&keep)?;
+        let z = rssm.posterior(&h, &e)?.mean;
+        let state = RssmState { h, z }.detach();
+        let feat = state.feat()?;
+        let raw: Vec<Vec<f32>> = match mode {
+            ActMode::Random => (0..n)
+                .map(|_| vec![rng.random_range(-1.0..=1.0), rng.random_range(-1.0..=1.0)])
+                .collect(),
+            ActMode::Mode(s) | ActMode::Sample(s) => {
+                let a = if let ActMode::Sample(_) = mode {
+                    actor.sample(&feat, rng)?.action
+                } else {
+                    actor.mode(&feat)?
+                };
+                let a = if s > 0.0 {
+                    (a.clone() + (normal(rng, a.shape().clone(), &dev)? * s)?)?
+                } else {
+                    a
+                };
+                a.detach().to_vec2()?
+            }
+        };
+        let out: Vec<[f32; 2]> = raw
+            .iter()
+            .map(|a| normalise_action(command(a, &self.arch), &self.arch))
+            .collect();
+        let flat: Vec<f32> = out.iter().flatten().copied().collect();
+        self.action = Tensor::from_vec(flat, (n, 2), &dev)?;
+        self.state = state;
+        Ok(out)
+    }
+}
+
+/// Extrinsic metrics of a finished training episode.
+#[derive(Clone, Copy, Debug)]
+pub struct Finished {
+    /// Index of the environment.
+    pub env: usize,
+    /// Its metrics.
+    pub metrics: EpisodeMetrics,
+}
+
+/// A vector of environments driven by the agent, cutting episodes for the replay buffer.
+pub struct Collector {
+    venv: VecEnv,
+    open: Vec<Episode>,
+    first: Vec<bool>,
+    runner: Runner,
+    arch: Arch,
+}
+
+impl Collector {
+    /// `n` environments on `world`, reset from `seed`.
+    pub fn new(
+        world: Arc<World>,
+        cfg: EnvConfig,
+        n: usize,
+        wm: &WorldModel,
+        seed: u64,
+    ) -> std::result::Result<Self, String> {
+        let mut venv = VecEnv::new(world, cfg, n).map_err(|e| e.to_string())?;
+        let obs = venv.reset(seed).map_err(|e| e.to_string())?;
+        let open = obs.iter().map(|o| Episode::new(o)).collect();
+        Ok(Self {
+            venv,
+            open,
+            first: vec![true; n],
+            runner: Runner::new(wm, n).map_err(|e| e.to_string())?,
+            arch: *wm.arch(),
+        })
+    }
+
+    /// Steps every environment `ceil(steps / n)` times. Returns the finished episodes for
+    /// the replay buffer, the number of steps taken, and the metrics of the finished ones.
+    pub fn collect(
+        &mut self,
+        steps: usize,
+        wm: &WorldModel,
+        actor: &Actor,
+        mode: ActMode,
+        rng: &mut Rng,
+    ) -> std::result::Result<(Vec<Episode>, usize, Vec<Finished>), String> {
+        let n = self.venv.len();
+        let rounds = steps.div_ceil(n).max(1);
+        let (mut done, mut fin) = (Vec::new(), Vec::new());
+        for _ in 0..rounds {
+            let scans: Vec<Scan> = self.venv.envs().iter().map(|e| *e.obs()).collect();
+            let acts = self
+                .runner
+                .act(wm, actor, &scans, &self.first, mode, rng)
+                .map_err(|e| e.to_string())?;
+            let cmds: Vec<[f32; 2]> = acts.iter().map(|a| command(a, &self.arch)).collect();
+            let out = self.venv.step(&cmds).map_err(|e| e.to_string())?;
+            for i in 0..n {
+                let ended = out.terminated[i] || out.truncated[i];
+                let scan = if ended {
+                    &out.final_obs[i]
+                } else {
+                    &out.obs[i]
+                };
+                self.open[i]
+                    .push(acts[i], out.reward[i], scan)
+                    .map_err(|e| e.to_string())?;
+                self.first[i] = ended;
+                if ended {
+                    let mut ep = std::mem::replace(&mut self.open[i], Episode::new(&out.obs[i]));
+                    ep.set_terminated(out.terminated[i]);
+                    done.push(ep);
+                    if let Some(m) = out.finished[i] {
+                        fin.push(Finished { env: i, metrics: m });
+                    }
+                }
+            }
+        }
+        Ok((done, rounds * n, fin))
+    }
+
+    /// Hands over the unfinished episodes (not terminated) and restarts every environment
+    /// from `seed`, so that a run and its resumed continuation see the same episodes.
+    pub fn restart(&mut self, seed: u64) -> std::result::Result<Vec<Episode>, String> {
+        let obs = self.venv.reset(seed).map_err(|e| e.to_string())?.to_vec();
+        let mut out = Vec::new();
+        for (i, o) in obs.iter().enumerate() {
+            let ep = std::mem::replace(&mut self.open[i], Episode::new(o));
+            if ep.transitions() > 0 {
+                out.push(ep);
+            }
+            self.first[i] = true;
+        }
+        Ok(out)
+    }
+}
+
+/// Runs the deterministic actor (`tanh(mean)`, posterior means: what the robot runs) for one
+/// episode in each of `episodes` environments reset from `seed`; the metrics in env order.
+pub fn evaluate(
+    world: Arc<World>,
+    cfg: EnvConfig,
+    wm: &WorldModel,
+    actor: &Actor,
+    episodes: usize,
+    seed: u64,
+) -> std::result::Result<Vec<EpisodeMetrics>, String> {
+    let mut c = Collector::new(world, cfg, episodes.max(1), wm, seed)?;
+    let mut rng = crate::rng::seeded(seed);
+    let mut got: Vec<Option<EpisodeMetrics>> = vec![None; episodes.max(1)];
+    while got.iter().any(|g| g.is_none()) {
+        let (_, _, fin) = c.collect(1, wm, actor, ActMode::Mode(0.0), &mut rng)?;
+        for f in fin {
+            got[f.env].get_or_insert(f.metrics);
+        }
+    }
+    Ok(got.into_iter().flatten().collect())
+}

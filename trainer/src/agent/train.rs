@@ -1,0 +1,387 @@
+//! The DREAMer-VXS training loop (paper Algorithm 1): collect with the actor and annealed
+//! exploration noise, every `train_every` environment steps do `updates_per_train`
+//! world-model updates and `behaviour_updates` actor-critic updates in imagination, evaluate
+//! every `eval_every` steps on fresh seeds, checkpoint atomically, resume bit for bit.
+//!
+//! Resume is exact because a checkpoint is also a collection boundary: at every checkpoint the
+//! running episodes are handed to the replay buffer (as unfinished pieces) and every
+//! environment restarts from a seed derived from the step count, in the uninterrupted run
+//! and in the resumed one alike.
+
+use super::behaviour::Behaviour;
+use super::collect::{evaluate, ActMode, Collector};
+use crate::checkpoint::{Checkpoint, CheckpointMeta, Counters, SaveRequest};
+use crate::config::Config;
+use crate::metrics::{mean_ci95, EpisodeMetrics};
+use crate::nn::{he_init, Adam};
+use crate::replay::Replay;
+use crate::rng::seeded;
+use crate::sim::{episode_seed, EnvConfig, World};
+use crate::wm::train::is_wm;
+use crate::wm::{RssmState, TrainError, UpdateReport, WmTrainer, WorldModel};
+use candle_core::{DType, Device};
+use candle_nn::{VarBuilder, VarMap};
+use std::collections::{BTreeMap, VecDeque};
+use std::io::Write;
+use std::path::Path;
+use std::sync::Arc;
+
+/// Seed of the evaluation episodes of a run with master seed `seed` (never a training seed:
+/// training episodes come from [`collection_seed`]).
+pub fn eval_seed(seed: u64) -> u64 {
+    episode_seed(seed ^ 0xE7A1_5EED, usize::MAX, 0)
+}
+
+/// Seed the collector restarts from after `env_steps` steps.
+pub fn collection_seed(seed: u64, env_steps: u64) -> u64 {
+    episode_seed(seed, 0x7A11, env_steps)
+}
+
+/// What the loop reports to its caller (progress bar).
+#[derive(Clone, Debug, Default)]
+pub struct Progress {
+    /// Counters (env steps, world-model updates, ...).
+    pub counters: Counters,
+    /// Behaviour updates applied.
+    pub behaviour_updates: u64,
+    /// Mean extrinsic return of the last (up to) 10 finished training episodes.
+    pub recent_return: f64,
+    /// Mean coverage of the same episodes.
+    pub recent_coverage: f64,
+    /// Mean of each term over the last training round.
+    pub terms: BTreeMap<String, f64>,
+    /// The last evaluation: (env steps, mean return, mean coverage).
+    pub last_eval: Option<(u64, f64, f64)>,
+}
+
+/// A DREAMer-VXS training run.
+pub struct AgentTrainer {
+    /// The world model, its optimiser, the replay buffer, the RNG and the counters (its var
+    /// map also holds the actor and critics).
+    pub wm: WmTrainer,
+    /// Actor, critic, slow critic, their optimisers and the return scale.
+    pub behaviour: Behaviour,
+}
+
+fn build(config: &Config, device: &Device) -> Result<(VarMap, WorldModel, Behaviour), TrainError> {
+    let varmap = VarMap::new();
+    let vb = VarBuilder::from_varmap(&varmap, DType::F32, device);
+    let model = WorldModel::new(&config.arch, &config.world_model, vb.clone())?;
+    let behaviour = Behaviour::new(&config.arch, &config.agent, &varmap, vb)?;
+    Ok((varmap, model, behaviour))
+}
+
+impl AgentTrainer {
+    /// A fresh run: every network initialised from `config.seed`, empty replay.
+    pub fn new(config: Config, device: &Device) -> Result<Self, TrainError> {
+        let mut rng = seeded(config.seed);
+        let (varmap, model, behaviour) = build(&config, device)?;
+        he_init(&varmap, &mut rng)?;
+        behaviour.after_init()?;
+        let adam = Adam::new_filtered(&varmap, config.world_model.adam, is_wm)?;
+        let replay = Replay::new(config.arch.beams as usize, config.replay.capacity);
+        let wm = WmTrainer::from_parts(
+            config,
+            varmap,
+            model,
+            adam,
+            replay,
+            rng,
+            Counters::default(),
+        );
+        Ok(Self { wm, behaviour })
+    }
+
+    /// Continues the run saved in `dir` exactly where it stopped.
+    pub fn resume(dir: &Path, device: &Device) -> Result<Self, TrainError> {
+        let ck = Checkpoint::load(dir, device)?;
+        let config = ck.config.clone();
+        let (varmap, model, mut behaviour) = build(&config, device)?;
+        ck.apply_weights(&varmap)?;
+        let mut adam = Adam::new_filtered(&varmap, config.world_model.adam, is_wm)?;
+        ck.apply_optim(&mut adam)?;
+        ck.apply_optim_named("actor", &mut behaviour.actor_adam)?;
+        ck.apply_optim_named("critic", &mut behaviour.critic_adam)?;
+        behaviour.return_scale = ck
+            .meta
+            .extra_state
+            .as_ref()
+            .and_then(|v| v.get("return_scale"))
+            .and_then(|v| v.as_f64())
+            .ok_or_else(|| {
+                TrainError::Source("checkpoint lacks the agent's return_scale".into())
+            })?;
+        let replay = match ck.replay {
+            Some(ref r) => r.clone(),
+            None => Replay::new(config.arch.beams as usize, config.replay.capacity),
+        };
+        let rng = ck.rng()?;
+        let wm = WmTrainer::from_parts(config, varmap, model, adam, replay, rng, ck.meta.counters);
+        Ok(Self { wm, behaviour })
+    }
+
+    /// Writes a checkpoint of the whole run into `dir`.
+    pub fn save(&self, dir: &Path) -> Result<CheckpointMeta, TrainError> {
+        let w = &self.wm;
+        let replay = w.config.replay.save_with_checkpoint.then_some(&w.replay);
+        Ok(Checkpoint::save_with(
+            dir,
+            &SaveRequest {
+                config: &w.config,
+                varmap: &w.varmap,
+                adam: &w.adam,
+                replay,
+                counters: w.counters,
+                rng: &w.rng,
+            },
+            &[
+                ("actor", &self.behaviour.actor_adam),
+                ("critic", &self.behaviour.critic_adam),
+            ],
+            Some(serde_json::json!({ "return_scale": self.behaviour.return_scale })),
+        )?)
+    }
+
+    /// The run configuration.
+    pub fn config(&self) -> &Config {
+        &self.wm.config
+    }
+
+    /// Exploration noise std after `env_steps` steps (linear annealing).
+    pub fn noise(&self, env_steps: u64) -> f64 {
+        let a = &self.wm.config.agent;
+        if a.expl_anneal_steps == 0 {
+            return a.expl_noise;
+        }
+        let t = (env_steps as f64 / a.expl_anneal_steps as f64).min(1.0);
+        a.expl_noise + (a.expl_noise_min - a.expl_noise) * t
+    }
+
+    /// Imagination start states: posterior samples over a replayed batch, `[B * T]`.
+    fn starts(&mut self) -> Result<RssmState, TrainError> {
+        let c = &self.wm.config;
+        let batch = self.wm.replay.sample(
+            c.train.batch,
+            c.train.seq_len,
+            c.arch.max_range,
+            &mut self.wm.rng,
+            self.wm.model.device(),
+        )?;
+        let m = &self.wm.model;
+        let b = crate::wm::Batch {
+            is_first: m.reset_mask(&batch)?,
+            ..batch
+        };
+        let obs = m.observe(&m.initial(b.batch())?, &b, Some(&mut self.wm.rng))?;
+        Ok(RssmState {
+            h: obs.h.flatten(0, 1)?,
+            z: obs.z.flatten(0, 1)?,
+        }
+        .detach())
+    }
+
+    /// One training round: `updates_per_train` world-model updates, then
+    /// `behaviour_updates` behaviour updates. Returns the mean of every term.
+    pub fn train_round(&mut self) -> Result<BTreeMap<String, f64>, TrainError> {
+        let mut sums: BTreeMap<String, (f64, usize)> = BTreeMap::new();
+        let mut add = |terms: &BTreeMap<String, f64>| {
+            for (k, v) in terms {
+                let e = sums.entry(k.clone()).or_insert((0.0, 0));
+                e.0 += v;
+                e.1 += 1;
+            }
+        };
+        let alpha = self.wm.config.world_model.curiosity_alpha;
+        for _ in 0..self.wm.config.train.updates_per_train {
+            let c = &self.wm.config;
+            let batch = self.wm.replay.sample(
+                c.train.batch,
+                c.train.seq_len,
+                c.arch.max_range,
+                &mut self.wm.rng,
+                self.wm.model.device(),
+            )?;
+            let ext = batch.reward.mean_all()?.to_scalar::<f32>()? as f64;
+            if let UpdateReport::Applied {
+                mut terms,
+                grad_norm,
+                ..
+            } = self.wm.update_on(&batch)?
+            {
+                terms.insert("grad/world_model".into(), grad_norm);
+                terms.insert("reward/extrinsic".into(), ext);
+                // The reward head's target is r + alpha * KL on these replayed transitions.
+                terms.insert("reward/intrinsic".into(), alpha * terms["loss/kl"]);
+                add(&terms);
+            }
+        }
+        let mut skipped = 0u64;
+        for _ in 0..self.wm.config.agent.behaviour_updates {
+            let start = self.starts()?;
+            match self
+                .behaviour
+                .update(&self.wm.model, &start, &mut self.wm.rng)?
+            {
+                Some(t) => add(&t),
+                None => skipped += 1,
+            }
+        }
+        if skipped > 0 {
+            self.wm.counters.nonfinite_skips += skipped;
+        }
+        Ok(sums
+            .into_iter()
+            .map(|(k, (s, n))| (k, s / n as f64))
+            .collect())
+    }
+
+    /// Evaluates the deterministic actor on `episodes` episodes from [`eval_seed`].
+    pub fn evaluate(
+        &self,
+        world: &Arc<World>,
+        env: EnvConfig,
+        episodes: usize,
+    ) -> Result<Vec<EpisodeMetrics>, TrainError> {
+        evaluate(
+            world.clone(),
+            env,
+            &self.wm.model,
+            &self.behaviour.actor,
+            episodes,
+            eval_seed(self.wm.config.seed),
+        )
+        .map_err(TrainError::Source)
+    }
+
+    /// Runs Algorithm 1 until `config.train.total_steps` environment steps on `world`.
+    /// Writes `out/log.jsonl` (one record per finished episode, training round and
+    /// evaluation) and checkpoints into `out/checkpoint/`; `on_progress` sees every round.
+    pub fn run(
+        &mut self,
+        world: &Arc<World>,
+        env: EnvConfig,
+        out: &Path,
+        mut on_progress: impl FnMut(&Progress),
+    ) -> Result<(), TrainError> {
+        std::fs::create_dir_all(out).map_err(TrainError::Log)?;
+        let ckdir = out.join("checkpoint");
+        let mut log = std::fs::OpenOptions::new()
+            .create(true)
+            .append(true)
+            .open(out.join("log.jsonl"))
+            .map_err(TrainError::Log)?;
+        let mut write = |v: serde_json::Value| -> Result<(), TrainError> {
+            writeln!(log, "{v}").map_err(TrainError::Log)
+        };
+        let cfg = self.wm.config.clone();
+        let (t, a) = (&cfg.train, &cfg.agent);
+        let mut collector = Collector::new(
+            world.clone(),
+            env,
+            t.envs,
+            &self.wm.model,
+            collection_seed(cfg.seed, self.wm.counters.env_steps),
+        )
+        .map_err(TrainError::Source)?;
+        let mut recent: VecDeque<EpisodeMetrics> = VecDeque::new();
+        let mut progress = Progress {
+            counters: self.wm.counters,
+            behaviour_updates: self.behaviour.actor_adam.steps(),
+            ..Progress::default()
+        };
+        let (mut last_ck, mut last_eval) = (self.wm.counters.env_steps, self.wm.counters.env_steps);
+        while (self.wm.counters.env_steps as usize) < t.total_steps {
+            let steps = self.wm.counters.env_steps;
+            let prefill = (steps as usize) < t.prefill;
+            let want = if prefill {
+                (t.prefill - steps as usize).min(t.train_every.max(100))
+            } else {
+                t.train_every
+            };
+            let noise = self.noise(steps);
+            let mode = match (prefill, a.collect_sample) {
+                (true, _) => ActMode::Random,
+                (false, true) => ActMode::Sample(noise),
+                (false, false) => ActMode::Mode(noise),
+            };
+            let (eps, took, fin) = collector
+                .collect(
+                    want,
+                    &self.wm.model,
+                    &self.behaviour.actor,
+                    mode,
+                    &mut self.wm.rng,
+                )
+                .map_err(TrainError::Source)?;
+            self.wm.counters.env_steps += took as u64;
+            self.wm.add_episodes(eps)?;
+            for f in fin {
+                let m = f.metrics;
+                write(serde_json::json!({
+                    "kind": "episode", "env_steps": self.wm.counters.env_steps,
+                    "return": m.ret, "coverage": m.coverage, "collision": m.collision,
+                    "steps": m.steps, "noise": noise, "prefill": prefill,
+                }))?;
+                recent.push_back(m);
+                if recent.len() > 10 {
+                    recent.pop_front();
+                }
+            }
+            if !recent.is_empty() {
+                let n = recent.len() as f64;
+                progress.recent_return = recent.iter().map(|m| m.ret).sum::<f64>() / n;
+                progress.recent_coverage = recent.iter().map(|m| m.coverage).sum::<f64>() / n;
+            }
+            let steps = self.wm.counters.env_steps;
+            if steps as usize >= t.prefill && self.wm.replay.steps() > 0 {
+                let terms = self.train_round()?;
+                let mut rec = serde_json::Map::new();
+                rec.insert("kind".into(), "train".into());
+                rec.insert("env_steps".into(), steps.into());
+                rec.insert("updates".into(), self.wm.counters.updates.into());
+                rec.insert(
+                    "behaviour_updates".into(),
+                    self.behaviour.actor_adam.steps().into(),
+                );
+                rec.insert("noise".into(), noise.into());
+                for (k, v) in &terms {
+                    rec.insert(k.clone(), (*v).into());
+                }
+                write(serde_json::Value::Object(rec))?;
+                progress.terms = terms;
+            }
+            if a.eval_every > 0 && steps - last_eval >= a.eval_every as u64 {
+                let ms = self.evaluate(world, env, a.eval_episodes)?;
+                let r: Vec<f64> = ms.iter().map(|m| m.ret).collect();
+                let c: Vec<f64> = ms.iter().map(|m| m.coverage).collect();
+                let col = ms.iter().filter(|m| m.collision).count() as f64 / ms.len().max(1) as f64;
+                let ((rm, rci), (cm, cci)) = (mean_ci95(&r), mean_ci95(&c));
+                write(serde_json::json!({
+                    "kind": "eval", "env_steps": steps, "return": rm, "return_ci95": rci,
+                    "coverage": cm, "coverage_ci95": cci, "collision_rate": col,
+                    "episodes": ms.len(),
+                }))?;
+                progress.last_eval = Some((steps, rm, cm));
+                last_eval = steps;
+            }
+            if t.checkpoint_every > 0 && steps - last_ck >= t.checkpoint_every as u64 {
+                self.checkpoint(&mut collector, &ckdir)?;
+                last_ck = steps;
+            }
+            progress.counters = self.wm.counters;
+            progress.behaviour_updates = self.behaviour.actor_adam.steps();
+            on_progress(&progress);
+        }
+        self.checkpoint(&mut collector, &ckdir)?;
+        Ok(())
+    }
+
+    /// Hands the running episodes to the replay buffer, restarts collection and saves.
+    fn checkpoint(&mut self, collector: &mut Collector, dir: &Path) -> Result<(), TrainError> {
+        let seed = collection_seed(self.wm.config.seed, self.wm.counters.env_steps);
+        let pieces = collector.restart(seed).map_err(TrainError::Source)?;
+        self.wm.add_episodes(pieces)?;
+        self.save(dir)?;
+        Ok(())
+    }
+}
