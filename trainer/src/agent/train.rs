@@ -37,6 +37,12 @@ pub fn collection_seed(seed: u64, env_steps: u64) -> u64 {
     episode_seed(seed, 0x7A11, env_steps)
 }
 
+/// Whether going from `prev` to `now` steps crossed a multiple of `every` (0: never). Keeps
+/// evaluations and checkpoints at the same steps whether or not a run was resumed.
+fn crossed(every: usize, prev: u64, now: u64) -> bool {
+    every > 0 && now / every as u64 > prev / every as u64
+}
+
 /// What the loop reports to its caller (progress bar).
 #[derive(Clone, Debug, Default)]
 pub struct Progress {
@@ -289,9 +295,9 @@ impl AgentTrainer {
             behaviour_updates: self.behaviour.actor_adam.steps(),
             ..Progress::default()
         };
-        let (mut last_ck, mut last_eval) = (self.wm.counters.env_steps, self.wm.counters.env_steps);
         while (self.wm.counters.env_steps as usize) < t.total_steps {
             let steps = self.wm.counters.env_steps;
+            let prev = steps;
             let prefill = (steps as usize) < t.prefill;
             let want = if prefill {
                 (t.prefill - steps as usize).min(t.train_every.max(100))
@@ -350,7 +356,7 @@ impl AgentTrainer {
                 write(serde_json::Value::Object(rec))?;
                 progress.terms = terms;
             }
-            if a.eval_every > 0 && steps - last_eval >= a.eval_every as u64 {
+            if crossed(a.eval_every, prev, steps) {
                 let ms = self.evaluate(world, env, a.eval_episodes)?;
                 let r: Vec<f64> = ms.iter().map(|m| m.ret).collect();
                 let c: Vec<f64> = ms.iter().map(|m| m.coverage).collect();
@@ -362,11 +368,9 @@ impl AgentTrainer {
                     "episodes": ms.len(),
                 }))?;
                 progress.last_eval = Some((steps, rm, cm));
-                last_eval = steps;
             }
-            if t.checkpoint_every > 0 && steps - last_ck >= t.checkpoint_every as u64 {
+            if crossed(t.checkpoint_every, prev, steps) {
                 self.checkpoint(&mut collector, &ckdir)?;
-                last_ck = steps;
             }
             progress.counters = self.wm.counters;
             progress.behaviour_updates = self.behaviour.actor_adam.steps();

@@ -2,6 +2,7 @@
 
 pub mod eval;
 pub mod render;
+pub mod train;
 pub mod world_model;
 
 use std::path::PathBuf;
@@ -37,6 +38,10 @@ pub enum Command {
     ///
     /// Example: vxs render --env maze --policy wall --seed 3 --out maze.png
     Render(render::RenderArgs),
+    /// Train the DREAMer-VXS agent (paper Algorithm 1): checkpoint/, log.jsonl, curves.png.
+    ///
+    /// Example: vxs train --env simple --preset quick --seed 0 --out runs/quick
+    Train(train::TrainArgs),
     /// Train or evaluate the world model alone (data from a classical policy).
     ///
     /// Example: vxs world-model train --env complex --policy random --steps 20000 --out runs/wm
@@ -147,6 +152,7 @@ pub fn run(cli: Cli) -> Result<(), CliError> {
     match cli.command {
         Command::Eval(a) => eval::run(&a),
         Command::Render(a) => render::run(&a),
+        Command::Train(a) => train::run(&a),
         Command::WorldModel(a) => world_model::run(&a),
         Command::MakeMaps { out } => make_maps(&out),
     }

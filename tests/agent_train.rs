@@ -1,0 +1,124 @@
+//! The agent's training loop end to end on Simple with the `debug` preset (Arch::TINY, a few
+//! hundred steps): it completes, writes a loadable checkpoint and finite losses, and a run
+//! interrupted at a checkpoint and resumed ends bit for bit where the uninterrupted run does.
+
+use candle_core::Device;
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+use vxs_trainer::agent::AgentTrainer;
+use vxs_trainer::checkpoint::Checkpoint;
+use vxs_trainer::config::Config;
+use vxs_trainer::policy::LearnedPolicy;
+use vxs_trainer::rng::RngState;
+use vxs_trainer::sim::{BuiltinEnv, EnvConfig, World, START_CLEARANCE};
+
+fn tmpdir(tag: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("vxs-agent-{tag}-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    d
+}
+
+fn world() -> (Arc<World>, EnvConfig) {
+    let map = BuiltinEnv::Simple.load_map().unwrap();
+    let world = Arc::new(World::new(Arc::new(map), START_CLEARANCE).unwrap());
+    let cfg = EnvConfig {
+        max_steps: 60,
+        ..EnvConfig::default()
+    };
+    (world, cfg)
+}
+
+fn config(total: usize) -> Config {
+    let mut c = Config::preset("debug").unwrap();
+    c.seed = 4;
+    c.train.total_steps = total;
+    c.train.checkpoint_every = 150;
+    c.train.envs = 2;
+    c.agent.eval_every = 150;
+    c
+}
+
+fn weights(dir: &Path) -> Vec<(String, Vec<f32>)> {
+    let ck = Checkpoint::load(dir, &Device::Cpu).unwrap();
+    let mut v: Vec<(String, Vec<f32>)> = ck
+        .weights
+        .iter()
+        .chain(ck.optim.iter())
+        .map(|(k, t)| (k.clone(), t.flatten_all().unwrap().to_vec1().unwrap()))
+        .collect();
+    v.sort_by(|a, b| a.0.cmp(&b.0));
+    v
+}
+
+#[test]
+fn a_tiny_run_completes_checkpoints_and_resumes_bit_exactly() {
+    let (world, env) = world();
+    let dev = Device::Cpu;
+
+    // Uninterrupted: 300 steps (checkpoint at 150 and at the end).
+    let a = tmpdir("a");
+    let mut ta = AgentTrainer::new(config(300), &dev).unwrap();
+    ta.run(&world, env, &a, |_| {}).unwrap();
+    assert!(ta.wm.counters.env_steps >= 300);
+    assert!(ta.wm.counters.updates > 0 && ta.behaviour.actor_adam.steps() > 0);
+    assert_eq!(ta.wm.counters.nonfinite_skips, 0);
+
+    // Every training record has finite losses; episodes and an evaluation were logged.
+    let log = std::fs::read_to_string(a.join("log.jsonl")).unwrap();
+    let recs: Vec<serde_json::Value> = log
+        .lines()
+        .map(|l| serde_json::from_str(l).unwrap())
+        .collect();
+    let train: Vec<&serde_json::Value> = recs.iter().filter(|r| r["kind"] == "train").collect();
+    assert!(!train.is_empty());
+    for r in &train {
+        for k in [
+            "loss/total",
+            "loss/actor",
+            "loss/critic",
+            "reward/intrinsic",
+            "reward/extrinsic",
+        ] {
+            let v = r[k].as_f64().unwrap_or(f64::NAN);
+            assert!(v.is_finite(), "{k} = {v} in {r}");
+        }
+    }
+    assert!(recs.iter().any(|r| r["kind"] == "episode"));
+    assert!(recs.iter().any(|r| r["kind"] == "eval"));
+
+    // The checkpoint drives `--policy checkpoint:DIR`.
+    let mut p = LearnedPolicy::load(&a).unwrap();
+    let scan = [2.0f32; 360];
+    let act = p.step_trace(&scan).unwrap().action;
+    assert!(act.iter().all(|x| x.is_finite() && x.abs() <= 1.0));
+
+    // Interrupted at 150, resumed to 300: identical weights, optimiser moments, RNG, replay.
+    let b = tmpdir("b");
+    let mut tb = AgentTrainer::new(config(150), &dev).unwrap();
+    tb.run(&world, env, &b, |_| {}).unwrap();
+    drop(tb);
+    let mut tb = AgentTrainer::resume(&b.join("checkpoint"), &dev).unwrap();
+    tb.wm.config.train.total_steps = 300;
+    tb.run(&world, env, &b, |_| {}).unwrap();
+    assert_eq!(ta.wm.counters, tb.wm.counters);
+    assert_eq!(RngState::capture(&ta.wm.rng), RngState::capture(&tb.wm.rng));
+    assert_eq!(ta.behaviour.return_scale, tb.behaviour.return_scale);
+    assert_eq!(ta.wm.replay.transitions(), tb.wm.replay.transitions());
+    assert_eq!(
+        weights(&a.join("checkpoint")),
+        weights(&b.join("checkpoint"))
+    );
+
+    // A world-model-only checkpoint cannot be resumed as an agent.
+    let c = tmpdir("c");
+    let wm_only = vxs_trainer::wm::WmTrainer::new(config(10), &dev).unwrap();
+    wm_only.save(&c).unwrap();
+    let err = AgentTrainer::resume(&c, &dev)
+        .err()
+        .expect("refused")
+        .to_string();
+    assert!(err.contains("weight") || err.contains("optimiser"), "{err}");
+    for d in [a, b, c] {
+        let _ = std::fs::remove_dir_all(d);
+    }
+}

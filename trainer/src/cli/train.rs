@@ -1,0 +1,216 @@
+//! `vxs train`: the DREAMer-VXS agent, paper Algorithm 1, with a progress bar, `log.jsonl`,
+//! `curves.png` and `checkpoint/` in the run directory.
+
+use std::path::PathBuf;
+
+use candle_core::Device;
+use clap::Args;
+use indicatif::{ProgressBar, ProgressStyle};
+
+use super::world_model::WmCliError;
+use super::{CliError, EnvArgs};
+use crate::agent::curves::Curves;
+use crate::agent::train::eval_seed;
+use crate::agent::AgentTrainer;
+use crate::cli::eval::run_episode;
+use crate::config::Config;
+use crate::policy::policy_from_spec;
+
+/// Arguments of `vxs train`.
+#[derive(Debug, Clone, Args)]
+pub struct TrainArgs {
+    /// The world and its perturbations.
+    #[command(flatten)]
+    pub env: EnvArgs,
+    /// Config preset: paper, cpu, quick or debug.
+    #[arg(long, default_value = "quick")]
+    pub preset: String,
+    /// A TOML file overlaid on the preset (same keys as the saved config.toml).
+    #[arg(long, value_name = "FILE.toml")]
+    pub config: Option<PathBuf>,
+    /// Master seed.
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+    /// Run directory: checkpoint/, log.jsonl, curves.png.
+    #[arg(long, value_name = "DIR")]
+    pub out: PathBuf,
+    /// Total environment steps (default: the preset's `train.total_steps`).
+    #[arg(long)]
+    pub steps: Option<usize>,
+    /// Continue the run saved in --out exactly where it stopped.
+    #[arg(long)]
+    pub resume: bool,
+    /// Ablation: no curiosity (alpha = 0).
+    #[arg(long)]
+    pub no_curiosity: bool,
+    /// Ablation: deterministic model (no z).
+    #[arg(long)]
+    pub deterministic: bool,
+    /// Ablation: no recurrent state (no h).
+    #[arg(long)]
+    pub no_recurrent: bool,
+    /// Ablation: KL weight beta (paper 1.5; the ablation uses 1).
+    #[arg(long)]
+    pub beta: Option<f64>,
+    /// Ablation: imagination horizon H (paper 15; the ablation uses 5).
+    #[arg(long)]
+    pub horizon: Option<usize>,
+}
+
+fn other(e: impl std::fmt::Display) -> CliError {
+    WmCliError::Other(e.to_string()).into()
+}
+
+fn resolve(a: &TrainArgs) -> Result<Config, CliError> {
+    let overlay = match &a.config {
+        Some(p) => Some(std::fs::read_to_string(p).map_err(|source| CliError::Io {
+            path: p.clone(),
+            source,
+        })?),
+        None => None,
+    };
+    let mut overlays = vec![];
+    if let Some(text) = &overlay {
+        overlays.push(("--config", text.as_str()));
+    }
+    let mut cfg = Config::resolve(&a.preset, &overlays).map_err(WmCliError::from)?;
+    cfg.seed = a.seed;
+    if let Some(s) = a.steps {
+        cfg.train.total_steps = s;
+    }
+    if a.no_curiosity {
+        cfg.world_model.curiosity_alpha = 0.0;
+    }
+    cfg.world_model.deterministic |= a.deterministic;
+    cfg.world_model.no_recurrent |= a.no_recurrent;
+    if let Some(b) = a.beta {
+        cfg.world_model.beta = b;
+    }
+    if let Some(h) = a.horizon {
+        cfg.agent.horizon = h;
+    }
+    cfg.validate().map_err(WmCliError::from)?;
+    Ok(cfg)
+}
+
+/// Mean return and coverage of random walk and frontier on the run's evaluation seeds,
+/// cached in `DIR/baselines.json`.
+fn baselines(
+    a: &TrainArgs,
+    episodes: usize,
+    seed: u64,
+) -> Result<Vec<(String, f64, f64)>, CliError> {
+    let path = a.out.join("baselines.json");
+    if let Ok(text) = std::fs::read_to_string(&path) {
+        if let Ok(v) = serde_json::from_str::<Vec<(String, f64, f64)>>(&text) {
+            return Ok(v);
+        }
+    }
+    let mut out = vec![];
+    let mut env = a.env.build()?;
+    for name in ["random", "frontier"] {
+        let mut p = policy_from_spec(name)?;
+        let (mut r, mut c) = (0.0, 0.0);
+        for i in 0..episodes {
+            let (m, _) = run_episode(&mut env, p.as_mut(), seed.wrapping_add(i as u64))?;
+            r += m.ret / episodes as f64;
+            c += m.coverage / episodes as f64;
+        }
+        out.push((name.to_string(), r, c));
+    }
+    let _ = std::fs::write(&path, serde_json::to_string(&out).unwrap_or_default());
+    Ok(out)
+}
+
+/// Runs `vxs train`.
+pub fn run(a: &TrainArgs) -> Result<(), CliError> {
+    let dev = Device::Cpu;
+    let ckdir = a.out.join("checkpoint");
+    let mut t = if a.resume {
+        let mut t = AgentTrainer::resume(&ckdir, &dev).map_err(WmCliError::from)?;
+        if let Some(s) = a.steps {
+            t.wm.config.train.total_steps = s;
+        }
+        t
+    } else {
+        if ckdir.join("checkpoint.json").exists() {
+            return Err(other(format!(
+                "{} already holds a run; pass --resume to continue it or choose another --out",
+                a.out.display()
+            )));
+        }
+        AgentTrainer::new(resolve(a)?, &dev).map_err(WmCliError::from)?
+    };
+    std::fs::create_dir_all(&a.out).map_err(|source| CliError::Io {
+        path: a.out.clone(),
+        source,
+    })?;
+    let cfg_path = a.out.join("config.toml");
+    std::fs::write(&cfg_path, t.config().to_toml()).map_err(|source| CliError::Io {
+        path: cfg_path.clone(),
+        source,
+    })?;
+    let one = a.env.build()?;
+    let world = one.world().clone();
+    let env_cfg = *one.config();
+    let total = t.config().train.total_steps as u64;
+    let pb = ProgressBar::new(total);
+    pb.set_style(
+        ProgressStyle::with_template(
+            "{bar:25} {pos}/{len} steps {elapsed_precise} eta {eta} {msg}",
+        )
+        .unwrap_or_else(|_| ProgressStyle::default_bar()),
+    );
+    pb.set_position(t.wm.counters.env_steps);
+    let start = std::time::Instant::now();
+    let steps0 = t.wm.counters.env_steps;
+    let res = t.run(&world, env_cfg, &a.out, |p| {
+        pb.set_position(p.counters.env_steps);
+        let g = |k: &str| p.terms.get(k).copied().unwrap_or(f64::NAN);
+        let eval = p
+            .last_eval
+            .map(|(_, r, c)| format!(" | eval ret {r:.1} cov {c:.3}"))
+            .unwrap_or_default();
+        pb.set_message(format!(
+            "upd {}/{} | ret {:.1} cov {:.3} | wm {:.2} rew {:.3} kl {:.2} | actor {:.3} critic {:.3} ent {:.2}{eval}",
+            p.counters.updates,
+            p.behaviour_updates,
+            p.recent_return,
+            p.recent_coverage,
+            g("loss/total"),
+            g("loss/reward"),
+            g("loss/kl"),
+            g("loss/actor"),
+            g("loss/critic"),
+            g("behaviour/entropy"),
+        ));
+    });
+    pb.finish();
+    res.map_err(WmCliError::from)?;
+    let secs = start.elapsed().as_secs_f64();
+    let done = t.wm.counters.env_steps - steps0;
+    let ag = &t.config().agent;
+    let base = baselines(a, ag.eval_episodes.max(5), eval_seed(t.config().seed))?;
+    let log = a.out.join("log.jsonl");
+    let text = std::fs::read_to_string(&log).map_err(|source| CliError::Io {
+        path: log.clone(),
+        source,
+    })?;
+    let mut curves = Curves::from_log(&text);
+    curves.baselines = base;
+    curves.save_png(&a.out.join("curves.png")).map_err(other)?;
+    println!(
+        "{} env steps ({done} in {secs:.0} s: {:.1} env steps/s), {} world-model and {} behaviour updates ({} skipped non-finite)",
+        t.wm.counters.env_steps,
+        done as f64 / secs.max(1e-9),
+        t.wm.counters.updates,
+        t.behaviour.actor_adam.steps(),
+        t.wm.counters.nonfinite_skips
+    );
+    println!(
+        "wrote {}/checkpoint/, log.jsonl, curves.png; evaluate with: vxs eval --policy checkpoint:{}",
+        a.out.display(),
+        a.out.display()
+    );
+    Ok(())
+}
