@@ -161,6 +161,9 @@ pub struct AgentConfig {
     pub actor_adam: AdamConfig,
     /// Optimiser of the critic (paper: lr 8e-5, clip 100).
     pub critic_adam: AdamConfig,
+    /// Replayed sequences (of `train.seq_len` steps) whose posterior states start one
+    /// behaviour update's imagination (0: `train.batch`, as in the paper).
+    pub imag_batch: usize,
     /// Behaviour (actor + critic) updates per training round (paper: 10).
     pub behaviour_updates: usize,
     /// Std of the Gaussian noise added to the normalised action while collecting (paper: 0.3).
@@ -203,6 +206,7 @@ impl Default for AgentConfig {
             entropy: 1e-3,
             actor_adam: adam,
             critic_adam: adam,
+            imag_batch: 0,
             behaviour_updates: 10,
             expl_noise: 0.3,
             expl_noise_min: 0.0,
@@ -342,7 +346,7 @@ impl Config {
             return bad("agent: entropy, noise and scales must be finite and >= 0");
         }
         for a in [&g.actor_adam, &g.critic_adam] {
-            if !(a.lr.is_finite() && a.lr > 0.0) || !a.clip_norm.is_finite() || a.clip_norm < 0.0 {
+            if !(a.lr.is_finite() && a.lr > 0.0 && a.clip_norm.is_finite() && a.clip_norm >= 0.0) {
                 return bad("agent: learning rates must be > 0 and clip norms >= 0");
             }
         }

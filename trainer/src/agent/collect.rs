@@ -170,7 +170,7 @@ impl Collector {
                 .map_err(|e| e.to_string())?;
             let cmds: Vec<[f32; 2]> = acts.iter().map(|a| command(a, &self.arch)).collect();
             let out = self.venv.step(&cmds).map_err(|e| e.to_string())?;
-            for i in 0..n {
+            for (i, &act) in acts.iter().enumerate() {
                 let ended = out.terminated[i] || out.truncated[i];
                 let scan = if ended {
                     &out.final_obs[i]
@@ -178,7 +178,7 @@ impl Collector {
                     &out.obs[i]
                 };
                 self.open[i]
-                    .push(acts[i], out.reward[i], scan)
+                    .push(act, out.reward[i], scan)
                     .map_err(|e| e.to_string())?;
                 self.first[i] = ended;
                 if ended {

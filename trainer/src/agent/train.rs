@@ -166,8 +166,12 @@ impl AgentTrainer {
     /// Imagination start states: posterior samples over a replayed batch, `[B * T]`.
     fn starts(&mut self) -> Result<RssmState, TrainError> {
         let c = &self.wm.config;
+        let b = match c.agent.imag_batch {
+            0 => c.train.batch,
+            n => n,
+        };
         let batch = self.wm.replay.sample(
-            c.train.batch,
+            b,
             c.train.seq_len,
             c.arch.max_range,
             &mut self.wm.rng,
@@ -198,6 +202,7 @@ impl AgentTrainer {
             }
         };
         let alpha = self.wm.config.world_model.curiosity_alpha;
+        let t0 = std::time::Instant::now();
         for _ in 0..self.wm.config.train.updates_per_train {
             let c = &self.wm.config;
             let batch = self.wm.replay.sample(
@@ -221,6 +226,7 @@ impl AgentTrainer {
                 add(&terms);
             }
         }
+        let t1 = std::time::Instant::now();
         let mut skipped = 0u64;
         for _ in 0..self.wm.config.agent.behaviour_updates {
             let start = self.starts()?;
@@ -235,10 +241,14 @@ impl AgentTrainer {
         if skipped > 0 {
             self.wm.counters.nonfinite_skips += skipped;
         }
-        Ok(sums
+        let mut out: BTreeMap<String, f64> = sums
             .into_iter()
             .map(|(k, (s, n))| (k, s / n as f64))
-            .collect())
+            .collect();
+        // Wall-clock seconds of the round's two phases (not part of the run's state).
+        out.insert("time/world_model_s".into(), (t1 - t0).as_secs_f64());
+        out.insert("time/behaviour_s".into(), t1.elapsed().as_secs_f64());
+        Ok(out)
     }
 
     /// Evaluates the deterministic actor on `episodes` episodes from [`eval_seed`].

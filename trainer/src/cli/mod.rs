@@ -1,5 +1,6 @@
 //! The `vxs` command line (clap derive). The binary only parses and calls [`run`].
 
+pub mod compare;
 pub mod eval;
 pub mod render;
 pub mod train;
@@ -38,6 +39,10 @@ pub enum Command {
     ///
     /// Example: vxs render --env maze --policy wall --seed 3 --out maze.png
     Render(render::RenderArgs),
+    /// One table (return, coverage, collision rate with 95% CIs) from several `eval` outputs.
+    ///
+    /// Example: vxs compare agent=runs/main/eval-agent random=runs/main/eval-random
+    Compare(compare::CompareArgs),
     /// Train the DREAMer-VXS agent (paper Algorithm 1): checkpoint/, log.jsonl, curves.png.
     ///
     /// Example: vxs train --env simple --preset quick --seed 0 --out runs/quick
@@ -153,6 +158,7 @@ pub fn run(cli: Cli) -> Result<(), CliError> {
         Command::Eval(a) => eval::run(&a),
         Command::Render(a) => render::run(&a),
         Command::Train(a) => train::run(&a),
+        Command::Compare(a) => compare::run(&a),
         Command::WorldModel(a) => world_model::run(&a),
         Command::MakeMaps { out } => make_maps(&out),
     }
