@@ -108,6 +108,14 @@ pub struct CheckpointMeta {
     pub optim: FileDigest,
     /// Replay buffer, if saved.
     pub replay: Option<FileDigest>,
+    /// Update counts of further optimisers saved with [`Checkpoint::save_with`] (e.g. the
+    /// agent's `actor` and `critic`); their moments share the optim file (parameter names
+    /// are disjoint). Empty in world-model-only checkpoints.
+    #[serde(default, skip_serializing_if = "BTreeMap::is_empty")]
+    pub extra_adam_steps: BTreeMap<String, u64>,
+    /// Further run state a trainer needs to continue exactly (e.g. the agent's return scale).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub extra_state: Option<serde_json::Value>,
 }
 
 /// What a run saves.
@@ -193,21 +201,6 @@ fn read_verified(dir: &Path, d: &FileDigest) -> Result<Vec<u8>, CheckpointError>
     Ok(bytes)
 }
 
-fn optim_state(
-    main: &Adam,
-    extra: &[(&str, &Adam)],
-) -> Result<HashMap<String, Tensor>, CheckpointError> {
-    let mut map = main.state();
-    for (name, adam) in extra {
-        for (k, v) in adam.state() {
-            map.insert(format!("{name}/{k}"), v);
-        }
-        let steps = Tensor::new(&[adam.steps() as i64], &Device::Cpu)?;
-        map.insert(format!("{name}/steps"), steps);
-    }
-    Ok(map)
-}
-
 fn var_tensors(varmap: &VarMap) -> Result<HashMap<String, Tensor>, CheckpointError> {
     let data = varmap
         .data()
@@ -240,18 +233,31 @@ impl Checkpoint {
 
     /// Saves a checkpoint into `dir` (created if missing), atomically.
     pub fn save(dir: &Path, req: &SaveRequest) -> Result<CheckpointMeta, CheckpointError> {
-        Self::save_with_optims(dir, req, &[])
+        Self::save_with(dir, req, &[], None)
     }
 
-    /// [`Checkpoint::save`] with further optimisers (e.g. an actor's and a temperature's next
-    /// to `req.adam`): optimiser `name`'s moments are stored as `name/m.*`, `name/v.*` and
-    /// its step count as `name/steps`, in the same optimiser file.
-    pub fn save_with_optims(
+    /// [`Checkpoint::save`] plus further named optimisers (over parameters disjoint from
+    /// `req.adam`'s) and trainer state, restored by [`Checkpoint::apply_optim_named`] and
+    /// read back from [`CheckpointMeta::extra_state`].
+    pub fn save_with(
         dir: &Path,
         req: &SaveRequest,
         extra: &[(&str, &Adam)],
+        extra_state: Option<serde_json::Value>,
     ) -> Result<CheckpointMeta, CheckpointError> {
         std::fs::create_dir_all(dir).map_err(io(dir))?;
+        let mut moments = req.adam.state();
+        let mut extra_adam_steps = BTreeMap::new();
+        for (name, adam) in extra {
+            for (k, v) in adam.state() {
+                if moments.insert(k.clone(), v).is_some() {
+                    return Err(CheckpointError::Mismatch(format!(
+                        "optimiser `{name}` shares parameter moments `{k}` with another"
+                    )));
+                }
+            }
+            extra_adam_steps.insert(name.to_string(), adam.steps());
+        }
         let generation = Self::read_meta(dir).map(|m| m.generation + 1).unwrap_or(1);
         let model = write_atomic(
             dir,
@@ -261,7 +267,7 @@ impl Checkpoint {
         let optim = write_atomic(
             dir,
             &format!("optim.g{generation}.safetensors"),
-            &tensors_bytes(&optim_state(req.adam, extra)?)?,
+            &tensors_bytes(&moments)?,
         )?;
         let replay = match req.replay {
             Some(r) => {
@@ -290,6 +296,8 @@ impl Checkpoint {
             model,
             optim,
             replay,
+            extra_adam_steps,
+            extra_state,
         };
         let json = serde_json::to_string_pretty(&meta).map_err(candle_core::Error::wrap)?;
         write_atomic(dir, META, json.as_bytes())?;
@@ -431,26 +439,15 @@ impl Checkpoint {
             .map_err(|e| CheckpointError::Mismatch(e.to_string()))
     }
 
-    /// Restores optimiser `name` saved by [`Checkpoint::save_with_optims`].
+    /// Restores the moments and step count of the further optimiser `name` saved by
+    /// [`Checkpoint::save_with`]; a checkpoint without it (e.g. world-model-only) is refused.
     pub fn apply_optim_named(&self, name: &str, adam: &mut Adam) -> Result<(), CheckpointError> {
-        let pre = format!("{name}/");
-        let state: HashMap<String, Tensor> = self
-            .optim
-            .iter()
-            .filter_map(|(k, v)| k.strip_prefix(&pre).map(|k| (k.to_string(), v.clone())))
-            .collect();
-        let steps = state
-            .get("steps")
-            .ok_or_else(|| CheckpointError::Mismatch(format!("no optimiser `{name}`")))?
-            .flatten_all()
-            .and_then(|t| t.to_vec1::<i64>())?;
-        let steps = steps.first().copied().unwrap_or(-1);
-        if steps < 0 {
-            return Err(CheckpointError::Mismatch(format!(
-                "optimiser `{name}`: bad step count"
-            )));
-        }
-        adam.load_state(&state, steps as u64)
+        let steps = self.meta.extra_adam_steps.get(name).ok_or_else(|| {
+            CheckpointError::Mismatch(format!(
+                "no `{name}` optimiser state (a world-model-only checkpoint?)"
+            ))
+        })?;
+        adam.load_state(&self.optim, *steps)
             .map_err(|e| CheckpointError::Mismatch(e.to_string()))
     }
 

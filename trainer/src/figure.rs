@@ -239,6 +239,8 @@ pub struct Series {
     pub label: String,
     /// Points `(x, y)`; non-finite ones are skipped.
     pub points: Vec<(f64, f64)>,
+    /// Draw unconnected dots instead of a line.
+    pub dots: bool,
 }
 
 /// A horizontal reference level (e.g. a baseline's mean), dashed, labelled at the right.
@@ -283,6 +285,17 @@ impl Chart {
         self.series.push(Series {
             label: label.into(),
             points,
+            dots: false,
+        });
+        self
+    }
+
+    /// Adds unconnected dots (e.g. one per training episode).
+    pub fn dots(mut self, label: &str, points: Vec<(f64, f64)>) -> Self {
+        self.series.push(Series {
+            label: label.into(),
+            points,
+            dots: true,
         });
         self
     }
@@ -398,7 +411,9 @@ impl Chart {
                     continue;
                 };
                 let p = (sx(x), sy(y));
-                if let Some(q) = prev {
+                if s.dots {
+                    c.disk(p.0, p.1, 1.5, col);
+                } else if let Some(q) = prev {
                     c.thick_line(q, p, col, 2.0);
                 } else if s.points.len() == 1 {
                     c.disk(p.0, p.1, 2.0, col);
@@ -427,12 +442,16 @@ impl Chart {
             for (i, s) in self.series.iter().enumerate() {
                 let y = ly + i as i64 * 11;
                 let col = PALETTE[i % PALETTE.len()];
-                c.thick_line(
-                    (lx as f64, (y + 4) as f64),
-                    ((lx + 18) as f64, (y + 4) as f64),
-                    col,
-                    2.0,
-                );
+                if s.dots {
+                    c.disk((lx + 9) as f64, (y + 4) as f64, 2.0, col);
+                } else {
+                    c.thick_line(
+                        (lx as f64, (y + 4) as f64),
+                        ((lx + 18) as f64, (y + 4) as f64),
+                        col,
+                        2.0,
+                    );
+                }
                 c.text(lx + 24, y, &s.label, INK, 1);
             }
             for (i, l) in self.levels.iter().enumerate() {

@@ -12,7 +12,6 @@
 use super::{rows2, Agent, Algo, Sac, Td3, Terms, Transitions, Update};
 use crate::checkpoint::{Checkpoint, CheckpointMeta, Counters, SaveRequest};
 use crate::config::Config;
-use crate::figure::{save_charts, Chart};
 use crate::metrics::{EpisodeMetrics, EpisodeRecorder, Summary};
 use crate::policy::learned::command;
 use crate::replay::{Episode, Replay};
@@ -159,7 +158,7 @@ impl OffPolicyTrainer {
             .replay
             .save_with_checkpoint
             .then_some(&self.replay);
-        Ok(Checkpoint::save_with_optims(
+        Ok(Checkpoint::save_with(
             &out.join("checkpoint"),
             &SaveRequest {
                 config: &self.config,
@@ -170,6 +169,7 @@ impl OffPolicyTrainer {
                 rng: &self.rng,
             },
             &extra,
+            None,
         )?)
     }
 
@@ -389,38 +389,8 @@ impl OffPolicyTrainer {
 }
 
 /// Draws `DIR/curves.png` (return and coverage against env steps: evaluation means and
-/// training episodes) from `DIR/log.jsonl`.
+/// training episodes) from `DIR/log.jsonl`, as `vxs train` does for DREAMer-VXS runs.
 pub fn plot_curves(dir: &Path) -> Result<(), String> {
     let text = std::fs::read_to_string(dir.join("log.jsonl")).map_err(|e| e.to_string())?;
-    let mut pts: [[Vec<(f64, f64)>; 2]; 2] = Default::default();
-    for l in text.lines() {
-        let Ok(v) = serde_json::from_str::<serde_json::Value>(l) else {
-            continue;
-        };
-        let which = match v.get("kind").and_then(|k| k.as_str()) {
-            Some("eval") => 0,
-            Some("episode") => 1,
-            _ => continue,
-        };
-        let x = v
-            .get("env_steps")
-            .and_then(|x| x.as_f64())
-            .unwrap_or(f64::NAN);
-        for (j, key) in ["return", "coverage"].iter().enumerate() {
-            let y = v.get(*key).and_then(|y| y.as_f64()).unwrap_or(f64::NAN);
-            pts[j][which].push((x, y));
-        }
-    }
-    let [ret, cov] = pts;
-    let [ret_eval, ret_train] = ret;
-    let [cov_eval, cov_train] = cov;
-    let charts = [
-        Chart::new("return", "env steps", "return")
-            .line("training episodes", ret_train)
-            .line("evaluation mean", ret_eval),
-        Chart::new("coverage", "env steps", "coverage")
-            .line("training episodes", cov_train)
-            .line("evaluation mean", cov_eval),
-    ];
-    save_charts(&charts, 2, 640, 420, &dir.join("curves.png"))
+    crate::agent::curves::Curves::from_log(&text).save_png(&dir.join("curves.png"))
 }

@@ -1,8 +1,10 @@
 //! The `vxs` command line (clap derive). The binary only parses and calls [`run`].
 
 pub mod bench;
+pub mod compare;
 pub mod eval;
 pub mod render;
+pub mod train;
 pub mod world_model;
 
 use std::path::PathBuf;
@@ -38,6 +40,14 @@ pub enum Command {
     ///
     /// Example: vxs render --env maze --policy wall --seed 3 --out maze.png
     Render(render::RenderArgs),
+    /// One table (return, coverage, collision rate with 95% CIs) from several `eval` outputs.
+    ///
+    /// Example: vxs compare agent=runs/main/eval-agent random=runs/main/eval-random
+    Compare(compare::CompareArgs),
+    /// Train the DREAMer-VXS agent (paper Algorithm 1): checkpoint/, log.jsonl, curves.png.
+    ///
+    /// Example: vxs train --env simple --preset quick --seed 0 --out runs/quick
+    Train(train::TrainArgs),
     /// Train or evaluate the world model alone (data from a classical policy).
     ///
     /// Example: vxs world-model train --env complex --policy random --steps 20000 --out runs/wm
@@ -155,6 +165,8 @@ pub fn run(cli: Cli) -> Result<(), CliError> {
     match cli.command {
         Command::Eval(a) => eval::run(&a),
         Command::Render(a) => render::run(&a),
+        Command::Train(a) => train::run(&a),
+        Command::Compare(a) => compare::run(&a),
         Command::WorldModel(a) => world_model::run(&a),
         Command::Bench(a) => bench::run(&a),
         Command::MakeMaps { out } => make_maps(&out),
