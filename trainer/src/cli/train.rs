@@ -19,6 +19,10 @@ use crate::policy::policy_from_spec;
 /// Arguments of `vxs train`.
 #[derive(Debug, Clone, Args)]
 pub struct TrainArgs {
+    /// Which agent: dreamer (DREAMer-VXS, the default), sac or td3 (off-policy baselines,
+    /// docs/baselines.md; the ablation flags apply to dreamer only).
+    #[arg(long, default_value = "dreamer")]
+    pub agent: String,
     /// The world and its perturbations.
     #[command(flatten)]
     pub env: EnvArgs,
@@ -124,6 +128,37 @@ fn baselines(
 
 /// Runs `vxs train`.
 pub fn run(a: &TrainArgs) -> Result<(), CliError> {
+    match a.agent.as_str() {
+        "dreamer" => {}
+        name => {
+            let algo: crate::baselines::Algo = name.parse().map_err(|_| {
+                other(format!(
+                    "unknown --agent `{name}` (expected dreamer, sac or td3)"
+                ))
+            })?;
+            let ablation = a.no_curiosity
+                || a.deterministic
+                || a.no_recurrent
+                || a.beta.is_some()
+                || a.horizon.is_some();
+            if ablation {
+                return Err(other(
+                    "the ablation flags apply to --agent dreamer only".to_string(),
+                ));
+            }
+            return crate::baselines::train_cli(
+                algo,
+                &a.env,
+                &a.preset,
+                a.config.as_deref(),
+                a.seed,
+                &a.out,
+                a.steps,
+                a.resume,
+            )
+            .map_err(other);
+        }
+    }
     let dev = Device::Cpu;
     let ckdir = a.out.join("checkpoint");
     let mut t = if a.resume {
