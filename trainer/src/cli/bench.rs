@@ -6,10 +6,11 @@
 //! (seconds per update with the fast ops; D is plain / fast at 50 x 50).
 
 use super::CliError;
+use crate::agent::AgentTrainer;
 use crate::config::Config;
 use crate::rng::seeded;
 use crate::wm::synthetic::SyntheticRoom;
-use crate::wm::WmTrainer;
+use crate::wm::{RssmState, WmTrainer};
 use candle_core::Device;
 use clap::{Args, Subcommand};
 use std::time::Instant;
@@ -156,6 +157,59 @@ pub fn time_wm_updates(
     ))
 }
 
+/// Times `reps` behaviour updates (imagination over `horizon` steps from the posterior
+/// states of one replayed `batch x len` batch, lambda-returns, actor and critic steps) after
+/// one warm-up. Returns seconds per update and the number of start states.
+pub fn time_behaviour_updates(
+    preset: &str,
+    batch: usize,
+    len: usize,
+    reps: usize,
+) -> Result<(f64, usize), String> {
+    let s = |e: candle_core::Error| e.to_string();
+    let mut cfg = Config::preset(preset).map_err(|e| e.to_string())?;
+    cfg.train.batch = batch;
+    cfg.train.seq_len = len;
+    cfg.replay.capacity = cfg.replay.capacity.max(20 * 300);
+    let dev = Device::Cpu;
+    let mut t = AgentTrainer::new(cfg.clone(), &dev).map_err(|e| e.to_string())?;
+    let mut room = SyntheticRoom::new(cfg.arch, 8.0, 6.0);
+    room.max_steps = room.max_steps.max(len + 10);
+    let mut rng = seeded(1);
+    let eps = (0..20).map(|_| room.episode(&mut rng)).collect();
+    t.wm.add_episodes(eps).map_err(|e| e.to_string())?;
+    let b =
+        t.wm.replay
+            .sample(batch, len, cfg.arch.max_range, &mut rng, &dev)
+            .map_err(|e| e.to_string())?;
+    let m = &t.wm.model;
+    let b = crate::wm::Batch {
+        is_first: m.reset_mask(&b).map_err(s)?,
+        ..b
+    };
+    let obs = m
+        .observe(&m.initial(batch).map_err(s)?, &b, Some(&mut rng))
+        .map_err(s)?;
+    let start = RssmState {
+        h: obs.h.flatten(0, 1).map_err(s)?,
+        z: obs.z.flatten(0, 1).map_err(s)?,
+    }
+    .detach();
+    let n = start.h.dim(0).map_err(s)?;
+    let mut total = 0.0;
+    for k in 0..=reps {
+        let t0 = Instant::now();
+        t.behaviour
+            .update(&t.wm.model, &start, &mut rng)
+            .map_err(s)?
+            .ok_or("behaviour update was not finite")?;
+        if k > 0 {
+            total += t0.elapsed().as_secs_f64();
+        }
+    }
+    Ok((total / reps.max(1) as f64, n))
+}
+
 /// Runs a bench subcommand.
 pub fn run(args: &BenchArgs) -> Result<(), CliError> {
     match &args.command {
@@ -209,6 +263,11 @@ fn train(a: &TrainBenchArgs) -> Result<(), CliError> {
             }
         }
     }
+    let (bt, bb) = if a.small_only { (16, 32) } else { (50, 50) };
+    let (behaviour_s, starts) = time_behaviour_updates(&a.preset, bt, bb, a.reps).map_err(err)?;
+    println!(
+        "behaviour update: {starts} start states ({bt} x {bb} replayed), horizon from the preset: {behaviour_s:.3} s"
+    );
     let fmt = |v: Option<&f64>| v.map_or("na".to_string(), |x| format!("{x:.3}"));
     let big = if a.small_only { (16, 32) } else { (50, 50) };
     let speedup = match (fast_s.get(&big), plain_s.get(&big)) {
@@ -219,7 +278,7 @@ fn train(a: &TrainBenchArgs) -> Result<(), CliError> {
         "train-bench: wm_50x50_s={} wm_16x32_s={} behaviour_s={} speedup_vs_plain={}",
         fmt(fast_s.get(&(50, 50))),
         fmt(fast_s.get(&(16, 32))),
-        fmt(None),
+        fmt(Some(&behaviour_s)),
         speedup
     );
     Ok(())
