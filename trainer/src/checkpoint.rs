@@ -380,38 +380,19 @@ impl Checkpoint {
     /// Copies the saved weights into `varmap`; every variable must be present with the same
     /// shape, and the checkpoint must hold no others.
     pub fn apply_weights(&self, varmap: &VarMap) -> Result<(), CheckpointError> {
-        let data = varmap
-            .data()
-            .lock()
-            .map_err(|_| candle_core::Error::msg("poisoned varmap"))?;
-        for (name, var) in data.iter() {
-            let t = self
-                .weights
-                .get(name)
-                .ok_or_else(|| CheckpointError::Mismatch(format!("no weight `{name}`")))?;
-            if t.shape() != var.shape() {
-                return Err(CheckpointError::Mismatch(format!(
-                    "weight `{name}` has shape {:?}, the model needs {:?}",
-                    t.dims(),
-                    var.dims()
-                )));
-            }
-        }
-        if let Some(extra) = self.weights.keys().find(|k| !data.contains_key(*k)) {
-            return Err(CheckpointError::Mismatch(format!(
-                "unexpected weight `{extra}`"
-            )));
-        }
-        for (name, var) in data.iter() {
-            var.set(&self.weights[name])?;
-        }
-        Ok(())
+        self.set_weights(varmap, false)
     }
 
     /// Copies the saved weights into every variable of `varmap` (shapes must match); saved
     /// weights the var map does not have are ignored (e.g. the critic when only the policy
     /// is built).
     pub fn apply_weights_subset(&self, varmap: &VarMap) -> Result<(), CheckpointError> {
+        self.set_weights(varmap, true)
+    }
+
+    /// Checks every variable (and, unless `allow_extra`, that nothing else was saved)
+    /// before changing any, so a mismatch leaves `varmap` as it was.
+    fn set_weights(&self, varmap: &VarMap, allow_extra: bool) -> Result<(), CheckpointError> {
         let data = varmap
             .data()
             .lock()
@@ -428,7 +409,16 @@ impl Checkpoint {
                     var.dims()
                 )));
             }
-            var.set(t)?;
+        }
+        if !allow_extra {
+            if let Some(extra) = self.weights.keys().find(|k| !data.contains_key(*k)) {
+                return Err(CheckpointError::Mismatch(format!(
+                    "unexpected weight `{extra}`"
+                )));
+            }
+        }
+        for (name, var) in data.iter() {
+            var.set(&self.weights[name])?;
         }
         Ok(())
     }
