@@ -145,18 +145,7 @@ fn train(a: &TrainArgs) -> Result<(), CliError> {
     let mut t = if a.resume {
         WmTrainer::resume(&a.out, &dev).map_err(WmCliError::from)?
     } else {
-        let overlay = match &a.config {
-            Some(p) => Some(std::fs::read_to_string(p).map_err(|source| CliError::Io {
-                path: p.clone(),
-                source,
-            })?),
-            None => None,
-        };
-        let mut overlays = vec![];
-        if let Some(text) = &overlay {
-            overlays.push(("--config", text.as_str()));
-        }
-        let mut cfg = Config::resolve(&a.preset, &overlays).map_err(WmCliError::from)?;
+        let mut cfg = super::resolve_config(&a.preset, a.config.as_deref())?;
         cfg.seed = a.seed;
         if let Some(s) = a.steps {
             cfg.train.total_steps = s;
