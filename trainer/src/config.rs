@@ -324,6 +324,9 @@ pub struct AgentConfig {
     pub eval_every: usize,
     /// Episodes per evaluation (on seeds never used for training).
     pub eval_episodes: usize,
+    /// Keep the weights of the best evaluation so far in `DIR/best/` (fewest collisions,
+    /// then highest mean return; the evaluation seeds are never the test seeds).
+    pub keep_best: bool,
 }
 
 impl Default for AgentConfig {
@@ -352,6 +355,7 @@ impl Default for AgentConfig {
             actor_out_scale: 0.1,
             eval_every: 50_000,
             eval_episodes: 5,
+            keep_best: true,
         }
     }
 }

@@ -128,15 +128,18 @@ impl AgentTrainer {
 
     /// Writes a checkpoint of the whole run into `dir`.
     pub fn save(&self, dir: &Path) -> Result<CheckpointMeta, TrainError> {
+        self.save_to(dir, self.wm.config.replay.save_with_checkpoint)
+    }
+
+    fn save_to(&self, dir: &Path, with_replay: bool) -> Result<CheckpointMeta, TrainError> {
         let w = &self.wm;
-        let replay = w.config.replay.save_with_checkpoint.then_some(&w.replay);
         Ok(Checkpoint::save_with(
             dir,
             &SaveRequest {
                 config: &w.config,
                 varmap: &w.varmap,
                 adam: &w.adam,
-                replay,
+                replay: with_replay.then_some(&w.replay),
                 counters: w.counters,
                 rng: &w.rng,
             },
@@ -378,6 +381,9 @@ impl AgentTrainer {
                     "episodes": ms.len(),
                 }))?;
                 progress.last_eval = Some((steps, rm, cm));
+                if a.keep_best {
+                    self.keep_if_best(&out.join("best"), steps, col, rm)?;
+                }
             }
             if crossed(t.checkpoint_every, prev, steps) {
                 self.checkpoint(&mut collector, &ckdir)?;
@@ -387,6 +393,42 @@ impl AgentTrainer {
             on_progress(&progress);
         }
         self.checkpoint(&mut collector, &ckdir)?;
+        Ok(())
+    }
+
+    /// Saves the weights into `dir` (no replay) when this evaluation beats the one recorded
+    /// in `dir/best.json`: fewer collisions, or as few and a higher mean return. The record
+    /// lives on disk, so a resumed run keeps comparing against it.
+    fn keep_if_best(
+        &self,
+        dir: &Path,
+        env_steps: u64,
+        collision_rate: f64,
+        ret: f64,
+    ) -> Result<(), TrainError> {
+        let rec = dir.join("best.json");
+        let better = match std::fs::read_to_string(&rec)
+            .ok()
+            .and_then(|t| serde_json::from_str::<serde_json::Value>(&t).ok())
+        {
+            Some(old) => {
+                let oc = old["collision_rate"].as_f64().unwrap_or(f64::INFINITY);
+                let or = old["return"].as_f64().unwrap_or(f64::NEG_INFINITY);
+                collision_rate < oc || (collision_rate == oc && ret > or)
+            }
+            None => true,
+        };
+        if !better {
+            return Ok(());
+        }
+        self.save_to(dir, false)?;
+        let text = serde_json::json!({
+            "env_steps": env_steps, "collision_rate": collision_rate, "return": ret,
+        })
+        .to_string();
+        let tmp = dir.join(".best.json.tmp");
+        std::fs::write(&tmp, text).map_err(TrainError::Log)?;
+        std::fs::rename(&tmp, &rec).map_err(TrainError::Log)?;
         Ok(())
     }
 
