@@ -12,7 +12,13 @@ Run by hand, not in CI (needs torch in a virtualenv outside the repo):
 
     /work/venv-torch/bin/python benches/reference/torch_wm_update.py --preset paper [--reps 2]
 
-Prints one line per shape and a last line `torch-wm: wm_50x50_s=A wm_16x32_s=B`.
+Prints one line per shape and a last line `torch-wm: wm_50x50_s=A wm_16x32_s=B behaviour_s=C`,
+where C is one behaviour update as `vxs bench train` times it (trainer/src/agent/behaviour.rs):
+imagination of H = 15 steps from 2500 start states with a tanh-Gaussian actor (std =
+softplus + 0.1) through the GRU and prior, reward and continue heads, lambda-returns
+(lambda 0.95, gamma 0.99 x continue) bootstrapped on a slow critic, actor loss through the
+dynamics with return scaling and entropy 1e-3, critic regression on the stopped returns,
+two backward passes, clipped Adam steps for actor and critic (lr 8e-5).
 """
 import argparse
 import math
@@ -110,6 +116,63 @@ class WorldModel(nn.Module):
         return recon_loss + 1.5 * kl_free + reward_loss + cont_loss
 
 
+class Behaviour(nn.Module):
+    def __init__(self, arch):
+        super().__init__()
+        state, hh = arch[4] + arch[5], arch[7]
+        self.actor = mlp(state, hh, HEAD_LAYERS, 2 * ACTION)
+        self.critic = mlp(state, hh, HEAD_LAYERS, 1)
+        self.slow = mlp(state, hh, HEAD_LAYERS, 1)
+        self.slow.load_state_dict(self.critic.state_dict())
+
+    def losses(self, wm, h, z, horizon=15, lam=0.95, gamma=0.99, eta=1e-3, scale=1.0):
+        feats, logps = [torch.cat([h, z], -1)], []
+        for _ in range(horizon):
+            mean, pre = self.actor(feats[-1].detach()).chunk(2, -1)
+            std = F.softplus(pre) + 0.1
+            eps = torch.randn_like(mean)
+            u = mean + std * eps
+            a = torch.tanh(u)
+            logp = (-0.5 * eps.pow(2) - std.log() - 0.5 * math.log(2 * math.pi)).sum(-1)
+            logp = logp - (2 * (math.log(2) - u - F.softplus(-2 * u))).sum(-1)
+            h = wm.gru(torch.cat([z, a], -1), h)
+            pm, ps = wm.dist(wm.prior(h))
+            z = pm + ps * torch.randn_like(pm)
+            feats.append(torch.cat([h, z], -1))
+            logps.append(logp)
+        feat = torch.stack(feats, 0)
+        after = feat[1:]
+        reward = wm.reward(after).squeeze(-1)
+        disc = torch.sigmoid(wm.cont(after).squeeze(-1)) * gamma
+        value = self.slow(feat).squeeze(-1)
+        nxt, rets = value[horizon], []
+        for k in reversed(range(horizon)):
+            nxt = reward[k] + disc[k] * (value[k + 1] * (1 - lam) + nxt * lam)
+            rets.append(nxt)
+        ret = torch.stack(rets[::-1], 0)
+        w = torch.cumprod(torch.cat([torch.ones_like(disc[:1]), disc[:-1].detach()], 0), 0)
+        ent = -torch.stack(logps, 0)
+        actor = -(w * ret).mean() / scale - eta * (w * ent).mean()
+        v = self.critic(feat[:-1].detach()).squeeze(-1)
+        critic = 0.5 * (w * (v - ret.detach()).pow(2)).mean()
+        return actor, critic
+
+
+def behaviour_update(wm, beh, opts, h, z):
+    actor, critic = beh.losses(wm, h, z)
+    for o in opts:
+        o.zero_grad(set_to_none=True)
+    actor.backward()
+    critic.backward()
+    torch.nn.utils.clip_grad_norm_(beh.actor.parameters(), 100.0)
+    torch.nn.utils.clip_grad_norm_(beh.critic.parameters(), 100.0)
+    for o in opts:
+        o.step()
+    with torch.no_grad():
+        for ps, pc in zip(beh.slow.parameters(), beh.critic.parameters()):
+            ps.mul_(0.98).add_(0.02 * pc)
+
+
 def batch(b, t, stoch, gen):
     u = torch.rand(b * t, 3, generator=gen) * 2 - 1
     ang = torch.arange(BEAMS, dtype=torch.float32) * math.pi / 180
@@ -163,7 +226,26 @@ def main():
         tot = f + bw + ad
         res[(b, t)] = tot
         print(f"{b}x{t:<5} {f:>8.3f} {bw:>8.3f} {ad:>8.3f} {tot:>8.3f} {b * t / tot:>9.0f}")
-    print(f"torch-wm: wm_50x50_s={res[(50, 50)]:.3f} wm_16x32_s={res[(16, 32)]:.3f}")
+    wm = WorldModel(arch)
+    beh = Behaviour(arch)
+    opts = [
+        torch.optim.Adam(beh.actor.parameters(), lr=8e-5),
+        torch.optim.Adam(beh.critic.parameters(), lr=8e-5),
+    ]
+    n = 50 * 50
+    h = torch.randn(n, arch[4], generator=gen).tanh()
+    z = torch.randn(n, arch[5], generator=gen)
+    tot = 0.0
+    for rep in range(args.reps + 1):
+        t0 = time.perf_counter()
+        behaviour_update(wm, beh, opts, h, z)
+        if rep > 0:
+            tot += time.perf_counter() - t0
+    beh_s = tot / args.reps
+    print(f"behaviour update ({n} start states, H 15): {beh_s:.3f} s")
+    print(
+        f"torch-wm: wm_50x50_s={res[(50, 50)]:.3f} wm_16x32_s={res[(16, 32)]:.3f} behaviour_s={beh_s:.3f}"
+    )
 
 
 if __name__ == "__main__":
