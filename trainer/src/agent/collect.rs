@@ -10,6 +10,7 @@ use crate::policy::learned::command;
 use crate::replay::Episode;
 use crate::rng::{normal, Rng};
 use crate::sim::{EnvConfig, Scan, VecEnv, World};
+use crate::wm::collect::record_step;
 use crate::wm::{normalise_action, preprocess_range, RssmState, WorldModel};
 use candle_core::{Result, Tensor};
 use rand::Rng as _;
@@ -171,19 +172,11 @@ impl Collector {
             let cmds: Vec<[f32; 2]> = acts.iter().map(|a| command(a, &self.arch)).collect();
             let out = self.venv.step(&cmds).map_err(|e| e.to_string())?;
             for (i, &act) in acts.iter().enumerate() {
-                let ended = out.terminated[i] || out.truncated[i];
-                let scan = if ended {
-                    &out.final_obs[i]
-                } else {
-                    &out.obs[i]
-                };
-                self.open[i]
-                    .push(act, out.reward[i], scan)
+                // Episodes are handed over whole here; `restart` cuts the running ones.
+                let piece = record_step(&mut self.open[i], act, out, i, usize::MAX)
                     .map_err(|e| e.to_string())?;
-                self.first[i] = ended;
-                if ended {
-                    let mut ep = std::mem::replace(&mut self.open[i], Episode::new(&out.obs[i]));
-                    ep.set_terminated(out.terminated[i]);
+                self.first[i] = piece.is_some();
+                if let Some(ep) = piece {
                     done.push(ep);
                     if let Some(m) = out.finished[i] {
                         fin.push(Finished { env: i, metrics: m });

@@ -17,6 +17,7 @@ use crate::policy::learned::command;
 use crate::replay::{Episode, Replay};
 use crate::rng::{seeded, Rng};
 use crate::sim::{episode_seed, Env, EnvConfig, Scan, VecEnv, World};
+use crate::wm::collect::record_step;
 use crate::wm::{conv_op, preprocess_range, TrainError};
 use candle_core::{Device, Tensor};
 use candle_nn::VarMap;
@@ -294,16 +295,7 @@ impl OffPolicyTrainer {
             let cmds: Vec<[f32; 2]> = acts.iter().map(|a| command(a, &arch)).collect();
             let step = venv.step(&cmds).map_err(src)?;
             for i in 0..n {
-                let ended = step.terminated[i] || step.truncated[i];
-                let scan = if ended {
-                    &step.final_obs[i]
-                } else {
-                    &step.obs[i]
-                };
-                open[i].push(acts[i], step.reward[i], scan)?;
-                if ended || open[i].transitions() >= o.chunk {
-                    let mut ep = std::mem::replace(&mut open[i], Episode::new(&step.obs[i]));
-                    ep.set_terminated(step.terminated[i]);
+                if let Some(ep) = record_step(&mut open[i], acts[i], step, i, o.chunk)? {
                     self.replay.add(ep)?;
                     self.counters.episodes += 1;
                 }

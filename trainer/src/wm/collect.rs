@@ -4,9 +4,9 @@
 use super::batch::normalise_action;
 use super::train::TransitionSource;
 use crate::policy::{Policy, PolicyContext};
-use crate::replay::Episode;
+use crate::replay::{Episode, ReplayError};
 use crate::rng::Rng;
-use crate::sim::{episode_seed, VecEnv};
+use crate::sim::{episode_seed, VecEnv, VecStep};
 use vxs_runtime::Arch;
 
 /// Collects episodes from a vector of environments.
@@ -63,6 +63,32 @@ impl SimSource {
     }
 }
 
+/// Appends env `i`'s part of a batched `step` to its open episode `open` (`action` is the
+/// normalised action that led to it; the episode's last scan where it just ended). When
+/// the episode ended, or `open` reached `chunk` transitions, returns that piece (marked
+/// terminated on a collision) and starts the next one from the env's current observation.
+pub fn record_step(
+    open: &mut Episode,
+    action: [f32; 2],
+    step: &VecStep,
+    i: usize,
+    chunk: usize,
+) -> Result<Option<Episode>, ReplayError> {
+    let ended = step.terminated[i] || step.truncated[i];
+    let scan = if ended {
+        &step.final_obs[i]
+    } else {
+        &step.obs[i]
+    };
+    open.push(action, step.reward[i], scan)?;
+    if !ended && open.transitions() < chunk {
+        return Ok(None);
+    }
+    let mut piece = std::mem::replace(open, Episode::new(&step.obs[i]));
+    piece.set_terminated(step.terminated[i]);
+    Ok(Some(piece))
+}
+
 impl TransitionSource for SimSource {
     fn collect(&mut self, steps: usize, _rng: &mut Rng) -> Result<(Vec<Episode>, usize), String> {
         let n = self.venv.len();
@@ -80,26 +106,15 @@ impl TransitionSource for SimSource {
             let out = self.venv.step(&actions).map_err(|e| e.to_string())?;
             for (i, act) in actions.iter().enumerate() {
                 let a = normalise_action(*act, &self.arch);
-                let ended = out.terminated[i] || out.truncated[i];
-                let scan = if ended {
-                    &out.final_obs[i]
-                } else {
-                    &out.obs[i]
-                };
-                self.open[i]
-                    .push(a, out.reward[i], scan)
+                let piece = record_step(&mut self.open[i], a, out, i, self.chunk)
                     .map_err(|e| e.to_string())?;
-                if ended {
-                    let mut ep = std::mem::replace(&mut self.open[i], Episode::new(&out.obs[i]));
-                    ep.set_terminated(out.terminated[i]);
-                    done.push(ep);
-                    self.episode[i] += 1;
-                    self.policies[i].reset(episode_seed(self.seed ^ 0x5eed, i, self.episode[i]));
-                } else if self.open[i].transitions() >= self.chunk {
-                    done.push(std::mem::replace(
-                        &mut self.open[i],
-                        Episode::new(&out.obs[i]),
-                    ));
+                if let Some(piece) = piece {
+                    done.push(piece);
+                    if out.terminated[i] || out.truncated[i] {
+                        self.episode[i] += 1;
+                        let seed = episode_seed(self.seed ^ 0x5eed, i, self.episode[i]);
+                        self.policies[i].reset(seed);
+                    }
                 }
             }
         }
