@@ -15,7 +15,7 @@ use crate::config::Config;
 use crate::metrics::{mean_ci95, EpisodeMetrics};
 use crate::nn::{he_init, Adam};
 use crate::replay::Replay;
-use crate::rng::seeded;
+use crate::rng::{seeded, Rng};
 use crate::sim::{episode_seed, EnvConfig, World};
 use crate::wm::train::is_wm;
 use crate::wm::{RssmState, TrainError, UpdateReport, WmTrainer, WorldModel};
@@ -67,6 +67,25 @@ pub struct AgentTrainer {
     pub wm: WmTrainer,
     /// Actor, critic, slow critic, their optimisers and the return scale.
     pub behaviour: Behaviour,
+}
+
+/// Imagination start states: the posterior states (sampled z) of every step of `batch`,
+/// flattened to `[B * T]`, gradients cut.
+pub fn posterior_starts(
+    model: &WorldModel,
+    batch: crate::wm::Batch,
+    rng: &mut Rng,
+) -> candle_core::Result<RssmState> {
+    let b = crate::wm::Batch {
+        is_first: model.reset_mask(&batch)?,
+        ..batch
+    };
+    let obs = model.observe(&model.initial(b.batch())?, &b, Some(rng))?;
+    Ok(RssmState {
+        h: obs.h.flatten(0, 1)?,
+        z: obs.z.flatten(0, 1)?,
+    }
+    .detach())
 }
 
 fn build(config: &Config, device: &Device) -> Result<(VarMap, WorldModel, Behaviour), TrainError> {
@@ -180,17 +199,7 @@ impl AgentTrainer {
             &mut self.wm.rng,
             self.wm.model.device(),
         )?;
-        let m = &self.wm.model;
-        let b = crate::wm::Batch {
-            is_first: m.reset_mask(&batch)?,
-            ..batch
-        };
-        let obs = m.observe(&m.initial(b.batch())?, &b, Some(&mut self.wm.rng))?;
-        Ok(RssmState {
-            h: obs.h.flatten(0, 1)?,
-            z: obs.z.flatten(0, 1)?,
-        }
-        .detach())
+        Ok(posterior_starts(&self.wm.model, batch, &mut self.wm.rng)?)
     }
 
     /// One training round: `updates_per_train` world-model updates, then

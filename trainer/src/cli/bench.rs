@@ -6,11 +6,12 @@
 //! (seconds per update with the fast ops; D is plain / fast at 50 x 50).
 
 use super::CliError;
+use crate::agent::train::posterior_starts;
 use crate::agent::AgentTrainer;
 use crate::config::Config;
 use crate::rng::seeded;
 use crate::wm::synthetic::SyntheticRoom;
-use crate::wm::{RssmState, WmTrainer};
+use crate::wm::WmTrainer;
 use candle_core::Device;
 use clap::{Args, Subcommand};
 use std::time::Instant;
@@ -69,6 +70,24 @@ impl UpdateTiming {
     }
 }
 
+/// The `preset` with batches of `batch x len` and room for the synthetic episodes.
+fn bench_config(preset: &str, batch: usize, len: usize) -> Result<Config, String> {
+    let mut cfg = Config::preset(preset).map_err(|e| e.to_string())?;
+    cfg.train.batch = batch;
+    cfg.train.seq_len = len;
+    cfg.replay.capacity = cfg.replay.capacity.max(20 * 300);
+    Ok(cfg)
+}
+
+/// Fills the replay buffer with 20 synthetic room episodes of at least `len + 10` steps.
+fn add_synthetic(trainer: &mut WmTrainer, len: usize) -> Result<(), String> {
+    let mut room = SyntheticRoom::new(trainer.config.arch, 8.0, 6.0);
+    room.max_steps = room.max_steps.max(len + 10);
+    let mut rng = seeded(1);
+    let eps = (0..20).map(|_| room.episode(&mut rng)).collect();
+    trainer.add_episodes(eps).map_err(|e| e.to_string())
+}
+
 /// A world-model trainer on synthetic room data, ready to time updates of one batch shape.
 pub struct WmBench {
     trainer: WmTrainer,
@@ -79,17 +98,10 @@ pub struct WmBench {
 impl WmBench {
     /// The `preset`'s model with `world_model.conv_op = conv_op`, batches of `batch x len`.
     pub fn new(preset: &str, conv_op: &str, batch: usize, len: usize) -> Result<Self, String> {
-        let mut cfg = Config::preset(preset).map_err(|e| e.to_string())?;
+        let mut cfg = bench_config(preset, batch, len)?;
         cfg.world_model.conv_op = conv_op.into();
-        cfg.train.batch = batch;
-        cfg.train.seq_len = len;
-        cfg.replay.capacity = cfg.replay.capacity.max(20 * 300);
-        let mut trainer = WmTrainer::new(cfg.clone(), &Device::Cpu).map_err(|e| e.to_string())?;
-        let mut room = SyntheticRoom::new(cfg.arch, 8.0, 6.0);
-        room.max_steps = room.max_steps.max(len + 10);
-        let mut rng = seeded(1);
-        let eps = (0..20).map(|_| room.episode(&mut rng)).collect();
-        trainer.add_episodes(eps).map_err(|e| e.to_string())?;
+        let mut trainer = WmTrainer::new(cfg, &Device::Cpu).map_err(|e| e.to_string())?;
+        add_synthetic(&mut trainer, len)?;
         Ok(Self {
             trainer,
             batch,
@@ -167,34 +179,16 @@ pub fn time_behaviour_updates(
     reps: usize,
 ) -> Result<(f64, usize), String> {
     let s = |e: candle_core::Error| e.to_string();
-    let mut cfg = Config::preset(preset).map_err(|e| e.to_string())?;
-    cfg.train.batch = batch;
-    cfg.train.seq_len = len;
-    cfg.replay.capacity = cfg.replay.capacity.max(20 * 300);
+    let cfg = bench_config(preset, batch, len)?;
     let dev = Device::Cpu;
     let mut t = AgentTrainer::new(cfg.clone(), &dev).map_err(|e| e.to_string())?;
-    let mut room = SyntheticRoom::new(cfg.arch, 8.0, 6.0);
-    room.max_steps = room.max_steps.max(len + 10);
+    add_synthetic(&mut t.wm, len)?;
     let mut rng = seeded(1);
-    let eps = (0..20).map(|_| room.episode(&mut rng)).collect();
-    t.wm.add_episodes(eps).map_err(|e| e.to_string())?;
     let b =
         t.wm.replay
             .sample(batch, len, cfg.arch.max_range, &mut rng, &dev)
             .map_err(|e| e.to_string())?;
-    let m = &t.wm.model;
-    let b = crate::wm::Batch {
-        is_first: m.reset_mask(&b).map_err(s)?,
-        ..b
-    };
-    let obs = m
-        .observe(&m.initial(batch).map_err(s)?, &b, Some(&mut rng))
-        .map_err(s)?;
-    let start = RssmState {
-        h: obs.h.flatten(0, 1).map_err(s)?,
-        z: obs.z.flatten(0, 1).map_err(s)?,
-    }
-    .detach();
+    let start = posterior_starts(&t.wm.model, b, &mut rng).map_err(s)?;
     let n = start.h.dim(0).map_err(s)?;
     let mut total = 0.0;
     for k in 0..=reps {
