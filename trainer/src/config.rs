@@ -56,8 +56,13 @@ pub struct WorldModelConfig {
     pub lambda_r: f64,
     /// Weight of the continue (discount) loss.
     pub lambda_d: f64,
-    /// Curiosity weight alpha: the reward head learns `r + alpha * KL(q_t || p_t)`.
+    /// Curiosity weight alpha: the reward head learns `r + alpha * f(KL(q_t || p_t))`.
     pub curiosity_alpha: f64,
+    /// The `f` above: `linear` (the paper, f(k) = k) or `log1p` (f(k) = ln(1 + k)). The
+    /// paper-size model starts with KLs of 1e3 nats, and with `linear` the reward head chases
+    /// targets of hundreds per step until the world model diverges (docs/agent.md); `log1p`
+    /// keeps the bonus within a few units of the extrinsic reward while keeping its order.
+    pub curiosity_scale: String,
     /// Ablation "deterministic model (no z)": z is the mean, std fixed at 1.
     pub deterministic: bool,
     /// Ablation "no recurrent state (no h)": h_t = MLP(z_{t-1}, a_{t-1}) instead of the GRU.
@@ -77,6 +82,7 @@ impl Default for WorldModelConfig {
             lambda_r: 1.0,
             lambda_d: 1.0,
             curiosity_alpha: 0.5,
+            curiosity_scale: "linear".into(),
             deterministic: false,
             no_recurrent: false,
             conv_op: "fast".into(),
@@ -475,6 +481,9 @@ impl Config {
         }
         if !(w.adam.lr.is_finite() && w.adam.lr > 0.0) {
             return bad("world_model.adam.lr must be > 0");
+        }
+        if !matches!(w.curiosity_scale.as_str(), "linear" | "log1p") {
+            return bad("world_model.curiosity_scale must be \"linear\" or \"log1p\"");
         }
         let t = &self.train;
         if t.batch == 0 || t.seq_len == 0 || t.envs == 0 || t.train_every == 0 {

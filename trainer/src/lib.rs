@@ -6,6 +6,7 @@ pub mod checkpoint;
 pub mod cli;
 pub mod config;
 pub mod figure;
+pub mod interrupt;
 pub mod metrics;
 pub mod nn;
 pub mod ops;

@@ -7,6 +7,7 @@ pub mod behaviour;
 pub mod collect;
 pub mod critic;
 pub mod curves;
+pub mod imagination_quality;
 pub mod train;
 
 pub use actor::{Actor, ActorSample};

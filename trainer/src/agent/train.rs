@@ -213,7 +213,6 @@ impl AgentTrainer {
                 e.1 += 1;
             }
         };
-        let alpha = self.wm.config.world_model.curiosity_alpha;
         let t0 = std::time::Instant::now();
         for _ in 0..self.wm.config.train.updates_per_train {
             let c = &self.wm.config;
@@ -233,8 +232,6 @@ impl AgentTrainer {
             {
                 terms.insert("grad/world_model".into(), grad_norm);
                 terms.insert("reward/extrinsic".into(), ext);
-                // The reward head's target is r + alpha * KL on these replayed transitions.
-                terms.insert("reward/intrinsic".into(), alpha * terms["loss/kl"]);
                 add(&terms);
             }
         }
@@ -284,6 +281,7 @@ impl AgentTrainer {
     /// Runs Algorithm 1 until `config.train.total_steps` environment steps on `world`.
     /// Writes `out/log.jsonl` (one record per finished episode, training round and
     /// evaluation) and checkpoints into `out/checkpoint/`; `on_progress` sees every round.
+    /// Stops early, after a checkpoint, once [`crate::interrupt::requested`].
     pub fn run(
         &mut self,
         world: &Arc<World>,
@@ -400,6 +398,9 @@ impl AgentTrainer {
             progress.counters = self.wm.counters;
             progress.behaviour_updates = self.behaviour.actor_adam.steps();
             on_progress(&progress);
+            if crate::interrupt::requested() {
+                break;
+            }
         }
         self.checkpoint(&mut collector, &ckdir)?;
         Ok(())

@@ -131,7 +131,7 @@ impl Td3 {
     pub fn critic_loss(&self, t: &Transitions, rng: &mut Rng) -> Result<Tensor> {
         let e = self.enc.forward(&t.obs)?;
         let y = self.target(t, rng)?;
-        self.critic_loss_on(&e, t, &y)
+        super::qnet::twin_q_loss(&self.q, &e, t, &y)
     }
 
     /// The actor loss `-Q1(e, pi(e))` on `t` (embedding detached).
@@ -158,12 +158,6 @@ impl Td3 {
         let y = (&t.reward + ((&t.cont * q)? * self.cfg.gamma)?)?;
         Ok(y.detach())
     }
-
-    fn critic_loss_on(&self, e: &Tensor, t: &Transitions, y: &Tensor) -> Result<Tensor> {
-        let d1 = (self.q[0].forward(e, &t.action)? - y)?.sqr()?;
-        let d2 = (self.q[1].forward(e, &t.action)? - y)?.sqr()?;
-        t.masked_mean(&(d1 + d2)?)
-    }
 }
 
 impl Td3 {
@@ -174,22 +168,10 @@ impl Td3 {
         t: &Transitions,
         rng: &mut Rng,
     ) -> Result<Option<(Tensor, Terms)>> {
-        let mut terms = Terms::new();
         let e = self.enc.forward(&t.obs)?;
         let y = self.target(t, rng)?;
-        let critic = self.critic_loss_on(&e, t, &y)?;
-        let c = scalar(&critic)?;
-        if !c.is_finite() {
-            return Ok(None);
-        }
-        let StepOutcome::Updated { grad_norm, .. } = self.critic_opt.step(&critic.backward()?)?
-        else {
-            return Ok(None);
-        };
-        terms.insert("loss/critic".into(), c);
-        terms.insert("metric/critic_grad_norm".into(), grad_norm);
-        terms.insert("metric/target_q".into(), scalar(&t.masked_mean(&y)?)?);
-        Ok(Some((e.detach(), terms)))
+        let terms = super::qnet::twin_q_step(&mut self.critic_opt, &self.q, &e, t, &y)?;
+        Ok(terms.map(|terms| (e.detach(), terms)))
     }
 
     /// One actor step on the detached embedding `ed`; `None` if not finite.

@@ -351,7 +351,8 @@ impl OffPolicyTrainer {
                 }))?;
                 plot_curves(out).map_err(src)?;
             }
-            let end = self.counters.env_steps as usize >= o.total_steps;
+            let stop = crate::interrupt::requested();
+            let end = stop || self.counters.env_steps as usize >= o.total_steps;
             let ck_due = o.checkpoint_every > 0
                 && self.counters.env_steps - last_ck >= o.checkpoint_every as u64;
             if end || ck_due {
@@ -372,6 +373,9 @@ impl OffPolicyTrainer {
                         .map(|s| Episode::new(s))
                         .collect();
                 }
+            }
+            if stop {
+                break;
             }
             prog.counters = self.counters;
             on_step(&prog);

@@ -3,6 +3,7 @@
 pub mod bench;
 pub mod compare;
 pub mod eval;
+pub mod imagination;
 pub mod render;
 pub mod train;
 pub mod world_model;
@@ -48,6 +49,10 @@ pub enum Command {
     ///
     /// Example: vxs train --env simple --preset quick --seed 0 --out runs/quick
     Train(train::TrainArgs),
+    /// Imagined vs real return over H-step windows of real episodes (imagination quality).
+    ///
+    /// Example: vxs imagination --checkpoint runs/main/train/best --env simple --out runs/imag
+    Imagination(imagination::ImaginationArgs),
     /// Train or evaluate the world model alone (data from a classical policy).
     ///
     /// Example: vxs world-model train --env complex --policy random --steps 20000 --out runs/wm
@@ -185,6 +190,7 @@ pub fn run(cli: Cli) -> Result<(), CliError> {
         Command::Train(a) => train::run(&a),
         Command::Compare(a) => compare::run(&a),
         Command::WorldModel(a) => world_model::run(&a),
+        Command::Imagination(a) => imagination::run(&a),
         Command::Bench(a) => bench::run(&a),
         Command::MakeMaps { out } => make_maps(&out),
     }

@@ -211,6 +211,13 @@ pub fn run(a: &TrainArgs) -> Result<(), CliError> {
     });
     pb.finish();
     res.map_err(WmCliError::from)?;
+    if crate::interrupt::requested() {
+        println!(
+            "interrupted at {} env steps; checkpoint written: continue with --resume",
+            t.wm.counters.env_steps
+        );
+        return Ok(());
+    }
     let secs = start.elapsed().as_secs_f64();
     let done = t.wm.counters.env_steps - steps0;
     let ag = &t.config().agent;

@@ -221,6 +221,15 @@ impl WorldModel {
         Ok(self.kl(&obs)?.detach())
     }
 
+    /// The curiosity bonus `alpha * f(KL)` for per-step KLs (`f` from `curiosity_scale`).
+    pub fn intrinsic_reward(&self, kl: &Tensor) -> Result<Tensor> {
+        let alpha = self.cfg.curiosity_alpha;
+        match self.cfg.curiosity_scale.as_str() {
+            "log1p" => kl.affine(1.0, 1.0)?.log()? * alpha,
+            _ => kl * alpha,
+        }
+    }
+
     /// `is_first` with the first step of every sequence set: a replayed sequence starts from
     /// h = 0 like an episode does.
     pub fn reset_mask(&self, batch: &Batch) -> Result<Tensor> {
@@ -252,10 +261,9 @@ impl WorldModel {
         let kl_mean = kl.mean_all()?;
         let kl_free = kl.maximum(cfg.free_nats)?.mean_all()?;
 
-        let mut target = batch.reward.clone();
-        if cfg.curiosity_alpha > 0.0 {
-            target = (target + (kl.detach() * cfg.curiosity_alpha)?)?;
-        }
+        let intrinsic = self.intrinsic_reward(&kl.detach())?;
+        let target = (&batch.reward + &intrinsic)?;
+        let intrinsic = intrinsic.mean_all()?;
         let r_pred = self.reward(&feat)?;
         let r_err = (&r_pred - &target)?;
         let reward_loss = r_err.sqr()?.mean_all()?;
@@ -280,6 +288,7 @@ impl WorldModel {
             ("loss/reward", &reward_loss),
             ("loss/cont", &cont_loss),
             ("loss/total", &total),
+            ("reward/intrinsic", &intrinsic),
             ("metric/recon_mse", &recon_mse),
             ("metric/reward_mae", &reward_mae),
             ("metric/cont_acc", &cont_acc),
