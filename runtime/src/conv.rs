@@ -27,6 +27,13 @@ impl Conv<'_> {
         kernel / 2
     }
 
+    /// Whether every window starts on and spans whole int4 blocks, so the packing of the
+    /// whole padded input serves each window.
+    fn int4_windows_aligned(&self) -> bool {
+        let b = crate::dsp::I4_BLOCK;
+        (self.stride * self.c_in).is_multiple_of(b) && (self.kernel * self.c_in).is_multiple_of(b)
+    }
+
     /// `padded`: `(len_in + 2 * pad) * c_in` values with the pads already filled;
     /// `out`: `len_out * c_out` values, channels-last. No activation.
     pub fn forward(&self, padded: &[f32], out: &mut [f32], qs: &mut QScratch<'_>) -> usize {
@@ -43,21 +50,48 @@ impl Conv<'_> {
                     }
                 }
             }
+            Weights::Int4 { .. } if !self.int4_windows_aligned() => {
+                // Windows that do not start on (or do not span) whole int4 blocks, i.e.
+                // `conv0`'s 5 inputs: each window is packed on its own, zero-padded to its
+                // last 8, so the SMLAD kernel still runs it.
+                let (q, p, s, sx) = qs.load_unpacked(padded);
+                let pw = win.div_ceil(8) * 4;
+                let nb = win.div_ceil(crate::dsp::I4_BLOCK);
+                let (p, s) = match (p.get_mut(..pw), s.get_mut(..nb)) {
+                    (Some(p), Some(s)) => (p, s),
+                    _ => (&mut [][..], &mut [][..]),
+                };
+                for (j, y) in outs.enumerate() {
+                    if let Some(x) = q.get(j * step..j * step + win) {
+                        crate::dsp::pack_i4(x, p, s);
+                        done += self.lin.forward_q(x, p, s, sx, y);
+                    }
+                }
+            }
             _ => {
                 let packing = self.lin.packing();
-                let (q, p, sx) = qs.load(padded, packing);
+                let (q, p, sums, sx) = qs.load(padded, packing);
                 // The packed view needs windows starting on a whole packing group.
                 let unit = if packing == Packing::Quads { 8 } else { 4 };
                 let packed = step.is_multiple_of(unit) && !p.is_empty();
                 let pw = win / unit * unit / 2;
                 for (j, y) in outs.enumerate() {
-                    let xp = if packed {
-                        p.get(j * step / 2..j * step / 2 + pw).unwrap_or(&[])
+                    let (xp, xs) = if packed {
+                        let b = j * step / crate::dsp::I4_BLOCK;
+                        let nb = win / crate::dsp::I4_BLOCK;
+                        (
+                            p.get(j * step / 2..j * step / 2 + pw).unwrap_or(&[]),
+                            // int4 windows start on whole blocks (`step` a multiple of 32).
+                            match sums.get(b..b + nb) {
+                                Some(s) if step.is_multiple_of(crate::dsp::I4_BLOCK) => s,
+                                _ => &[],
+                            },
+                        )
                     } else {
-                        &[]
+                        (&[][..], &[][..])
                     };
                     if let Some(x) = q.get(j * step..j * step + win) {
-                        done += self.lin.forward_q(x, xp, sx, y);
+                        done += self.lin.forward_q(x, xp, xs, sx, y);
                     }
                 }
             }
@@ -87,7 +121,8 @@ mod tests {
     use super::*;
     use crate::quant::QScratch;
 
-    /// The DSP-packed int8 path gives exactly the portable path's outputs.
+    /// The DSP-packed int8 and int4 paths give exactly the portable paths' outputs (int4:
+    /// windows packed once and windows packed one by one, groups of 32 and 64).
     #[test]
     fn packed_conv_equals_portable() {
         let mut s = 3u32;
@@ -102,75 +137,107 @@ mod tests {
             let q: Vec<i8> = (0..c_out * cols).map(|_| (r() * 127.0) as i8).collect();
             let scales: Vec<f32> = (0..c_out).map(|_| r().abs() * 0.01).collect();
             let b: Vec<f32> = (0..c_out).map(|_| r()).collect();
-            let conv = Conv {
-                lin: Linear {
+            // int4 weights (groups of 32 and 64, as many bytes as the larger needs) whose
+            // windows are packed once (c_in 32, 64) or one by one (c_in 1, 6).
+            let q4: Vec<u8> = (0..c_out * cols.div_ceil(64) * 32)
+                .map(|_| (r() * 1000.0) as i32 as u8)
+                .collect();
+            let s4: Vec<f32> = (0..c_out * cols.div_ceil(32))
+                .map(|_| r().abs() * 0.01)
+                .collect();
+            let h4: Vec<u16> = s4.iter().map(|&v| crate::half::f32_to_f16(v)).collect();
+            let kinds = [
+                Weights::Int8 {
+                    q: &q,
+                    scales: &scales,
+                },
+                Weights::Int4 {
+                    q: &q4[..c_out * cols.div_ceil(32) * 16],
+                    scales: crate::linear::Scales::F32(&s4),
+                    group: 32,
+                },
+                Weights::Int4 {
+                    q: &q4,
+                    scales: crate::linear::Scales::F16(&h4[..c_out * cols.div_ceil(64)]),
+                    group: 64,
+                },
+            ];
+            for w in kinds {
+                let conv = Conv {
+                    lin: Linear {
+                        rows: c_out,
+                        cols,
+                        w,
+                        b: &b,
+                    },
+                    kernel: k,
+                    stride,
+                    c_in,
+                    len_in,
+                    len_out,
+                };
+                let n = (len_in + 2 * (k / 2)) * c_in;
+                let x: Vec<f32> = (0..n).map(|_| r()).collect();
+                let (mut q1, mut p1, mut s1) = (
+                    vec![0i8; n],
+                    vec![0u32; n.div_ceil(8) * 4],
+                    vec![0i32; n.div_ceil(32)],
+                );
+                let (mut q2, mut p2, mut s2) = (vec![0i8; n], Vec::<u32>::new(), Vec::<i32>::new());
+                let mut y1 = vec![0.0; len_out * c_out];
+                let mut y2 = vec![0.0; len_out * c_out];
+                let m1 = conv.forward(
+                    &x,
+                    &mut y1,
+                    &mut QScratch {
+                        q: &mut q1,
+                        p: &mut p1,
+                        s: &mut s1,
+                    },
+                );
+                let m2 = conv.forward(
+                    &x,
+                    &mut y2,
+                    &mut QScratch {
+                        q: &mut q2,
+                        p: &mut p2,
+                        s: &mut s2,
+                    },
+                );
+                assert_eq!(y1, y2, "c_in {c_in} k {k} s {stride} {w:?}");
+                assert_eq!(m1, m2);
+                assert_eq!(m1, len_out * c_out * cols);
+                // And a plain linear layer with a ragged tail (cols not a multiple of 4).
+                let lin = Linear {
                     rows: c_out,
-                    cols,
+                    cols: cols - 2,
                     w: Weights::Int8 {
-                        q: &q,
+                        q: &q[..c_out * (cols - 2)],
                         scales: &scales,
                     },
                     b: &b,
-                },
-                kernel: k,
-                stride,
-                c_in,
-                len_in,
-                len_out,
-            };
-            let n = (len_in + 2 * (k / 2)) * c_in;
-            let x: Vec<f32> = (0..n).map(|_| r()).collect();
-            let (mut q1, mut p1) = (vec![0i8; n], vec![0u32; n / 2]);
-            let (mut q2, mut p2) = (vec![0i8; n], Vec::<u32>::new());
-            let mut y1 = vec![0.0; len_out * c_out];
-            let mut y2 = vec![0.0; len_out * c_out];
-            let m1 = conv.forward(
-                &x,
-                &mut y1,
-                &mut QScratch {
-                    q: &mut q1,
-                    p: &mut p1,
-                },
-            );
-            let m2 = conv.forward(
-                &x,
-                &mut y2,
-                &mut QScratch {
-                    q: &mut q2,
-                    p: &mut p2,
-                },
-            );
-            assert_eq!(y1, y2, "c_in {c_in} k {k} s {stride}");
-            assert_eq!(m1, m2);
-            assert_eq!(m1, len_out * c_out * cols);
-            // And a plain linear layer with a ragged tail (cols not a multiple of 4).
-            let lin = Linear {
-                rows: c_out,
-                cols: cols - 2,
-                w: Weights::Int8 {
-                    q: &q[..c_out * (cols - 2)],
-                    scales: &scales,
-                },
-                b: &b,
-            };
-            let (mut y3, mut y4) = (vec![0.0; c_out], vec![0.0; c_out]);
-            lin.forward(
-                &x[..cols - 2],
-                &mut y3,
-                &mut QScratch {
-                    q: &mut q1,
-                    p: &mut p1,
-                },
-            );
-            lin.forward(
-                &x[..cols - 2],
-                &mut y4,
-                &mut QScratch {
-                    q: &mut q2,
-                    p: &mut p2,
-                },
-            );
-            assert_eq!(y3, y4);
+                };
+                let (mut y3, mut y4) = (vec![0.0; c_out], vec![0.0; c_out]);
+                lin.forward(
+                    &x[..cols - 2],
+                    &mut y3,
+                    &mut QScratch {
+                        q: &mut q1,
+                        p: &mut p1,
+                        s: &mut s1,
+                    },
+                );
+                lin.forward(
+                    &x[..cols - 2],
+                    &mut y4,
+                    &mut QScratch {
+                        q: &mut q2,
+                        p: &mut p2,
+                        s: &mut s2,
+                    },
+                );
+                assert_eq!(y3, y4);
+            }
         }
     }
 }

@@ -192,228 +192,342 @@ unsafe fn dot2_packed_asm(
     (a0, a1)
 }
 
-/// Packs int8 activations for the int4 kernel: per 8 inputs four words
-/// `(x0, x4) (x2, x6) (x1, x5) (x3, x7)`, the order in which `SXTB16` takes the nibbles of
-/// one 32-bit word of int4 weights apart (see [`dot2_i4_block`]).
-pub fn pack_quads(q: &[i8], out: &mut [u32]) {
-    for (x, o) in q.chunks_exact(8).zip(out.chunks_exact_mut(4)) {
+/// Packs int8 activations for the int4 kernels: per 8 inputs four words
+/// `(x0, x4) (x1, x5) (x2, x6) (x3, x7)`, the halfword pairs that `w & 0x000F_000F`,
+/// `(w >> 4) & 0x000F_000F`, `(w >> 8) & ..` and `(w >> 12) & ..` cut out of one 32-bit word
+/// of eight int4 weights (see [`matvec_i4`]); and per block of [`I4_BLOCK`] inputs
+/// `sums[b] = -8 * (x_32b + .. + x_32b+31)`, the correction for the kernels' offset nibbles.
+/// A last partial group of 8 is packed with zeros for the missing inputs, a last partial
+/// block's sum covers the inputs it has. Packs `min(ceil(q.len() / 8), out.len() / 4)`
+/// groups and `min(ceil(q.len() / 32), sums.len())` sums.
+pub fn pack_i4(q: &[i8], out: &mut [u32], sums: &mut [i32]) {
+    let oct = q.chunks_exact(8);
+    let tail = oct.remainder();
+    let mut words = out.chunks_exact_mut(4);
+    for (x, o) in oct.zip(&mut words) {
         if let ([x0, x1, x2, x3, x4, x5, x6, x7], [a, b, c, d]) = (x, o) {
             *a = half(*x0) | (half(*x4) << 16);
-            *b = half(*x2) | (half(*x6) << 16);
-            *c = half(*x1) | (half(*x5) << 16);
+            *b = half(*x1) | (half(*x5) << 16);
+            *c = half(*x2) | (half(*x6) << 16);
             *d = half(*x3) | (half(*x7) << 16);
         }
     }
+    if !tail.is_empty() {
+        if let Some(o) = words.next() {
+            let x = |i: usize| tail.get(i).map_or(0, |&v| half(v));
+            for (k, w) in o.iter_mut().enumerate() {
+                *w = x(k) | (x(k + 4) << 16);
+            }
+        }
+    }
+    for (x, s) in q.chunks(I4_BLOCK).zip(sums.iter_mut()) {
+        *s = -8 * x.iter().map(|&v| v as i32).sum::<i32>();
+    }
 }
 
-/// Bytes of one int4 block (32 weights).
-pub const I4_BLOCK_BYTES: usize = 16;
-/// Packed words ([`pack_quads`]) of one int4 block's 32 inputs.
-pub const I4_BLOCK_WORDS: usize = 16;
-
-/// A quarter of [`dot2_i4_block`]'s assembly (8 columns of two rows). Written out four
-/// times rather than with `.rept`: LLVM sizes inline assembly by its source lines, and a
-/// `.rept` four times longer than it looks put nearby branches and literal loads out of
-/// range ("out of range pc-relative fixup value") in large inlined callers.
+/// Inputs per int4 block, the unit of the int4 kernels: every group is whole blocks.
+pub const I4_BLOCK: usize = 32;
+/// Bytes of one int4 block (32 weights) of one row.
 #[cfg(target_arch = "arm")]
-macro_rules! i4_quarter {
+const I4_BLOCK_BYTES: usize = 16;
+
+/// Eight columns of two rows of [`dot2_i4_raw`]'s assembly: 2 `LDRD` (inputs), 2 `LDR`
+/// (weights), 2 `EOR` (two's complement nibbles to offset binary `q + 8`), 8 `AND` (one
+/// nibble pair per halfword each, shifted-register operand), 8 `SMLAD`: 22 instructions for
+/// 16 multiply-accumulates. Written out rather than with `.rept`: LLVM sizes inline
+/// assembly by its source lines, and a `.rept` block longer than it looks put nearby
+/// branches and literal loads out of range ("out of range pc-relative fixup value").
+#[cfg(target_arch = "arm")]
+macro_rules! i4_octet {
     () => {
         concat!(
+            "ldrd {x0}, {x1}, [{xp}], #8\n",
             "ldr {w0}, [{p0}], #4\n",
             "ldr {w1}, [{p1}], #4\n",
+            "eor {w0}, {w0}, #0x88888888\n",
+            "eor {w1}, {w1}, #0x88888888\n",
+            "and {t}, {m}, {w0}\n",
+            "smlad {a0}, {t}, {x0}, {a0}\n",
+            "and {t}, {m}, {w0}, lsr #4\n",
+            "smlad {a0}, {t}, {x1}, {a0}\n",
+            "and {t}, {m}, {w1}\n",
+            "smlad {a1}, {t}, {x0}, {a1}\n",
+            "and {t}, {m}, {w1}, lsr #4\n",
+            "smlad {a1}, {t}, {x1}, {a1}\n",
             "ldrd {x0}, {x1}, [{xp}], #8\n",
-            "lsl {t}, {w0}, #4\n",
-            "and {t}, {t}, #0xF0F0F0F0\n",
-            "sxtb16 {u}, {t}\n",
-            "smlad {a0}, {u}, {x0}, {a0}\n",
-            "sxtb16 {u}, {t}, ror #8\n",
-            "smlad {a0}, {u}, {x1}, {a0}\n",
-            "lsl {t}, {w1}, #4\n",
-            "and {t}, {t}, #0xF0F0F0F0\n",
-            "sxtb16 {u}, {t}\n",
-            "smlad {a1}, {u}, {x0}, {a1}\n",
-            "sxtb16 {u}, {t}, ror #8\n",
-            "smlad {a1}, {u}, {x1}, {a1}\n",
-            "ldrd {x0}, {x1}, [{xp}], #8\n",
-            "and {t}, {w0}, #0xF0F0F0F0\n",
-            "sxtb16 {u}, {t}\n",
-            "smlad {a0}, {u}, {x0}, {a0}\n",
-            "sxtb16 {u}, {t}, ror #8\n",
-            "smlad {a0}, {u}, {x1}, {a0}\n",
-            "and {t}, {w1}, #0xF0F0F0F0\n",
-            "sxtb16 {u}, {t}\n",
-            "smlad {a1}, {u}, {x0}, {a1}\n",
-            "sxtb16 {u}, {t}, ror #8\n",
-            "smlad {a1}, {u}, {x1}, {a1}\n",
+            "and {t}, {m}, {w0}, lsr #8\n",
+            "smlad {a0}, {t}, {x0}, {a0}\n",
+            "and {t}, {m}, {w0}, lsr #12\n",
+            "smlad {a0}, {t}, {x1}, {a0}\n",
+            "and {t}, {m}, {w1}, lsr #8\n",
+            "smlad {a1}, {t}, {x0}, {a1}\n",
+            "and {t}, {m}, {w1}, lsr #12\n",
+            "smlad {a1}, {t}, {x1}, {a1}\n",
         )
     };
 }
 
-/// The assembly loop of [`dot2_i4_run`] on raw pointers that it advances past the `n`
-/// blocks it reads, so a caller walking a matrix group by group does no slicing.
+/// Integer sums of `OCTETS` (1, 4 = one block of 32 inputs, or 8) times 8 int4 weights of
+/// two rows against inputs packed by [`pack_i4`], both starting at `init`, in straight-line
+/// assembly; advances the three pointers past what it read, so a caller walking a matrix
+/// group by group does no slicing. With `init` = the blocks' [`pack_i4`] sums the results
+/// are the exact dot products of the two's complement weights (each weight is read as
+/// `q + 8`, the `8 * sum(x)` comes off through `init`).
 ///
 /// # Safety
-/// `n > 0`; `16 * n` readable bytes at `*p0` and at `*p1` and `16 * n` words at `*xp`
+/// `4 * OCTETS` readable bytes at `*p0` and at `*p1` and `4 * OCTETS` words at `*xp`
 /// (word-aligned, for `LDRD`).
 #[cfg(target_arch = "arm")]
 #[inline(always)]
-pub unsafe fn dot2_i4_run_raw(
+unsafe fn dot2_i4_raw<const OCTETS: usize>(
     p0: &mut *const u8,
     p1: &mut *const u8,
     xp: &mut *const u32,
-    n: usize,
+    init: i32,
 ) -> (i32, i32) {
-    let (mut a0, mut a1) = (0i32, 0i32);
+    let (mut a0, mut a1) = (init, init);
+    macro_rules! run {
+        ($($oct:expr),*) => {
+            core::arch::asm!(
+                $($oct),*,
+                p0 = inout(reg) *p0,
+                p1 = inout(reg) *p1,
+                xp = inout(reg) *xp,
+                m = in(reg) 0x000F_000Fu32,
+                a0 = inout(reg) a0,
+                a1 = inout(reg) a1,
+                w0 = out(reg) _,
+                w1 = out(reg) _,
+                x0 = out(reg) _,
+                x1 = out(reg) _,
+                t = out(reg) _,
+                options(nostack, readonly),
+            )
+        };
+    }
     // SAFETY: by the caller's contract every load stays inside the caller's slices; the
-    // loop only reads memory and touches no stack.
+    // code only reads memory and touches no stack. Unaligned LDR is allowed on ARMv7E-M.
     unsafe {
-        core::arch::asm!(
-            "2:",
-            i4_quarter!(),
-            i4_quarter!(),
-            i4_quarter!(),
-            i4_quarter!(),
-            "subs {n}, {n}, #1",
-            "bne 2b",
-            p0 = inout(reg) *p0,
-            p1 = inout(reg) *p1,
-            xp = inout(reg) *xp,
-            n = inout(reg) n => _,
-            a0 = inout(reg) a0,
-            a1 = inout(reg) a1,
-            w0 = out(reg) _,
-            w1 = out(reg) _,
-            x0 = out(reg) _,
-            x1 = out(reg) _,
-            t = out(reg) _,
-            u = out(reg) _,
-            options(nostack, readonly),
+        match OCTETS {
+            8 => run!(
+                i4_octet!(),
+                i4_octet!(),
+                i4_octet!(),
+                i4_octet!(),
+                i4_octet!(),
+                i4_octet!(),
+                i4_octet!(),
+                i4_octet!()
+            ),
+            4 => run!(i4_octet!(), i4_octet!(), i4_octet!(), i4_octet!()),
+            _ => run!(i4_octet!()),
+        }
+    }
+    (a0, a1)
+}
+
+/// The ARM loop of [`matvec_i4`] for groups of `GO` octets (`GO / 4` blocks) (shapes checked by the caller:
+/// `q` holds `rows * row_bytes` bytes, `scales` `rows * groups` values, `xp`
+/// `ceil(cols / 8) * 4` words, `sums` `ceil(cols / 32)` values). Raw pointers walk each row
+/// pair group by group; per group pair the glue is the correction sum, two converts and two
+/// multiply-adds. A last partial block runs only its octets that hold inputs.
+#[cfg(target_arch = "arm")]
+#[inline(always)]
+fn i4_rows_arm<T: Copy, const GO: usize>(
+    q: &[u8],
+    scales: &[T],
+    to_f32: &impl Fn(T) -> f32,
+    cols: usize,
+    xp: &[u32],
+    sums: &[i32],
+    y: &mut [f32],
+) {
+    const { assert!(GO == 4 || GO == 8) };
+    let bpg = GO / 4;
+    let rows = y.len();
+    let whole = cols / I4_BLOCK;
+    let tail = (cols % I4_BLOCK).div_ceil(8);
+    let groups = cols.div_ceil(I4_BLOCK * bpg);
+    let (full, rem) = (whole / bpg, whole % bpg);
+    let row_bytes = groups * bpg * I4_BLOCK_BYTES;
+    let (pairs, last) = y.split_at_mut(rows / 2 * 2);
+    let pair = |r0: usize, r1: usize| -> (f32, f32) {
+        let (mut p0, mut p1) = (
+            q.as_ptr().wrapping_add(r0 * row_bytes),
+            q.as_ptr().wrapping_add(r1 * row_bytes),
         );
-    }
-    (a0 >> 4, a1 >> 4)
-}
-
-/// [`dot2_i4_block`] over every whole block the three slices share (`min(w0.len() / 16,
-/// w1.len() / 16, xp.len() / 16)` blocks), summed. On ARM one assembly loop runs them all
-/// (12 registers: pointers, count, sums, two weight words, two input words, two temps), so
-/// the caller's per-group work is only slicing and the scale.
-#[inline(always)]
-pub fn dot2_i4_run(w0: &[u8], w1: &[u8], xp: &[u32]) -> (i32, i32) {
-    let n = (w0.len() / I4_BLOCK_BYTES)
-        .min(w1.len() / I4_BLOCK_BYTES)
-        .min(xp.len() / I4_BLOCK_WORDS);
-    #[cfg(target_arch = "arm")]
-    {
-        if n == 0 {
-            return (0, 0);
-        }
-        let (mut a0, mut a1) = (0i32, 0i32);
-        // SAFETY: `n` blocks of 16 bytes exist in `w0` and `w1` and of 16 words in `xp`
-        // (word-aligned for LDRD), so every load stays inside its slice; the pointers are
-        // copies advanced by post-increment; no stack, no writes.
+        let (mut s0, mut s1) = (
+            scales.as_ptr().wrapping_add(r0 * groups),
+            scales.as_ptr().wrapping_add(r1 * groups),
+        );
+        let mut x = xp.as_ptr();
+        let mut c = sums.as_ptr();
+        let (mut y0, mut y1) = (0.0f32, 0.0f32);
+        // SAFETY: rows r0, r1 < rows, so each row's `row_bytes` bytes and `groups` scales
+        // lie inside `q` and `scales`; the loops read `full * bpg + rem` whole blocks and
+        // `tail` octets of each row (no more than `row_bytes`) and of `xp` (4 words per
+        // octet: ceil(cols / 8) * 4 in all), one sum per block (ceil(cols / 32)), and
+        // `groups = full + (rem + tail > 0)` scales per row, advancing the pointers by
+        // exactly what they read.
         unsafe {
-            core::arch::asm!(
-                "2:",
-                i4_quarter!(),
-                i4_quarter!(),
-                i4_quarter!(),
-                i4_quarter!(),
-                "subs {n}, {n}, #1",
-                "bne 2b",
-                p0 = inout(reg) w0.as_ptr() => _,
-                p1 = inout(reg) w1.as_ptr() => _,
-                xp = inout(reg) xp.as_ptr() => _,
-                n = inout(reg) n => _,
-                a0 = inout(reg) a0,
-                a1 = inout(reg) a1,
-                w0 = out(reg) _,
-                w1 = out(reg) _,
-                x0 = out(reg) _,
-                x1 = out(reg) _,
-                t = out(reg) _,
-                u = out(reg) _,
-                options(nostack, readonly),
-            );
-        }
-        (a0 >> 4, a1 >> 4)
-    }
-    #[cfg(not(target_arch = "arm"))]
-    {
-        let (mut a0, mut a1) = (0i32, 0i32);
-        let blocks = w0
-            .chunks_exact(I4_BLOCK_BYTES)
-            .zip(w1.chunks_exact(I4_BLOCK_BYTES))
-            .zip(xp.chunks_exact(I4_BLOCK_WORDS))
-            .take(n);
-        for ((b0, b1), x) in blocks {
-            if let (Ok(b0), Ok(b1), Ok(x)) = (b0.try_into(), b1.try_into(), x.try_into()) {
-                let (d0, d1) = dot2_i4_block(b0, b1, x);
-                a0 = a0.wrapping_add(d0);
-                a1 = a1.wrapping_add(d1);
+            for _ in 0..full {
+                let init = if GO == 8 {
+                    (*c).wrapping_add(*c.add(1))
+                } else {
+                    *c
+                };
+                c = c.add(bpg);
+                let (a0, a1) = dot2_i4_raw::<GO>(&mut p0, &mut p1, &mut x, init);
+                y0 += a0 as f32 * to_f32(*s0);
+                y1 += a1 as f32 * to_f32(*s1);
+                s0 = s0.add(1);
+                s1 = s1.add(1);
             }
-        }
-        (a0, a1)
-    }
-}
-
-/// Integer dot products of one block of 32 int4 weights (16 bytes, low nibble first) of two
-/// rows with 32 inputs packed by [`pack_quads`].
-///
-/// A weight word holds 8 nibbles; `(w << 4) & 0xF0F0_F0F0` and `w & 0xF0F0_F0F0` move them
-/// into the high half of each byte so `SXTB16` sign-extends `16 * w`: the sums come out
-/// times 16 and are shifted back (exact: every term is a multiple of 16).
-#[inline(always)]
-pub fn dot2_i4_block(
-    w0: &[u8; I4_BLOCK_BYTES],
-    w1: &[u8; I4_BLOCK_BYTES],
-    xp: &[u32; I4_BLOCK_WORDS],
-) -> (i32, i32) {
-    #[cfg(target_arch = "arm")]
-    {
-        let (mut a0, mut a1) = (0i32, 0i32);
-        // SAFETY: reads exactly the 16 bytes of `w0` and of `w1` and the 64 bytes of `xp`
-        // (word-aligned, for LDRD) through post-incremented copies of their pointers; no
-        // stack, no writes.
-        unsafe {
-            core::arch::asm!(
-                i4_quarter!(),
-                i4_quarter!(),
-                i4_quarter!(),
-                i4_quarter!(),
-                p0 = inout(reg) w0.as_ptr() => _,
-                p1 = inout(reg) w1.as_ptr() => _,
-                xp = inout(reg) xp.as_ptr() => _,
-                a0 = inout(reg) a0,
-                a1 = inout(reg) a1,
-                w0 = out(reg) _,
-                w1 = out(reg) _,
-                x0 = out(reg) _,
-                x1 = out(reg) _,
-                t = out(reg) _,
-                u = out(reg) _,
-                options(nostack, readonly),
-            );
-        }
-        (a0 >> 4, a1 >> 4)
-    }
-    #[cfg(not(target_arch = "arm"))]
-    {
-        let mut a = [0i32; 2];
-        for (acc, w) in a.iter_mut().zip([w0, w1]) {
-            for (wc, xc) in w.chunks_exact(4).zip(xp.chunks_exact(4)) {
-                if let ([b0, b1, b2, b3], &[x04, x26, x15, x37]) = (wc, xc) {
-                    let wv = u32::from_le_bytes([*b0, *b1, *b2, *b3]);
-                    let lo = (wv << 4) & 0xF0F0_F0F0;
-                    let hi = wv & 0xF0F0_F0F0;
-                    *acc = smlad(sxtb16(lo), x04, *acc);
-                    *acc = smlad(sxtb16_ror8(lo), x26, *acc);
-                    *acc = smlad(sxtb16(hi), x15, *acc);
-                    *acc = smlad(sxtb16_ror8(hi), x37, *acc);
+            if rem + tail > 0 {
+                let (mut a0, mut a1) = (0i32, 0i32);
+                for _ in 0..rem {
+                    let (d0, d1) = dot2_i4_raw::<4>(&mut p0, &mut p1, &mut x, *c);
+                    c = c.add(1);
+                    a0 = a0.wrapping_add(d0);
+                    a1 = a1.wrapping_add(d1);
                 }
+                if tail > 0 {
+                    a0 = a0.wrapping_add(*c);
+                    a1 = a1.wrapping_add(*c);
+                    for _ in 0..tail {
+                        let (d0, d1) = dot2_i4_raw::<1>(&mut p0, &mut p1, &mut x, 0);
+                        a0 = a0.wrapping_add(d0);
+                        a1 = a1.wrapping_add(d1);
+                    }
+                }
+                y0 += a0 as f32 * to_f32(*s0);
+                y1 += a1 as f32 * to_f32(*s1);
             }
         }
-        (a[0] >> 4, a[1] >> 4)
+        (y0, y1)
+    };
+    for (i, o) in pairs.chunks_exact_mut(2).enumerate() {
+        if let [o0, o1] = o {
+            (*o0, *o1) = pair(2 * i, 2 * i + 1);
+        }
     }
+    if let Some(yl) = last.first_mut() {
+        // The last of an odd number of rows, paired with itself (second result dropped).
+        *yl = pair(rows - 1, rows - 1).0;
+    }
+}
+
+/// Portable twin of [`dot2_i4_raw`] on slices (the same instruction-level algebra, so the
+/// host tests check the offset-nibble trick): octets of `w0`, `w1` (4 bytes each) against
+/// `xp` (4 words each), as many as all three hold.
+#[cfg(not(target_arch = "arm"))]
+#[inline(always)]
+fn dot2_i4_blocks(w0: &[u8], w1: &[u8], xp: &[u32], init: i32) -> (i32, i32) {
+    let mut a = [init; 2];
+    for (acc, w) in a.iter_mut().zip([w0, w1]) {
+        for (wc, xc) in w.chunks_exact(4).zip(xp.chunks_exact(4)) {
+            if let ([b0, b1, b2, b3], &[x04, x15, x26, x37]) = (wc, xc) {
+                let wv = u32::from_le_bytes([*b0, *b1, *b2, *b3]) ^ 0x8888_8888;
+                const M: u32 = 0x000F_000F;
+                *acc = smlad(wv & M, x04, *acc);
+                *acc = smlad((wv >> 4) & M, x15, *acc);
+                *acc = smlad((wv >> 8) & M, x26, *acc);
+                *acc = smlad((wv >> 12) & M, x37, *acc);
+            }
+        }
+    }
+    (a[0], a[1])
+}
+
+/// `y[r] = sum_g scale(r, g) * (w_r . x over group g)` for a whole grouped int4 matrix
+/// (`y.len()` rows of `cols` inputs, each row `ceil(cols / group)` groups of `group / 2`
+/// bytes, two's complement nibbles, low nibble first; `scales[r * groups + g]` through
+/// `to_f32`), `x` packed by [`pack_i4`] (`xp`: `cols / 2` words, `sums`: `cols / 32`).
+///
+/// Two rows per pass share every input load. One 32-bit word holds 8 weights; `EOR` with
+/// `0x8888_8888` turns every nibble `q` into the unsigned `q + 8`, and `AND` with
+/// `0x000F_000F` of the word shifted by 0, 4, 8, 12 yields the halfword pairs `(q0, q4)`,
+/// `(q1, q5)`, `(q2, q6)`, `(q3, q7)` (plus 8) that `SMLAD` multiplies with the packed
+/// inputs: 11 instructions per 8 MACs and row, plus the shared input loads. Each group's
+/// integer sum starts at `-8 * sum(x)` ([`pack_i4`]'s sums), so it is exact, then gets one
+/// f32 multiply-add per row: `y += acc as f32 * scale`, groups in order (the same f32
+/// operations as the per-element reference, so the results are bit-identical).
+///
+/// Needs `cols > 0`, `group` a multiple of 32 (on ARM: 32 or 64, the file's two grouped
+/// precisions), `ceil(cols / 8) * 4` packed words and `ceil(cols / 32)` sums, with the
+/// packed inputs past `cols` zero (as [`pack_i4`] leaves them; padding blocks past `cols` in
+/// the last group are skipped); returns `false` and leaves `y` alone otherwise.
+#[allow(clippy::too_many_arguments)]
+pub fn matvec_i4<T: Copy>(
+    q: &[u8],
+    scales: &[T],
+    to_f32: impl Fn(T) -> f32,
+    group: usize,
+    cols: usize,
+    xp: &[u32],
+    sums: &[i32],
+    y: &mut [f32],
+) -> bool {
+    let rows = y.len();
+    if cols == 0 || group == 0 || !group.is_multiple_of(I4_BLOCK) {
+        return false;
+    }
+    let groups = cols.div_ceil(group);
+    let row_bytes = groups * group / 2;
+    let bpg = group / I4_BLOCK;
+    let blocks = cols.div_ceil(I4_BLOCK);
+    let ok = (bpg == 1 || bpg == 2 || cfg!(not(target_arch = "arm")))
+        && q.len() >= rows * row_bytes
+        && scales.len() >= rows * groups
+        && xp.len() >= cols.div_ceil(8) * 4
+        && sums.len() >= blocks;
+    if !ok {
+        return false;
+    }
+    let sums = sums.get(..blocks).unwrap_or(sums);
+    #[cfg(target_arch = "arm")]
+    {
+        match bpg {
+            1 => i4_rows_arm::<T, 4>(q, scales, &to_f32, cols, xp, sums, y),
+            2 => i4_rows_arm::<T, 8>(q, scales, &to_f32, cols, xp, sums, y),
+            _ => return false,
+        }
+    }
+    #[cfg(not(target_arch = "arm"))]
+    {
+        let (pairs, last) = y.split_at_mut(rows / 2 * 2);
+        // Row pairs (and the last of an odd count, paired with itself: second result
+        // dropped), group by group through the portable twin of the assembly.
+        let pair = |r: usize, r1: usize| -> (f32, f32) {
+            let (mut y0, mut y1) = (0.0f32, 0.0f32);
+            let s0 = scales.get(r * groups..(r + 1) * groups).unwrap_or(&[]);
+            let s1 = scales.get(r1 * groups..(r1 + 1) * groups).unwrap_or(&[]);
+            for (g, ((&sc0, &sc1), gs)) in s0.iter().zip(s1).zip(sums.chunks(bpg)).enumerate() {
+                let init = gs.iter().sum::<i32>();
+                // Octets of group g that hold inputs, 4 bytes of each row and 4 words each.
+                let n = 4 * (cols - g * group).min(group).div_ceil(8);
+                let (b, xb) = (g * group / 2, g * group / 2);
+                let w = |r: usize| q.get(r * row_bytes + b..).and_then(|w| w.get(..n));
+                let xs = xp.get(xb..xb + n);
+                let (a0, a1) = match (w(r), w(r1), xs) {
+                    (Some(w0), Some(w1), Some(xs)) => dot2_i4_blocks(w0, w1, xs, init),
+                    _ => (0, 0),
+                };
+                y0 += a0 as f32 * to_f32(sc0);
+                y1 += a1 as f32 * to_f32(sc1);
+            }
+            (y0, y1)
+        };
+        for (i, o) in pairs.chunks_exact_mut(2).enumerate() {
+            if let [o0, o1] = o {
+                (*o0, *o1) = pair(2 * i, 2 * i + 1);
+            }
+        }
+        if let Some(yl) = last.first_mut() {
+            *yl = pair(rows - 1, rows - 1).0;
+        }
+    }
+    true
 }
 
 #[cfg(target_arch = "arm")]
@@ -513,30 +627,92 @@ mod tests {
         }
     }
 
+    /// The int4 matrix kernel equals a plain per-element loop (integer sum per group, then
+    /// `y += sum * scale` in group order): odd and even row counts, groups of 32 and 64,
+    /// partial last groups and blocks (columns not a multiple of 32 or of 8), every nibble
+    /// value and inputs of -128 and 127.
     #[test]
-    fn int4_block_equals_plain_dot() {
+    fn int4_matvec_equals_plain() {
         let mut s = 5u32;
         let mut r = || {
             s = s.wrapping_mul(1_664_525).wrapping_add(1_013_904_223);
             s >> 8
         };
-        for _ in 0..50 {
-            let v: Vec<i32> = (0..64).map(|_| (r() % 15) as i32 - 7).collect();
-            let mut x: Vec<i8> = (0..32).map(|_| (r() % 255) as i32 as u8 as i8).collect();
+        for (rows, cols, group) in [
+            (1usize, 32usize, 32usize),
+            (2, 32, 64),
+            (3, 96, 64),
+            (4, 288, 64),
+            (5, 64, 32),
+            (6, 160, 64),
+            (7, 192, 32),
+            (3, 5, 32),
+            (4, 34, 64),
+            (5, 100, 64),
+            (2, 47, 32),
+        ] {
+            let groups = cols.div_ceil(group);
+            let row_bytes = groups * group / 2;
+            let w: Vec<u8> = (0..rows * row_bytes).map(|_| r() as u8).collect();
+            let mut x: Vec<i8> = (0..cols).map(|_| (r() % 255) as u8 as i8).collect();
             x[0] = -128;
-            let bytes: Vec<u8> = v
-                .chunks_exact(2)
-                .map(|p| (p[0] as u8 & 0xF) | ((p[1] as u8 & 0xF) << 4))
+            x[cols - 1] = 127;
+            let scales: Vec<f32> = (0..rows * groups)
+                .map(|_| 0.01 + (r() % 100) as f32 * 1e-3)
                 .collect();
-            let mut xp = [0u32; I4_BLOCK_WORDS];
-            pack_quads(&x, &mut xp);
-            let w0: [u8; 16] = bytes[..16].try_into().unwrap();
-            let w1: [u8; 16] = bytes[16..].try_into().unwrap();
-            let plain = |v: &[i32]| -> i32 { v.iter().zip(&x).map(|(&a, &b)| a * b as i32).sum() };
-            assert_eq!(
-                dot2_i4_block(&w0, &w1, &xp),
-                (plain(&v[..32]), plain(&v[32..]))
-            );
+            let mut xp = vec![0u32; cols.div_ceil(8) * 4];
+            let mut sums = vec![0i32; cols.div_ceil(32)];
+            pack_i4(&x, &mut xp, &mut sums);
+            let nib = |b: u8, hi: bool| -> i32 {
+                let v = if hi { b >> 4 } else { b & 0xF };
+                ((v << 4) as i8 >> 4) as i32
+            };
+            let mut want = vec![0.0f32; rows];
+            for (ro, yw) in want.iter_mut().enumerate() {
+                for g in 0..groups {
+                    let mut acc = 0i32;
+                    for c in g * group..((g + 1) * group).min(cols) {
+                        let b = w[ro * row_bytes + c / 2];
+                        acc += nib(b, c % 2 == 1) * x[c] as i32;
+                    }
+                    *yw += acc as f32 * scales[ro * groups + g];
+                }
+            }
+            let mut got = vec![0.0f32; rows];
+            assert!(matvec_i4(
+                &w,
+                &scales,
+                |v| v,
+                group,
+                cols,
+                &xp,
+                &sums,
+                &mut got
+            ));
+            assert_eq!(got, want, "{rows} x {cols}, groups of {group}");
+            // Too few sums or words: refused, output untouched.
+            let mut none = vec![7.0f32; rows];
+            assert!(!matvec_i4(
+                &w,
+                &scales,
+                |v| v,
+                group,
+                cols,
+                &xp,
+                &sums[1..],
+                &mut none
+            ));
+            assert!(!matvec_i4(
+                &w,
+                &scales,
+                |v| v,
+                group,
+                cols,
+                &xp[1..],
+                &sums,
+                &mut none
+            ));
+            assert!(none.iter().all(|&v| v == 7.0));
         }
     }
 }

@@ -8,6 +8,31 @@
 /// come out as finite garbage; the loader rejects them in scales.
 #[inline(always)]
 pub fn f16_to_f32(h: u16) -> f32 {
+    // The Cortex-M4/M7 FPU converts in hardware (VCVTB, exact, IEEE format: FPSCR.AHP is 0
+    // after reset and nothing sets it), two instructions instead of five.
+    #[cfg(all(target_arch = "arm", target_abi = "eabihf"))]
+    {
+        let r: f32;
+        // SAFETY: register-only FPU instructions, no memory, no flags.
+        unsafe {
+            core::arch::asm!(
+                "vmov {s}, {h}",
+                "vcvtb.f32.f16 {s}, {s}",
+                h = in(reg) h as u32,
+                s = out(sreg) r,
+                options(pure, nomem, nostack, preserves_flags),
+            );
+        }
+        r
+    }
+    #[cfg(not(all(target_arch = "arm", target_abi = "eabihf")))]
+    f16_to_f32_soft(h)
+}
+
+/// The portable conversion of [`f16_to_f32`].
+#[cfg_attr(all(target_arch = "arm", target_abi = "eabihf"), allow(dead_code))]
+#[inline(always)]
+fn f16_to_f32_soft(h: u16) -> f32 {
     let h = h as u32;
     let bits = ((h & 0x8000) << 16) | ((h & 0x7fff) << 13);
     // 2^112, exactly.

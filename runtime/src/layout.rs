@@ -28,6 +28,8 @@ pub(crate) struct Layout {
     pub q_len: usize,
     /// f32 slots reserved for the packed 16-bit activation pairs (one pair per slot).
     pub p_slots: usize,
+    /// f32 slots reserved for the int4 kernels' per-32-input correction sums (one i32 each).
+    pub s_slots: usize,
     pub total: usize,
 }
 
@@ -53,8 +55,12 @@ impl Layout {
         let gate = 3 * deter;
         qmax = max(max(qmax, flat), max(max(cat, hidden), deter));
         let q_slots = qmax.div_ceil(4);
+        let s_slots = qmax.div_ceil(32);
+        // Pairs (int8): 2 words per 4 values; quads (int4): 4 words per 8, the last 8 padded.
+        let p_slots = 4 * qmax.div_ceil(8);
         // h, z, imagined h, imagined z, three padded inputs, flat, e, cat, two hidden, out,
-        // posterior stats, prior stats, two gate vectors, int8 activations, packed pairs.
+        // posterior stats, prior stats, two gate vectors, int8 activations, packed pairs,
+        // int4 correction sums.
         let total = 2 * (deter + stoch)
             + padded[0]
             + padded[1]
@@ -67,7 +73,8 @@ impl Layout {
             + 4 * stoch
             + 2 * gate
             + q_slots
-            + 2 * q_slots;
+            + p_slots
+            + s_slots;
         Layout {
             deter,
             stoch,
@@ -80,7 +87,8 @@ impl Layout {
             gate,
             q_slots,
             q_len: q_slots * 4,
-            p_slots: 2 * q_slots,
+            p_slots,
+            s_slots,
             total,
         }
     }
@@ -101,7 +109,7 @@ mod tests {
     #[test]
     fn paper_workspace_matches_docs() {
         // docs/runtime.md: 576 + 364 + 5888 + 5888 + 11520 + 256 + 512 + 512 + 64 + 128
-        // + 1536 + 2880 + 5760 = 35,884 f32.
-        assert_eq!(workspace_len(&Arch::PAPER), 35_884);
+        // + 1536 + 2880 + 5760 + 360 = 36,244 f32.
+        assert_eq!(workspace_len(&Arch::PAPER), 36_244);
     }
 }

@@ -25,6 +25,11 @@ pub mod arch;
 mod avx2;
 mod conv;
 mod crc;
+/// The integer matrix-vector kernels (feature `kernels`: public for kernel benchmarks such
+/// as the MCU demo's `kernels` image; a policy never needs them directly).
+#[cfg(feature = "kernels")]
+pub mod dsp;
+#[cfg(not(feature = "kernels"))]
 mod dsp;
 mod error;
 pub mod format;

@@ -6,11 +6,8 @@
 use faer::linalg::matmul::matmul;
 use faer::{Accum, ColMut, ColRef, MatRef, Par};
 
-use crate::dsp::{dot2_i4_block, dot2_i4_run, dot2_packed, I4_BLOCK_BYTES, I4_BLOCK_WORDS};
+use crate::dsp::{dot2_packed, I4_BLOCK};
 use crate::quant::{Packing, QScratch};
-
-/// Inputs per int4 block: the unit of the int4 kernels (every group is whole blocks).
-const I4_BLOCK: usize = 32;
 
 /// Per-group scales of an int4 matrix, as the file stores them.
 #[derive(Clone, Copy, Debug)]
@@ -22,14 +19,6 @@ pub(crate) enum Scales<'a> {
 }
 
 impl<'a> Scales<'a> {
-    /// Number of scales.
-    fn count(&self) -> usize {
-        match self {
-            Scales::F32(s) => s.len(),
-            Scales::F16(s) => s.len(),
-        }
-    }
-
     /// Bytes the scales take.
     pub fn bytes(&self) -> usize {
         match self {
@@ -112,8 +101,8 @@ impl<'a> Linear<'a> {
         match self.w {
             Weights::F32(w) => self.forward_f32(w, x, y),
             _ => {
-                let (q, p, sx) = qs.load(x, self.packing());
-                self.forward_q(q, p, sx, y)
+                let (q, p, sums, sx) = qs.load(x, self.packing());
+                self.forward_q(q, p, sums, sx, y)
             }
         }
     }
@@ -146,8 +135,9 @@ impl<'a> Linear<'a> {
 
     /// Integer product on an already quantised input `xq` (scale `sx`); `xp` is its SMLAD
     /// packing in this layer's [`Linear::packing`] (int8: used when it covers every whole
-    /// group of four inputs; int4: every whole group of eight; else empty).
-    pub fn forward_q(&self, xq: &[i8], xp: &[u32], sx: f32, y: &mut [f32]) -> usize {
+    /// group of four inputs; int4: every whole group of eight, with `sums` the per-block
+    /// corrections of [`crate::dsp::pack_i4`]; else empty).
+    pub fn forward_q(&self, xq: &[i8], xp: &[u32], sums: &[i32], sx: f32, y: &mut [f32]) -> usize {
         // Hosts built with `std` pick an AVX2 copy of the same loops at run time (integer
         // sums are exact, so the result is bit-identical).
         #[cfg(all(feature = "std", target_arch = "x86_64"))]
@@ -162,19 +152,26 @@ impl<'a> Linear<'a> {
                 }
             }
             // SAFETY: the CPU supports AVX2, checked just above.
-            return unsafe { self.forward_q_avx2(xq, xp, sx, y) };
+            return unsafe { self.forward_q_avx2(xq, xp, sums, sx, y) };
         }
-        self.forward_q_impl(xq, xp, sx, y)
+        self.forward_q_impl(xq, xp, sums, sx, y)
     }
 
     #[cfg(all(feature = "std", target_arch = "x86_64"))]
     #[target_feature(enable = "avx2")]
-    unsafe fn forward_q_avx2(&self, xq: &[i8], xp: &[u32], sx: f32, y: &mut [f32]) -> usize {
-        self.forward_q_impl(xq, xp, sx, y)
+    unsafe fn forward_q_avx2(
+        &self,
+        xq: &[i8],
+        xp: &[u32],
+        sums: &[i32],
+        sx: f32,
+        y: &mut [f32],
+    ) -> usize {
+        self.forward_q_impl(xq, xp, sums, sx, y)
     }
 
     #[inline(always)]
-    fn forward_q_impl(&self, xq: &[i8], xp: &[u32], sx: f32, y: &mut [f32]) -> usize {
+    fn forward_q_impl(&self, xq: &[i8], xp: &[u32], sums: &[i32], sx: f32, y: &mut [f32]) -> usize {
         if xq.len() != self.cols || y.len() != self.rows {
             debug_assert!(false, "linear shape mismatch");
             return 0;
@@ -238,41 +235,39 @@ impl<'a> Linear<'a> {
                 let group = group.max(I4_BLOCK);
                 let groups = cols.div_ceil(group);
                 let row_bytes = groups * group / 2;
-                let packed = xp.len() == cols / 8 * 4 && !xp.is_empty();
-                if packed && matvec_i4_packed(q, scales, group, cols, xp, y) {
-                    for (yo, &b) in y.iter_mut().zip(self.b) {
-                        *yo = *yo * sx + b;
+                let packed = xp.len() == cols.div_ceil(8) * 4 && !xp.is_empty();
+                if packed {
+                    let done = match scales {
+                        Scales::F32(s) => {
+                            crate::dsp::matvec_i4(q, s, |v| v, group, cols, xp, sums, y)
+                        }
+                        Scales::F16(s) => crate::dsp::matvec_i4(
+                            q,
+                            s,
+                            crate::half::f16_to_f32,
+                            group,
+                            cols,
+                            xp,
+                            sums,
+                            y,
+                        ),
+                    };
+                    if done {
+                        for (yo, &b) in y.iter_mut().zip(self.b) {
+                            *yo = *yo * sx + b;
+                        }
+                        return self.rows * cols;
                     }
-                    return self.rows * cols;
                 }
-                let pairs = y
-                    .chunks_mut(2)
-                    .zip(q.chunks(2 * row_bytes.max(1)))
-                    .zip(self.b.chunks(2))
+                let rows = y
+                    .iter_mut()
+                    .zip(q.chunks_exact(row_bytes.max(1)))
+                    .zip(self.b)
                     .enumerate();
-                for (i, ((yc, wc), bc)) in pairs {
-                    let (r0, r1) = wc.split_at(row_bytes.min(wc.len()));
-                    let s0 = scales.range(2 * i * groups, groups);
-                    let s1 = scales.range((2 * i + 1) * groups, groups);
-                    match (&mut *yc, bc) {
-                        ([y0, y1], [b0, b1]) if packed && r1.len() == row_bytes => {
-                            let (d0, d1) = dot2_i4(r0, r1, s0, s1, xq, xp, group);
-                            *y0 = d0 * sx + b0;
-                            *y1 = d1 * sx + b1;
-                            done += 2 * cols;
-                        }
-                        _ => {
-                            for ((yo, row), (k, &b)) in yc
-                                .iter_mut()
-                                .zip(wc.chunks_exact(row_bytes.max(1)))
-                                .zip(bc.iter().enumerate())
-                            {
-                                let s = if k == 0 { s0 } else { s1 };
-                                *yo = dot_i4(row, s, xq, group) * sx + b;
-                                done += cols;
-                            }
-                        }
-                    }
+                for (i, ((yo, row), &b)) in rows {
+                    let s = scales.range(i * groups, groups);
+                    *yo = dot_i4(row, s, xq, group) * sx + b;
+                    done += cols;
                 }
             }
         }
@@ -347,209 +342,6 @@ fn block_i4(wb: &[u8], xb: &[i8]) -> i32 {
     }
 }
 
-/// `y[r] = sum_g scale[r][g] * (w_r . x over group g)` for a whole grouped int4 matrix,
-/// `x` packed by [`crate::dsp::pack_quads`], rows in pairs through [`dot2_i4_block`], with
-/// the shape checks done once. Needs `cols` a positive multiple of 32 (every block of real
-/// inputs whole; blocks past `cols` in the last group are padding and skipped, as in
-/// [`dot_i4`]); returns `false` and leaves `y` alone otherwise. Bit-identical to [`dot_i4`].
-fn matvec_i4_packed(
-    q: &[u8],
-    scales: Scales<'_>,
-    group: usize,
-    cols: usize,
-    xp: &[u32],
-    y: &mut [f32],
-) -> bool {
-    let rows = y.len();
-    let groups = cols.div_ceil(group.max(1));
-    let row_bytes = groups * group / 2;
-    let fits = cols > 0
-        && cols.is_multiple_of(I4_BLOCK)
-        && group.is_multiple_of(I4_BLOCK)
-        && 2 * xp.len() >= cols
-        && q.len() >= rows * row_bytes
-        && scales.count() >= rows * groups;
-    if !fits {
-        return false;
-    }
-    // One monomorphised loop per scale type, so the per-group work is a load and a convert.
-    match scales {
-        Scales::F32(s) => i4_rows(q, s, |v| v, group, cols, xp, y),
-        Scales::F16(s) => i4_rows(q, s, crate::half::f16_to_f32, group, cols, xp, y),
-    }
-    true
-}
-
-/// The loop of [`matvec_i4_packed`] (shapes already checked) over scales of type `T`.
-#[inline(always)]
-fn i4_rows<T: Copy>(
-    q: &[u8],
-    scales: &[T],
-    to_f32: impl Fn(T) -> f32,
-    group: usize,
-    cols: usize,
-    xp: &[u32],
-    y: &mut [f32],
-) {
-    let groups = cols.div_ceil(group);
-    let row_bytes = groups * group / 2;
-    let blocks = cols / I4_BLOCK;
-    // The integer sums of one row pair, group by group, through the SMLAD block kernel.
-    let gb = group / 2;
-    let gw = group / 2;
-    let real = blocks * I4_BLOCK_BYTES;
-    let pair = |r0: &[u8], r1: &[u8], s0: &[T], s1: &[T]| -> (f32, f32) {
-        let (mut y0, mut y1) = (0.0f32, 0.0f32);
-        // Group g: bytes g * gb.. of each row (only the real blocks), words g * gw.. of xp.
-        let it = s0.iter().zip(s1).enumerate();
-        for (g, (&sc0, &sc1)) in it {
-            let (b, e) = (g * gb, (g * gb + gb).min(real));
-            let w0 = r0.get(b..e).unwrap_or(&[]);
-            let w1 = r1.get(b..e).unwrap_or(&[]);
-            let x = xp.get(g * gw..).unwrap_or(&[]);
-            let (a0, a1) = dot2_i4_run(w0, w1, x);
-            y0 += a0 as f32 * to_f32(sc0);
-            y1 += a1 as f32 * to_f32(sc1);
-        }
-        (y0, y1)
-    };
-    let rows = y.len();
-    #[cfg(target_arch = "arm")]
-    if let Some(()) = i4_rows_arm(q, scales, &to_f32, group, cols, xp, y) {
-        return;
-    }
-    let (pairs, last) = y.split_at_mut(rows / 2 * 2);
-    let it = pairs
-        .chunks_exact_mut(2)
-        .zip(q.chunks_exact(2 * row_bytes))
-        .zip(scales.chunks_exact(2 * groups));
-    for ((o, wr), sr) in it {
-        let (r0, r1) = wr.split_at(row_bytes);
-        let (s0, s1) = sr.split_at(groups);
-        if let [o0, o1] = o {
-            (*o0, *o1) = pair(r0, r1, s0, s1);
-        }
-    }
-    if let Some(yl) = last.first_mut() {
-        // The last of an odd number of rows, paired with itself (second result dropped).
-        let r = q
-            .get((rows - 1) * row_bytes..rows * row_bytes)
-            .unwrap_or(&[]);
-        let s = scales
-            .get((rows - 1) * groups..rows * groups)
-            .unwrap_or(&[]);
-        *yl = pair(r, r, s, s).0;
-    }
-}
-
-/// ARM twin of [`i4_rows`]'s loop for an even number of rows: raw pointers walk the rows
-/// group by group through [`crate::dsp::dot2_i4_run_raw`] (a slice-per-group version spent
-/// ~95 instructions per group on bookkeeping, as much as a 64-input block pair itself).
-/// The same integer sums and f32 operations in the same order as the portable loop.
-/// `None` (nothing written) for an odd row count or short buffers.
-#[cfg(target_arch = "arm")]
-#[inline(always)]
-fn i4_rows_arm<T: Copy>(
-    q: &[u8],
-    scales: &[T],
-    to_f32: &impl Fn(T) -> f32,
-    group: usize,
-    cols: usize,
-    xp: &[u32],
-    y: &mut [f32],
-) -> Option<()> {
-    let rows = y.len();
-    let groups = cols.div_ceil(group);
-    let row_bytes = groups * group / 2;
-    let bpg = group / I4_BLOCK;
-    let blocks = cols / I4_BLOCK;
-    let full = blocks / bpg;
-    let rem = blocks % bpg;
-    let ok = rows.is_multiple_of(2)
-        && q.len() >= rows * row_bytes
-        && scales.len() >= rows * groups
-        && xp.len() * 2 >= cols
-        && bpg > 0;
-    if !ok {
-        return None;
-    }
-    let it = y
-        .chunks_exact_mut(2)
-        .zip(scales.chunks_exact(2 * groups))
-        .enumerate();
-    for (i, (o, sr)) in it {
-        let (s0, s1) = sr.split_at(groups);
-        let mut p0 = q.as_ptr().wrapping_add(2 * i * row_bytes);
-        let mut p1 = p0.wrapping_add(row_bytes);
-        let mut x = xp.as_ptr();
-        let (mut y0, mut y1) = (0.0f32, 0.0f32);
-        for (g, (&sc0, &sc1)) in s0.iter().zip(s1).enumerate() {
-            let nb = if g < full { bpg } else { rem };
-            if nb == 0 {
-                break;
-            }
-            // SAFETY: group g's `nb` real blocks lie inside rows 2i and 2i + 1 of `q`
-            // (checked above: rows * row_bytes bytes) and inside `xp` (cols / 2 words); the
-            // pointers advance by exactly the blocks read, and only the last group can be
-            // partial, after which the loop ends.
-            let (a0, a1) = unsafe { crate::dsp::dot2_i4_run_raw(&mut p0, &mut p1, &mut x, nb) };
-            y0 += a0 as f32 * to_f32(sc0);
-            y1 += a1 as f32 * to_f32(sc1);
-        }
-        if let [o0, o1] = o {
-            *o0 = y0;
-            *o1 = y1;
-        }
-    }
-    Some(())
-}
-
-/// Two rows of grouped int4 weights against one input packed by [`crate::dsp::pack_quads`]:
-/// every whole block of 32 inputs goes through the SMLAD kernel; a block that the packing
-/// does not cover (the last, partial one) through [`block_i4`] on `xq`. Same integer sums
-/// and the same f32 operations in the same order as [`dot_i4`], so bit-identical results.
-#[inline(always)]
-fn dot2_i4(
-    r0: &[u8],
-    r1: &[u8],
-    s0: Scales<'_>,
-    s1: Scales<'_>,
-    xq: &[i8],
-    xp: &[u32],
-    group: usize,
-) -> (f32, f32) {
-    let (mut y0, mut y1) = (0.0f32, 0.0f32);
-    let gb = group / 2;
-    let groups = r0.chunks_exact(gb).zip(r1.chunks_exact(gb));
-    for (g, (w0g, w1g)) in groups.enumerate() {
-        let (mut a0, mut a1) = (0i32, 0i32);
-        let blocks = w0g
-            .chunks_exact(I4_BLOCK_BYTES)
-            .zip(w1g.chunks_exact(I4_BLOCK_BYTES));
-        for (b, (w0b, w1b)) in blocks.enumerate() {
-            let col = g * group + b * I4_BLOCK;
-            let xb = xp.get(col / 2..col / 2 + I4_BLOCK_WORDS);
-            let full = (
-                <&[u8; I4_BLOCK_BYTES]>::try_from(w0b),
-                <&[u8; I4_BLOCK_BYTES]>::try_from(w1b),
-                xb.map(<&[u32; I4_BLOCK_WORDS]>::try_from),
-            );
-            if let (Ok(w0), Ok(w1), Some(Ok(x))) = full {
-                let (d0, d1) = dot2_i4_block(w0, w1, x);
-                a0 = a0.wrapping_add(d0);
-                a1 = a1.wrapping_add(d1);
-            } else if let Some(xs) = xq.get(col..) {
-                let xs = xs.get(..I4_BLOCK).unwrap_or(xs);
-                a0 = a0.wrapping_add(block_i4(w0b, xs));
-                a1 = a1.wrapping_add(block_i4(w1b, xs));
-            }
-        }
-        y0 += a0 as f32 * s0.get(g);
-        y1 += a1 as f32 * s1.get(g);
-    }
-    (y0, y1)
-}
-
 /// Sign-extends the two 4-bit values of a byte (low nibble first).
 #[inline(always)]
 fn nibbles(b: u8) -> (i32, i32) {
@@ -581,6 +373,10 @@ mod tests {
             (6, 96),
             (7, 100),
             (2, 7),
+            (768, 34),
+            (32, 5),
+            (4, 288),
+            (2, 512),
         ] {
             let x: Vec<f32> = (0..cols).map(|_| r() as f32 / 8_388_608.0 - 1.0).collect();
             let b: Vec<f32> = (0..rows).map(|_| r() as f32 / 8_388_608.0 - 1.0).collect();
@@ -623,8 +419,12 @@ mod tests {
                     w,
                     b: &b,
                 };
-                let (mut q1, mut p1) = (vec![0i8; cols], vec![0u32; cols / 2]);
-                let (mut q2, mut p2) = (vec![0i8; cols], Vec::<u32>::new());
+                let (mut q1, mut p1, mut s1) = (
+                    vec![0i8; cols],
+                    vec![0u32; cols.div_ceil(8) * 4],
+                    vec![0i32; cols.div_ceil(32)],
+                );
+                let (mut q2, mut p2, mut s2) = (vec![0i8; cols], Vec::<u32>::new(), Vec::new());
                 let (mut y1, mut y2) = (vec![0.0; rows], vec![0.0; rows]);
                 let m1 = lin.forward(
                     &x,
@@ -632,6 +432,7 @@ mod tests {
                     &mut QScratch {
                         q: &mut q1,
                         p: &mut p1,
+                        s: &mut s1,
                     },
                 );
                 let m2 = lin.forward(
@@ -640,14 +441,16 @@ mod tests {
                     &mut QScratch {
                         q: &mut q2,
                         p: &mut p2,
+                        s: &mut s2,
                     },
                 );
                 assert_eq!(y1, y2, "{rows} x {cols} {w:?}");
                 assert_eq!((m1, m2), (rows * cols, rows * cols));
                 // And against a plain dequantised dot product (loose: activation rounding).
-                let (_, _, sx) = QScratch {
+                let (_, _, _, sx) = QScratch {
                     q: &mut q1,
                     p: &mut p1,
+                    s: &mut s1,
                 }
                 .load(&x, Packing::None);
                 for (ro, (yv, bv)) in y1.iter().zip(&b).enumerate() {

@@ -9,7 +9,6 @@
 
 pub mod alloc_trap;
 pub mod counter;
-pub mod kernels;
 pub mod memory;
 
 use cortex_m_semihosting::debug;

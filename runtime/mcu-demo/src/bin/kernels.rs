@@ -1,16 +1,20 @@
-//! Measures the instruction counter and candidate matrix-vector kernels on the emulated M7.
+//! Measures the instruction counter and the runtime's matrix-vector kernels on the emulated
+//! M7.
 //!
-//! Prints one `kernel:` line per measurement (instructions per multiply-accumulate) and
-//! checks every fast kernel against its plain twin, failing the run on a mismatch.
+//! The kernels are the runtime's own (`vxs_runtime::dsp`, public through the runtime's
+//! `kernels` feature), so what is measured here is what every policy step runs. Prints one
+//! `kernel:` line per measurement (instructions per multiply-accumulate) and checks every
+//! kernel against a plain loop written here, failing the run on a mismatch.
 #![no_std]
 #![no_main]
 
 use cortex_m_rt::entry;
-use vxs_mcu_demo::{counter, fail, hprintln, kernels};
+use vxs_mcu_demo::{counter, fail, hprintln};
+use vxs_runtime::dsp;
 
 const ROWS: usize = 256;
 /// The GRU's input-to-hidden width plus `h` would be 290; 288 keeps the int kernels'
-/// multiple-of-8 columns, f32 runs both.
+/// multiple-of-32 columns, f32 runs both.
 const COLS_F: usize = 290;
 const COLS: usize = 288;
 const BIG_ROWS: usize = 16;
@@ -104,120 +108,86 @@ fn main() -> ! {
         });
         report("faer_matmul_f32_256x290", n, ROWS * COLS_F);
     }
-    let (_, n) = counter::measure(|| kernels::matvec_f32_plain(&wf[..], &xf, &mut yf2));
+    let (_, n) = counter::measure(|| matvec_f32_plain(&wf[..], &xf, &mut yf2));
     report("f32_plain_256x290", n, ROWS * COLS_F);
     check_f32(&yf, &yf2, "f32_plain vs faer");
-    let (_, n) = counter::measure(|| kernels::matvec_f32_rows4(&wf[..], &xf, &mut yf2));
-    report("f32_rows4_256x290", n, ROWS * COLS_F);
-    check_f32(&yf, &yf2, "f32_rows4 vs faer");
 
-    // int8 weights: 256 x 288 (a head layer's size) and 16 rows of the 11520-wide encoder fc.
-    for &(rows, cols, label_plain, label_fast, label_asm) in &[
-        (
-            ROWS,
-            COLS,
-            "i8_plain_256x288",
-            "i8_smlad_rows4_256x288",
-            "i8_asm_rows2_256x288",
-        ),
-        (
-            BIG_ROWS,
-            BIG_COLS,
-            "i8_plain_16x11520",
-            "i8_smlad_rows4_16x11520",
-            "i8_asm_rows2_16x11520",
-        ),
+    // int8 weights through the runtime's kernel (`dsp::matvec_packed`, including packing the
+    // input), 256 x 288 (a head layer's size) and 16 rows of the 11520-wide encoder fc.
+    for &(rows, cols, label_plain, label_fast) in &[
+        (ROWS, COLS, "i8_plain_256x288", "i8_runtime_256x288"),
+        (BIG_ROWS, BIG_COLS, "i8_plain_16x11520", "i8_runtime_16x11520"),
     ] {
         let w = &w8[..rows * cols];
         let mut x8 = [0i8; BIG_COLS];
-        let mut x16 = [0i16; BIG_COLS];
-        for c in 0..cols {
-            let v = (rng.next() % 255) as i32 - 127;
-            x8[c] = v as i8;
-            x16[c] = v as i16;
+        for v in x8[..cols].iter_mut() {
+            *v = ((rng.next() % 255) as i32 - 127) as i8;
         }
         let mut xp = [0u32; BIG_COLS / 2];
         let mut y1 = [0i32; ROWS];
-        let mut y2 = [0i32; ROWS];
-        let (_, n) = counter::measure(|| kernels::matvec_i8_plain(w, &x8[..cols], &mut y1[..rows]));
+        let mut y2 = [0.0f32; ROWS];
+        let (_, n) = counter::measure(|| matvec_i8_plain(w, &x8[..cols], &mut y1[..rows]));
         report(label_plain, n, rows * cols);
-        let (_, n) = counter::measure(|| {
-            kernels::pack_x_i16(&x16[..cols], &mut xp[..cols / 2]);
-            kernels::matvec_i8_smlad(w, &xp[..cols / 2], &mut y2[..rows]);
+        let (ok, n) = counter::measure(|| {
+            dsp::pack_pairs(&x8[..cols], &mut xp[..cols / 2]);
+            dsp::matvec_packed(w, cols, &xp[..cols / 2], &mut y2[..rows])
         });
         report(label_fast, n, rows * cols);
-        if y1[..rows] != y2[..rows] {
-            fail("i8_smlad differs from i8_plain");
-        }
-        y2 = [0; ROWS];
-        let (_, n) = counter::measure(|| {
-            kernels::pack_x_i16(&x16[..cols], &mut xp[..cols / 2]);
-            kernels::matvec_i8_asm(w, &xp[..cols / 2], &mut y2[..rows]);
-        });
-        report(label_asm, n, rows * cols);
-        if y1[..rows] != y2[..rows] {
-            fail("i8_asm differs from i8_plain");
+        if !ok || y1[..rows].iter().zip(&y2[..rows]).any(|(a, b)| *a as f32 != *b) {
+            fail("dsp::matvec_packed differs from i8_plain");
         }
     }
 
-    // int4 weights, 256 x 288: two per byte, checked against the plain int8 kernel on the
-    // same (unpacked) values.
+    // int4 weights, 256 x 288 (the actor's first layer: 9 blocks of 32, so groups of 64 end
+    // with a partial group), through the runtime's kernel (`dsp::matvec_i4`, including
+    // packing the input), checked against a plain grouped loop. Groups of 32 and of 64.
     {
-        let cols = COLS;
-        let mut w4 = [0u8; ROWS * COLS / 2];
-        let mut w4x8 = [0i8; ROWS * COLS];
-        for (i, b) in w4.iter_mut().enumerate() {
-            let lo = (rng.next() % 15) as i32 - 7;
-            let hi = (rng.next() % 15) as i32 - 7;
-            *b = (lo as u8 & 0xF) | ((hi as u8 & 0xF) << 4);
-            w4x8[2 * i] = lo as i8;
-            w4x8[2 * i + 1] = hi as i8;
-        }
-        let mut x8 = [0i8; COLS];
+        const COLS4: usize = 288;
+        let cols = COLS4;
+        let mut x8 = [0i8; COLS4];
         for v in x8.iter_mut() {
             *v = ((rng.next() % 255) as i32 - 127) as i8;
         }
-        // Per 8 inputs the words the kernel expects: (x0,x4) (x2,x6) (x1,x5) (x3,x7).
-        let mut xp = [0u32; COLS / 2];
-        let pair = |a: i8, b: i8| (a as i16 as u16 as u32) | ((b as i16 as u16 as u32) << 16);
-        let (_, pack_n) = counter::measure(|| {
-            for g in 0..cols / 8 {
-                let x = &x8[8 * g..8 * g + 8];
-                xp[4 * g] = pair(x[0], x[4]);
-                xp[4 * g + 1] = pair(x[2], x[6]);
-                xp[4 * g + 2] = pair(x[1], x[5]);
-                xp[4 * g + 3] = pair(x[3], x[7]);
+        let mut w4 = [0u8; ROWS * 320 / 2];
+        let mut scales = [0.0f32; ROWS * COLS4 / 32];
+        for group in [32usize, 64] {
+            let groups = cols.div_ceil(group);
+            let row_bytes = groups * group / 2;
+            for b in w4[..ROWS * row_bytes].iter_mut() {
+                *b = rng.next() as u8;
             }
-        });
-        let mut y1 = [0i32; ROWS];
-        let mut y2 = [0i32; ROWS];
-        kernels::matvec_i8_plain(&w4x8, &x8, &mut y1);
-        let (_, n) = counter::measure(|| kernels::matvec_i4_smlad(&w4, &xp, &mut y2));
-        report("i4_smlad_rows4_256x288", n + pack_n, ROWS * cols);
-        if y1.iter().zip(&y2).any(|(a, b)| a * 16 != *b) {
-            fail("i4_smlad differs from i8_plain");
-        }
-        // Grouped scales (32 columns each) as the runtime's int4 files carry them.
-        let groups = cols / 32;
-        let mut scales = [0.0f32; ROWS * COLS / 32];
-        for v in scales.iter_mut() {
-            *v = 0.001 + 0.001 * rng.unit().abs();
-        }
-        let mut ref_y = [0.0f32; ROWS];
-        for (r, y) in ref_y.iter_mut().enumerate() {
-            for g in 0..groups {
-                let mut acc = 0i32;
-                for c in 32 * g..32 * (g + 1) {
-                    acc += i32::from(w4x8[r * cols + c]) * i32::from(x8[c]);
+            for v in scales[..ROWS * groups].iter_mut() {
+                *v = 0.001 + 0.001 * rng.unit().abs();
+            }
+            let (w4, scales) = (&w4[..ROWS * row_bytes], &scales[..ROWS * groups]);
+            let mut want = [0.0f32; ROWS];
+            for (r, y) in want.iter_mut().enumerate() {
+                for g in 0..groups {
+                    let mut acc = 0i32;
+                    for c in group * g..(group * (g + 1)).min(cols) {
+                        let byte = w4[r * row_bytes + c / 2];
+                        let nib = if c % 2 == 0 { byte << 4 } else { byte & 0xF0 };
+                        acc += ((nib as i8) >> 4) as i32 * i32::from(x8[c]);
+                    }
+                    *y += acc as f32 * scales[r * groups + g];
                 }
-                *y += (16 * acc) as f32 * scales[r * groups + g];
             }
-        }
-        let mut yf = [0.0f32; ROWS];
-        let (_, n) = counter::measure(|| kernels::matvec_i4_asm(&w4, &scales, &xp, &mut yf));
-        report("i4_asm_rows2_grouped32_256x288", n + pack_n, ROWS * cols);
-        if ref_y != yf {
-            fail("i4_asm differs from the grouped reference");
+            let mut xp = [0u32; COLS4 / 2];
+            let mut sums = [0i32; COLS4 / 32];
+            let mut got = [0.0f32; ROWS];
+            let (ok, n) = counter::measure(|| {
+                dsp::pack_i4(&x8, &mut xp, &mut sums);
+                dsp::matvec_i4(w4, scales, |v| v, group, cols, &xp, &sums, &mut got)
+            });
+            let label = if group == 32 {
+                "i4_runtime_g32_256x288"
+            } else {
+                "i4_runtime_g64_256x288"
+            };
+            report(label, n, ROWS * cols);
+            if !ok || got != want {
+                fail("dsp::matvec_i4 differs from the plain grouped loop");
+            }
         }
     }
 
@@ -231,30 +201,29 @@ fn main() -> ! {
         const PADDED: usize = (180 + 4) * C_IN;
         let w = &w8[..C_OUT * WIN];
         let mut x8 = [0i8; PADDED];
-        let mut x16 = [0i16; PADDED];
-        for (a, b) in x8.iter_mut().zip(x16.iter_mut()) {
-            let v = (rng.next() % 255) as i32 - 127;
-            *a = v as i8;
-            *b = v as i16;
+        for a in x8.iter_mut() {
+            *a = ((rng.next() % 255) as i32 - 127) as i8;
         }
         let mut xp = [0u32; PADDED / 2];
         let mut y1 = [0i32; L_OUT * C_OUT];
-        let mut y2 = [0i32; L_OUT * C_OUT];
+        let mut y2 = [0.0f32; L_OUT * C_OUT];
         let step = 2 * C_IN;
         for j in 0..L_OUT {
             let x = &x8[j * step..j * step + WIN];
-            kernels::matvec_i8_plain(w, x, &mut y1[j * C_OUT..(j + 1) * C_OUT]);
+            matvec_i8_plain(w, x, &mut y1[j * C_OUT..(j + 1) * C_OUT]);
         }
-        let (_, n) = counter::measure(|| {
-            kernels::pack_x_i16(&x16, &mut xp);
+        let (ok, n) = counter::measure(|| {
+            dsp::pack_pairs(&x8, &mut xp);
+            let mut ok = true;
             for j in 0..L_OUT {
                 let x = &xp[j * step / 2..(j * step + WIN) / 2];
-                kernels::matvec_i8_asm(w, x, &mut y2[j * C_OUT..(j + 1) * C_OUT]);
+                ok &= dsp::matvec_packed(w, WIN, x, &mut y2[j * C_OUT..(j + 1) * C_OUT]);
             }
+            ok
         });
-        report("i8_asm_conv1_90x64x160", n, L_OUT * C_OUT * WIN);
-        if y1 != y2 {
-            fail("i8_asm conv differs from i8_plain");
+        report("i8_runtime_conv1_90x64x160", n, L_OUT * C_OUT * WIN);
+        if !ok || y1.iter().zip(&y2).any(|(a, b)| *a as f32 != *b) {
+            fail("dsp::matvec_packed conv differs from i8_plain");
         }
     }
 
@@ -281,6 +250,30 @@ fn main() -> ! {
 
     hprintln!("kernels: ok");
     vxs_mcu_demo::exit(true)
+}
+
+/// `out[r] = sum_c w[r, c] * x[c]` in f32, plain loops (what the compiler makes of them).
+fn matvec_f32_plain(w: &[f32], x: &[f32], out: &mut [f32]) {
+    let cols = x.len();
+    for (o, row) in out.iter_mut().zip(w.chunks_exact(cols)) {
+        let mut acc = 0.0f32;
+        for (a, b) in row.iter().zip(x) {
+            acc += a * b;
+        }
+        *o = acc;
+    }
+}
+
+/// int8 weights times int8 inputs, i32 accumulation, plain loops: the reference.
+fn matvec_i8_plain(w: &[i8], x: &[i8], out: &mut [i32]) {
+    let cols = x.len();
+    for (o, row) in out.iter_mut().zip(w.chunks_exact(cols)) {
+        let mut acc = 0i32;
+        for (a, b) in row.iter().zip(x) {
+            acc += i32::from(*a) * i32::from(*b);
+        }
+        *o = acc;
+    }
 }
 
 fn report_per(name: &str, instructions: u64, elements: usize) {
