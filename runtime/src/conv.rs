@@ -27,11 +27,10 @@ impl Conv<'_> {
         kernel / 2
     }
 
-    /// Whether every window starts on and spans whole int4 blocks, so the packing of the
-    /// whole padded input serves each window.
+    /// Whether every window starts on and spans whole groups of 8 inputs, so the int4
+    /// packing of the whole padded input serves each window.
     fn int4_windows_aligned(&self) -> bool {
-        let b = crate::dsp::I4_BLOCK;
-        (self.stride * self.c_in).is_multiple_of(b) && (self.kernel * self.c_in).is_multiple_of(b)
+        (self.stride * self.c_in).is_multiple_of(8) && (self.kernel * self.c_in).is_multiple_of(8)
     }
 
     /// `padded`: `(len_in + 2 * pad) * c_in` values with the pads already filled;
@@ -51,47 +50,33 @@ impl Conv<'_> {
                 }
             }
             Weights::Int4 { .. } if !self.int4_windows_aligned() => {
-                // Windows that do not start on (or do not span) whole int4 blocks, i.e.
-                // `conv0`'s 5 inputs: each window is packed on its own, zero-padded to its
+                // Windows that do not start on (or do not span) whole groups of 8 inputs,
+                // i.e. `conv0`'s 5: each window is packed on its own, zero-padded to its
                 // last 8, so the SMLAD kernel still runs it.
-                let (q, p, s, sx) = qs.load_unpacked(padded);
-                let pw = win.div_ceil(8) * 4;
-                let nb = win.div_ceil(crate::dsp::I4_BLOCK);
-                let (p, s) = match (p.get_mut(..pw), s.get_mut(..nb)) {
-                    (Some(p), Some(s)) => (p, s),
-                    _ => (&mut [][..], &mut [][..]),
-                };
+                let (q, p, sx) = qs.load_unpacked(padded);
+                let p = p.get_mut(..win.div_ceil(8) * 4).unwrap_or(&mut []);
                 for (j, y) in outs.enumerate() {
                     if let Some(x) = q.get(j * step..j * step + win) {
-                        crate::dsp::pack_i4(x, p, s);
-                        done += self.lin.forward_q(x, p, s, sx, y);
+                        crate::dsp::pack_i4(x, p);
+                        done += self.lin.forward_q(x, p, sx, y);
                     }
                 }
             }
             _ => {
                 let packing = self.lin.packing();
-                let (q, p, sums, sx) = qs.load(padded, packing);
+                let (q, p, sx) = qs.load(padded, packing);
                 // The packed view needs windows starting on a whole packing group.
                 let unit = if packing == Packing::Quads { 8 } else { 4 };
                 let packed = step.is_multiple_of(unit) && !p.is_empty();
                 let pw = win / unit * unit / 2;
                 for (j, y) in outs.enumerate() {
-                    let (xp, xs) = if packed {
-                        let b = j * step / crate::dsp::I4_BLOCK;
-                        let nb = win / crate::dsp::I4_BLOCK;
-                        (
-                            p.get(j * step / 2..j * step / 2 + pw).unwrap_or(&[]),
-                            // int4 windows start on whole blocks (`step` a multiple of 32).
-                            match sums.get(b..b + nb) {
-                                Some(s) if step.is_multiple_of(crate::dsp::I4_BLOCK) => s,
-                                _ => &[],
-                            },
-                        )
+                    let xp = if packed {
+                        p.get(j * step / 2..j * step / 2 + pw).unwrap_or(&[])
                     } else {
-                        (&[][..], &[][..])
+                        &[]
                     };
                     if let Some(x) = q.get(j * step..j * step + win) {
-                        done += self.lin.forward_q(x, xp, xs, sx, y);
+                        done += self.lin.forward_q(x, xp, sx, y);
                     }
                 }
             }
@@ -178,12 +163,8 @@ mod tests {
                 };
                 let n = (len_in + 2 * (k / 2)) * c_in;
                 let x: Vec<f32> = (0..n).map(|_| r()).collect();
-                let (mut q1, mut p1, mut s1) = (
-                    vec![0i8; n],
-                    vec![0u32; n.div_ceil(8) * 4],
-                    vec![0i32; n.div_ceil(32)],
-                );
-                let (mut q2, mut p2, mut s2) = (vec![0i8; n], Vec::<u32>::new(), Vec::<i32>::new());
+                let (mut q1, mut p1) = (vec![0i8; n], vec![0u32; n.div_ceil(8) * 4]);
+                let (mut q2, mut p2) = (vec![0i8; n], Vec::<u32>::new());
                 let mut y1 = vec![0.0; len_out * c_out];
                 let mut y2 = vec![0.0; len_out * c_out];
                 let m1 = conv.forward(
@@ -192,7 +173,6 @@ mod tests {
                     &mut QScratch {
                         q: &mut q1,
                         p: &mut p1,
-                        s: &mut s1,
                     },
                 );
                 let m2 = conv.forward(
@@ -201,7 +181,6 @@ mod tests {
                     &mut QScratch {
                         q: &mut q2,
                         p: &mut p2,
-                        s: &mut s2,
                     },
                 );
                 assert_eq!(y1, y2, "c_in {c_in} k {k} s {stride} {w:?}");
@@ -224,7 +203,6 @@ mod tests {
                     &mut QScratch {
                         q: &mut q1,
                         p: &mut p1,
-                        s: &mut s1,
                     },
                 );
                 lin.forward(
@@ -233,7 +211,6 @@ mod tests {
                     &mut QScratch {
                         q: &mut q2,
                         p: &mut p2,
-                        s: &mut s2,
                     },
                 );
                 assert_eq!(y3, y4);

@@ -193,14 +193,12 @@ unsafe fn dot2_packed_asm(
 }
 
 /// Packs int8 activations for the int4 kernels: per 8 inputs four words
-/// `(x0, x4) (x1, x5) (x2, x6) (x3, x7)`, the halfword pairs that `w & 0x000F_000F`,
-/// `(w >> 4) & 0x000F_000F`, `(w >> 8) & ..` and `(w >> 12) & ..` cut out of one 32-bit word
-/// of eight int4 weights (see [`matvec_i4`]); and per block of [`I4_BLOCK`] inputs
-/// `sums[b] = -8 * (x_32b + .. + x_32b+31)`, the correction for the kernels' offset nibbles.
-/// A last partial group of 8 is packed with zeros for the missing inputs, a last partial
-/// block's sum covers the inputs it has. Packs `min(ceil(q.len() / 8), out.len() / 4)`
-/// groups and `min(ceil(q.len() / 32), sums.len())` sums.
-pub fn pack_i4(q: &[i8], out: &mut [u32], sums: &mut [i32]) {
+/// `(x0, x4) (x1, x5) (x2, x6) (x3, x7)`, the halfword pairs whose weights
+/// `(w << 12) & 0xF000_F000`, `(w << 8) & ..`, `(w << 4) & ..` and `w & ..` cut out of one
+/// 32-bit word of eight int4 weights (see [`matvec_i4`]). A last partial group of 8 is
+/// packed with zeros for the missing inputs. Packs `min(ceil(q.len() / 8), out.len() / 4)`
+/// groups.
+pub fn pack_i4(q: &[i8], out: &mut [u32]) {
     let oct = q.chunks_exact(8);
     let tail = oct.remainder();
     let mut words = out.chunks_exact_mut(4);
@@ -220,9 +218,6 @@ pub fn pack_i4(q: &[i8], out: &mut [u32], sums: &mut [i32]) {
             }
         }
     }
-    for (x, s) in q.chunks(I4_BLOCK).zip(sums.iter_mut()) {
-        *s = -8 * x.iter().map(|&v| v as i32).sum::<i32>();
-    }
 }
 
 /// Inputs per int4 block, the unit of the int4 kernels: every group is whole blocks.
@@ -232,11 +227,11 @@ pub const I4_BLOCK: usize = 32;
 const I4_BLOCK_BYTES: usize = 16;
 
 /// Eight columns of two rows of [`dot2_i4_raw`]'s assembly: 2 `LDRD` (inputs), 2 `LDR`
-/// (weights), 2 `EOR` (two's complement nibbles to offset binary `q + 8`), 8 `AND` (one
-/// nibble pair per halfword each, shifted-register operand), 8 `SMLAD`: 22 instructions for
-/// 16 multiply-accumulates. Written out rather than with `.rept`: LLVM sizes inline
-/// assembly by its source lines, and a `.rept` block longer than it looks put nearby
-/// branches and literal loads out of range ("out of range pc-relative fixup value").
+/// (weights), 8 `AND` (each moves one nibble pair into the top 4 bits of the two halfwords,
+/// shifted-register operand, mask `0xF000_F000`), 8 `SMLAD`: 20 instructions for 16
+/// multiply-accumulates. Written out rather than with `.rept`: LLVM sizes inline assembly
+/// by its source lines, and a `.rept` block longer than it looks put nearby branches and
+/// literal loads out of range ("out of range pc-relative fixup value").
 #[cfg(target_arch = "arm")]
 macro_rules! i4_octet {
     () => {
@@ -244,35 +239,33 @@ macro_rules! i4_octet {
             "ldrd {x0}, {x1}, [{xp}], #8\n",
             "ldr {w0}, [{p0}], #4\n",
             "ldr {w1}, [{p1}], #4\n",
-            "eor {w0}, {w0}, #0x88888888\n",
-            "eor {w1}, {w1}, #0x88888888\n",
-            "and {t}, {m}, {w0}\n",
+            "and {t}, {m}, {w0}, lsl #12\n",
             "smlad {a0}, {t}, {x0}, {a0}\n",
-            "and {t}, {m}, {w0}, lsr #4\n",
+            "and {t}, {m}, {w0}, lsl #8\n",
             "smlad {a0}, {t}, {x1}, {a0}\n",
-            "and {t}, {m}, {w1}\n",
+            "and {t}, {m}, {w1}, lsl #12\n",
             "smlad {a1}, {t}, {x0}, {a1}\n",
-            "and {t}, {m}, {w1}, lsr #4\n",
+            "and {t}, {m}, {w1}, lsl #8\n",
             "smlad {a1}, {t}, {x1}, {a1}\n",
             "ldrd {x0}, {x1}, [{xp}], #8\n",
-            "and {t}, {m}, {w0}, lsr #8\n",
+            "and {t}, {m}, {w0}, lsl #4\n",
             "smlad {a0}, {t}, {x0}, {a0}\n",
-            "and {t}, {m}, {w0}, lsr #12\n",
+            "and {t}, {m}, {w0}\n",
             "smlad {a0}, {t}, {x1}, {a0}\n",
-            "and {t}, {m}, {w1}, lsr #8\n",
+            "and {t}, {m}, {w1}, lsl #4\n",
             "smlad {a1}, {t}, {x0}, {a1}\n",
-            "and {t}, {m}, {w1}, lsr #12\n",
+            "and {t}, {m}, {w1}\n",
             "smlad {a1}, {t}, {x1}, {a1}\n",
         )
     };
 }
 
-/// Integer sums of `OCTETS` (1, 4 = one block of 32 inputs, or 8) times 8 int4 weights of
-/// two rows against inputs packed by [`pack_i4`], both starting at `init`, in straight-line
-/// assembly; advances the three pointers past what it read, so a caller walking a matrix
-/// group by group does no slicing. With `init` = the blocks' [`pack_i4`] sums the results
-/// are the exact dot products of the two's complement weights (each weight is read as
-/// `q + 8`, the `8 * sum(x)` comes off through `init`).
+/// Integer dot products of `OCTETS` (1, 4 = one block of 32 inputs, or 8) times 8 int4
+/// weights of two rows with inputs packed by [`pack_i4`], in straight-line assembly;
+/// advances the three pointers past what it read, so a caller walking a matrix group by
+/// group does no slicing. Every weight enters `SMLAD` as the top nibble of a halfword, i.e.
+/// as the exact signed `4096 q`, so the sums are `4096` times the dot products (exact in
+/// i32: at most 64 inputs, `64 * 4096 * 8 * 128 < 2^31`) and are shifted back.
 ///
 /// # Safety
 /// `4 * OCTETS` readable bytes at `*p0` and at `*p1` and `4 * OCTETS` words at `*xp`
@@ -283,9 +276,8 @@ unsafe fn dot2_i4_raw<const OCTETS: usize>(
     p0: &mut *const u8,
     p1: &mut *const u8,
     xp: &mut *const u32,
-    init: i32,
 ) -> (i32, i32) {
-    let (mut a0, mut a1) = (init, init);
+    let (mut a0, mut a1) = (0i32, 0i32);
     macro_rules! run {
         ($($oct:expr),*) => {
             core::arch::asm!(
@@ -293,7 +285,7 @@ unsafe fn dot2_i4_raw<const OCTETS: usize>(
                 p0 = inout(reg) *p0,
                 p1 = inout(reg) *p1,
                 xp = inout(reg) *xp,
-                m = in(reg) 0x000F_000Fu32,
+                m = in(reg) 0xF000_F000u32,
                 a0 = inout(reg) a0,
                 a1 = inout(reg) a1,
                 w0 = out(reg) _,
@@ -323,13 +315,13 @@ unsafe fn dot2_i4_raw<const OCTETS: usize>(
             _ => run!(i4_octet!()),
         }
     }
-    (a0, a1)
+    (a0 >> 12, a1 >> 12)
 }
 
 /// The ARM loop of [`matvec_i4`] for groups of `GO` octets (`GO / 4` blocks) (shapes checked by the caller:
 /// `q` holds `rows * row_bytes` bytes, `scales` `rows * groups` values, `xp`
-/// `ceil(cols / 8) * 4` words, `sums` `ceil(cols / 32)` values). Raw pointers walk each row
-/// pair group by group; per group pair the glue is the correction sum, two converts and two
+/// `ceil(cols / 8) * 4` words). Raw pointers walk each row pair group by group; per group
+/// pair the glue is two scale loads and converts, two integer converts and two
 /// multiply-adds. A last partial block runs only its octets that hold inputs.
 #[cfg(target_arch = "arm")]
 #[inline(always)]
@@ -339,7 +331,6 @@ fn i4_rows_arm<T: Copy, const GO: usize>(
     to_f32: &impl Fn(T) -> f32,
     cols: usize,
     xp: &[u32],
-    sums: &[i32],
     y: &mut [f32],
 ) {
     const { assert!(GO == 4 || GO == 8) };
@@ -361,23 +352,15 @@ fn i4_rows_arm<T: Copy, const GO: usize>(
             scales.as_ptr().wrapping_add(r1 * groups),
         );
         let mut x = xp.as_ptr();
-        let mut c = sums.as_ptr();
         let (mut y0, mut y1) = (0.0f32, 0.0f32);
         // SAFETY: rows r0, r1 < rows, so each row's `row_bytes` bytes and `groups` scales
         // lie inside `q` and `scales`; the loops read `full * bpg + rem` whole blocks and
         // `tail` octets of each row (no more than `row_bytes`) and of `xp` (4 words per
-        // octet: ceil(cols / 8) * 4 in all), one sum per block (ceil(cols / 32)), and
-        // `groups = full + (rem + tail > 0)` scales per row, advancing the pointers by
-        // exactly what they read.
+        // octet: ceil(cols / 8) * 4 in all), and `groups = full + (rem + tail > 0)` scales
+        // per row, advancing the pointers by exactly what they read.
         unsafe {
             for _ in 0..full {
-                let init = if GO == 8 {
-                    (*c).wrapping_add(*c.add(1))
-                } else {
-                    *c
-                };
-                c = c.add(bpg);
-                let (a0, a1) = dot2_i4_raw::<GO>(&mut p0, &mut p1, &mut x, init);
+                let (a0, a1) = dot2_i4_raw::<GO>(&mut p0, &mut p1, &mut x);
                 y0 += a0 as f32 * to_f32(*s0);
                 y1 += a1 as f32 * to_f32(*s1);
                 s0 = s0.add(1);
@@ -386,19 +369,14 @@ fn i4_rows_arm<T: Copy, const GO: usize>(
             if rem + tail > 0 {
                 let (mut a0, mut a1) = (0i32, 0i32);
                 for _ in 0..rem {
-                    let (d0, d1) = dot2_i4_raw::<4>(&mut p0, &mut p1, &mut x, *c);
-                    c = c.add(1);
+                    let (d0, d1) = dot2_i4_raw::<4>(&mut p0, &mut p1, &mut x);
                     a0 = a0.wrapping_add(d0);
                     a1 = a1.wrapping_add(d1);
                 }
-                if tail > 0 {
-                    a0 = a0.wrapping_add(*c);
-                    a1 = a1.wrapping_add(*c);
-                    for _ in 0..tail {
-                        let (d0, d1) = dot2_i4_raw::<1>(&mut p0, &mut p1, &mut x, 0);
-                        a0 = a0.wrapping_add(d0);
-                        a1 = a1.wrapping_add(d1);
-                    }
+                for _ in 0..tail {
+                    let (d0, d1) = dot2_i4_raw::<1>(&mut p0, &mut p1, &mut x);
+                    a0 = a0.wrapping_add(d0);
+                    a1 = a1.wrapping_add(d1);
                 }
                 y0 += a0 as f32 * to_f32(*s0);
                 y1 += a1 as f32 * to_f32(*s1);
@@ -418,46 +396,46 @@ fn i4_rows_arm<T: Copy, const GO: usize>(
 }
 
 /// Portable twin of [`dot2_i4_raw`] on slices (the same instruction-level algebra, so the
-/// host tests check the offset-nibble trick): octets of `w0`, `w1` (4 bytes each) against
+/// host tests check the top-nibble trick): octets of `w0`, `w1` (4 bytes each) against
 /// `xp` (4 words each), as many as all three hold.
 #[cfg(not(target_arch = "arm"))]
 #[inline(always)]
-fn dot2_i4_blocks(w0: &[u8], w1: &[u8], xp: &[u32], init: i32) -> (i32, i32) {
-    let mut a = [init; 2];
+fn dot2_i4_blocks(w0: &[u8], w1: &[u8], xp: &[u32]) -> (i32, i32) {
+    let mut a = [0i32; 2];
     for (acc, w) in a.iter_mut().zip([w0, w1]) {
         for (wc, xc) in w.chunks_exact(4).zip(xp.chunks_exact(4)) {
             if let ([b0, b1, b2, b3], &[x04, x15, x26, x37]) = (wc, xc) {
-                let wv = u32::from_le_bytes([*b0, *b1, *b2, *b3]) ^ 0x8888_8888;
-                const M: u32 = 0x000F_000F;
-                *acc = smlad(wv & M, x04, *acc);
-                *acc = smlad((wv >> 4) & M, x15, *acc);
-                *acc = smlad((wv >> 8) & M, x26, *acc);
-                *acc = smlad((wv >> 12) & M, x37, *acc);
+                let wv = u32::from_le_bytes([*b0, *b1, *b2, *b3]);
+                const M: u32 = 0xF000_F000;
+                *acc = smlad((wv << 12) & M, x04, *acc);
+                *acc = smlad((wv << 8) & M, x15, *acc);
+                *acc = smlad((wv << 4) & M, x26, *acc);
+                *acc = smlad(wv & M, x37, *acc);
             }
         }
     }
-    (a[0], a[1])
+    (a[0] >> 12, a[1] >> 12)
 }
 
 /// `y[r] = sum_g scale(r, g) * (w_r . x over group g)` for a whole grouped int4 matrix
 /// (`y.len()` rows of `cols` inputs, each row `ceil(cols / group)` groups of `group / 2`
 /// bytes, two's complement nibbles, low nibble first; `scales[r * groups + g]` through
-/// `to_f32`), `x` packed by [`pack_i4`] (`xp`: `cols / 2` words, `sums`: `cols / 32`).
+/// `to_f32`), `x` packed by [`pack_i4`] (`xp`: `ceil(cols / 8) * 4` words).
 ///
-/// Two rows per pass share every input load. One 32-bit word holds 8 weights; `EOR` with
-/// `0x8888_8888` turns every nibble `q` into the unsigned `q + 8`, and `AND` with
-/// `0x000F_000F` of the word shifted by 0, 4, 8, 12 yields the halfword pairs `(q0, q4)`,
-/// `(q1, q5)`, `(q2, q6)`, `(q3, q7)` (plus 8) that `SMLAD` multiplies with the packed
-/// inputs: 11 instructions per 8 MACs and row, plus the shared input loads. Each group's
-/// integer sum starts at `-8 * sum(x)` ([`pack_i4`]'s sums), so it is exact, then gets one
-/// f32 multiply-add per row: `y += acc as f32 * scale`, groups in order (the same f32
+/// Two rows per pass share every input load. One 32-bit word holds 8 weights; `AND` with
+/// `0xF000_F000` of the word shifted left by 12, 8, 4, 0 puts the nibble pairs `(q0, q4)`,
+/// `(q1, q5)`, `(q2, q6)`, `(q3, q7)` into the top bits of two halfwords, which read as the
+/// signed `4096 q`, and `SMLAD` multiplies them with the packed inputs: 10 instructions per
+/// 8 MACs and row plus the shared input loads, no sign extension, no offset. Each group's
+/// integer sum (exact: at most 64 inputs per assembly call on ARM, `64 * 4096 * 8 * 128 <
+/// 2^31`; groups of at most 256 elsewhere) is shifted back by 12 and gets one f32
+/// multiply-add per row: `y += acc as f32 * scale`, groups in order (the same f32
 /// operations as the per-element reference, so the results are bit-identical).
 ///
 /// Needs `cols > 0`, `group` a multiple of 32 (on ARM: 32 or 64, the file's two grouped
-/// precisions), `ceil(cols / 8) * 4` packed words and `ceil(cols / 32)` sums, with the
-/// packed inputs past `cols` zero (as [`pack_i4`] leaves them; padding blocks past `cols` in
-/// the last group are skipped); returns `false` and leaves `y` alone otherwise.
-#[allow(clippy::too_many_arguments)]
+/// precisions; elsewhere at most 256) and `ceil(cols / 8) * 4` packed words, with the packed
+/// inputs past `cols` zero (as [`pack_i4`] leaves them; padding blocks past `cols` in the
+/// last group are skipped); returns `false` and leaves `y` alone otherwise.
 pub fn matvec_i4<T: Copy>(
     q: &[u8],
     scales: &[T],
@@ -465,7 +443,6 @@ pub fn matvec_i4<T: Copy>(
     group: usize,
     cols: usize,
     xp: &[u32],
-    sums: &[i32],
     y: &mut [f32],
 ) -> bool {
     let rows = y.len();
@@ -475,21 +452,23 @@ pub fn matvec_i4<T: Copy>(
     let groups = cols.div_ceil(group);
     let row_bytes = groups * group / 2;
     let bpg = group / I4_BLOCK;
-    let blocks = cols.div_ceil(I4_BLOCK);
-    let ok = (bpg == 1 || bpg == 2 || cfg!(not(target_arch = "arm")))
+    let supported = if cfg!(target_arch = "arm") {
+        bpg == 1 || bpg == 2
+    } else {
+        bpg <= 8
+    };
+    let ok = supported
         && q.len() >= rows * row_bytes
         && scales.len() >= rows * groups
-        && xp.len() >= cols.div_ceil(8) * 4
-        && sums.len() >= blocks;
+        && xp.len() >= cols.div_ceil(8) * 4;
     if !ok {
         return false;
     }
-    let sums = sums.get(..blocks).unwrap_or(sums);
     #[cfg(target_arch = "arm")]
     {
         match bpg {
-            1 => i4_rows_arm::<T, 4>(q, scales, &to_f32, cols, xp, sums, y),
-            2 => i4_rows_arm::<T, 8>(q, scales, &to_f32, cols, xp, sums, y),
+            1 => i4_rows_arm::<T, 4>(q, scales, &to_f32, cols, xp, y),
+            2 => i4_rows_arm::<T, 8>(q, scales, &to_f32, cols, xp, y),
             _ => return false,
         }
     }
@@ -502,15 +481,14 @@ pub fn matvec_i4<T: Copy>(
             let (mut y0, mut y1) = (0.0f32, 0.0f32);
             let s0 = scales.get(r * groups..(r + 1) * groups).unwrap_or(&[]);
             let s1 = scales.get(r1 * groups..(r1 + 1) * groups).unwrap_or(&[]);
-            for (g, ((&sc0, &sc1), gs)) in s0.iter().zip(s1).zip(sums.chunks(bpg)).enumerate() {
-                let init = gs.iter().sum::<i32>();
+            for (g, (&sc0, &sc1)) in s0.iter().zip(s1).enumerate() {
                 // Octets of group g that hold inputs, 4 bytes of each row and 4 words each.
                 let n = 4 * (cols - g * group).min(group).div_ceil(8);
                 let (b, xb) = (g * group / 2, g * group / 2);
                 let w = |r: usize| q.get(r * row_bytes + b..).and_then(|w| w.get(..n));
                 let xs = xp.get(xb..xb + n);
                 let (a0, a1) = match (w(r), w(r1), xs) {
-                    (Some(w0), Some(w1), Some(xs)) => dot2_i4_blocks(w0, w1, xs, init),
+                    (Some(w0), Some(w1), Some(xs)) => dot2_i4_blocks(w0, w1, xs),
                     _ => (0, 0),
                 };
                 y0 += a0 as f32 * to_f32(sc0);
@@ -661,8 +639,7 @@ mod tests {
                 .map(|_| 0.01 + (r() % 100) as f32 * 1e-3)
                 .collect();
             let mut xp = vec![0u32; cols.div_ceil(8) * 4];
-            let mut sums = vec![0i32; cols.div_ceil(32)];
-            pack_i4(&x, &mut xp, &mut sums);
+            pack_i4(&x, &mut xp);
             let nib = |b: u8, hi: bool| -> i32 {
                 let v = if hi { b >> 4 } else { b & 0xF };
                 ((v << 4) as i8 >> 4) as i32
@@ -679,39 +656,16 @@ mod tests {
                 }
             }
             let mut got = vec![0.0f32; rows];
-            assert!(matvec_i4(
-                &w,
-                &scales,
-                |v| v,
-                group,
-                cols,
-                &xp,
-                &sums,
-                &mut got
-            ));
+            assert!(matvec_i4(&w, &scales, |v| v, group, cols, &xp, &mut got));
             assert_eq!(got, want, "{rows} x {cols}, groups of {group}");
-            // Too few sums or words: refused, output untouched.
+            // Too few words, scales or weights: refused, output untouched.
             let mut none = vec![7.0f32; rows];
-            assert!(!matvec_i4(
-                &w,
-                &scales,
-                |v| v,
-                group,
-                cols,
-                &xp,
-                &sums[1..],
-                &mut none
-            ));
-            assert!(!matvec_i4(
-                &w,
-                &scales,
-                |v| v,
-                group,
-                cols,
-                &xp[1..],
-                &sums,
-                &mut none
-            ));
+            let n = |v: &mut [f32]| {
+                matvec_i4(&w, &scales, |v| v, group, cols, &xp[1..], v)
+                    || matvec_i4(&w, &scales[1..], |v| v, group, cols, &xp, v)
+                    || matvec_i4(&w[1..], &scales, |v| v, group, cols, &xp, v)
+            };
+            assert!(!n(&mut none));
             assert!(none.iter().all(|&v| v == 7.0));
         }
     }

@@ -28,8 +28,6 @@ pub(crate) struct Layout {
     pub q_len: usize,
     /// f32 slots reserved for the packed 16-bit activation pairs (one pair per slot).
     pub p_slots: usize,
-    /// f32 slots reserved for the int4 kernels' per-32-input correction sums (one i32 each).
-    pub s_slots: usize,
     pub total: usize,
 }
 
@@ -55,12 +53,10 @@ impl Layout {
         let gate = 3 * deter;
         qmax = max(max(qmax, flat), max(max(cat, hidden), deter));
         let q_slots = qmax.div_ceil(4);
-        let s_slots = qmax.div_ceil(32);
         // Pairs (int8): 2 words per 4 values; quads (int4): 4 words per 8, the last 8 padded.
         let p_slots = 4 * qmax.div_ceil(8);
         // h, z, imagined h, imagined z, three padded inputs, flat, e, cat, two hidden, out,
-        // posterior stats, prior stats, two gate vectors, int8 activations, packed pairs,
-        // int4 correction sums.
+        // posterior stats, prior stats, two gate vectors, int8 activations, packed pairs.
         let total = 2 * (deter + stoch)
             + padded[0]
             + padded[1]
@@ -73,8 +69,7 @@ impl Layout {
             + 4 * stoch
             + 2 * gate
             + q_slots
-            + p_slots
-            + s_slots;
+            + p_slots;
         Layout {
             deter,
             stoch,
@@ -88,7 +83,6 @@ impl Layout {
             q_slots,
             q_len: q_slots * 4,
             p_slots,
-            s_slots,
             total,
         }
     }
@@ -109,7 +103,7 @@ mod tests {
     #[test]
     fn paper_workspace_matches_docs() {
         // docs/runtime.md: 576 + 364 + 5888 + 5888 + 11520 + 256 + 512 + 512 + 64 + 128
-        // + 1536 + 2880 + 5760 + 360 = 36,244 f32.
-        assert_eq!(workspace_len(&Arch::PAPER), 36_244);
+        // + 1536 + 2880 + 5760 = 35,884 f32.
+        assert_eq!(workspace_len(&Arch::PAPER), 35_884);
     }
 }

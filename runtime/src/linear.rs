@@ -101,8 +101,8 @@ impl<'a> Linear<'a> {
         match self.w {
             Weights::F32(w) => self.forward_f32(w, x, y),
             _ => {
-                let (q, p, sums, sx) = qs.load(x, self.packing());
-                self.forward_q(q, p, sums, sx, y)
+                let (q, p, sx) = qs.load(x, self.packing());
+                self.forward_q(q, p, sx, y)
             }
         }
     }
@@ -135,9 +135,8 @@ impl<'a> Linear<'a> {
 
     /// Integer product on an already quantised input `xq` (scale `sx`); `xp` is its SMLAD
     /// packing in this layer's [`Linear::packing`] (int8: used when it covers every whole
-    /// group of four inputs; int4: every whole group of eight, with `sums` the per-block
-    /// corrections of [`crate::dsp::pack_i4`]; else empty).
-    pub fn forward_q(&self, xq: &[i8], xp: &[u32], sums: &[i32], sx: f32, y: &mut [f32]) -> usize {
+    /// group of four inputs; int4: every group of eight, the last zero-padded; else empty).
+    pub fn forward_q(&self, xq: &[i8], xp: &[u32], sx: f32, y: &mut [f32]) -> usize {
         // Hosts built with `std` pick an AVX2 copy of the same loops at run time (integer
         // sums are exact, so the result is bit-identical).
         #[cfg(all(feature = "std", target_arch = "x86_64"))]
@@ -152,26 +151,19 @@ impl<'a> Linear<'a> {
                 }
             }
             // SAFETY: the CPU supports AVX2, checked just above.
-            return unsafe { self.forward_q_avx2(xq, xp, sums, sx, y) };
+            return unsafe { self.forward_q_avx2(xq, xp, sx, y) };
         }
-        self.forward_q_impl(xq, xp, sums, sx, y)
+        self.forward_q_impl(xq, xp, sx, y)
     }
 
     #[cfg(all(feature = "std", target_arch = "x86_64"))]
     #[target_feature(enable = "avx2")]
-    unsafe fn forward_q_avx2(
-        &self,
-        xq: &[i8],
-        xp: &[u32],
-        sums: &[i32],
-        sx: f32,
-        y: &mut [f32],
-    ) -> usize {
-        self.forward_q_impl(xq, xp, sums, sx, y)
+    unsafe fn forward_q_avx2(&self, xq: &[i8], xp: &[u32], sx: f32, y: &mut [f32]) -> usize {
+        self.forward_q_impl(xq, xp, sx, y)
     }
 
     #[inline(always)]
-    fn forward_q_impl(&self, xq: &[i8], xp: &[u32], sums: &[i32], sx: f32, y: &mut [f32]) -> usize {
+    fn forward_q_impl(&self, xq: &[i8], xp: &[u32], sx: f32, y: &mut [f32]) -> usize {
         if xq.len() != self.cols || y.len() != self.rows {
             debug_assert!(false, "linear shape mismatch");
             return 0;
@@ -189,6 +181,18 @@ impl<'a> Linear<'a> {
                         *yo = *yo * (s * sx) + b;
                     }
                     return self.rows * cols;
+                }
+                if !packed {
+                    // No packing (conv0's 5-input windows, hosts): one row at a time.
+                    let rows = y
+                        .iter_mut()
+                        .zip(q.chunks_exact(cols.max(1)))
+                        .zip(scales.iter().zip(self.b));
+                    for ((yo, row), (&s, &b)) in rows {
+                        *yo = dot_i8(row, xq) as f32 * (s * sx) + b;
+                        done += cols;
+                    }
+                    return done;
                 }
                 let xtail = xq.get(n4..).unwrap_or(&[]);
                 let pairs = y
@@ -238,19 +242,10 @@ impl<'a> Linear<'a> {
                 let packed = xp.len() == cols.div_ceil(8) * 4 && !xp.is_empty();
                 if packed {
                     let done = match scales {
-                        Scales::F32(s) => {
-                            crate::dsp::matvec_i4(q, s, |v| v, group, cols, xp, sums, y)
+                        Scales::F32(s) => crate::dsp::matvec_i4(q, s, |v| v, group, cols, xp, y),
+                        Scales::F16(s) => {
+                            crate::dsp::matvec_i4(q, s, crate::half::f16_to_f32, group, cols, xp, y)
                         }
-                        Scales::F16(s) => crate::dsp::matvec_i4(
-                            q,
-                            s,
-                            crate::half::f16_to_f32,
-                            group,
-                            cols,
-                            xp,
-                            sums,
-                            y,
-                        ),
                     };
                     if done {
                         for (yo, &b) in y.iter_mut().zip(self.b) {
@@ -279,6 +274,11 @@ impl<'a> Linear<'a> {
 /// lanes, the shape x86's `pmaddwd` computes, so LLVM vectorises it well on the host.
 #[inline(always)]
 fn dot_i8(w: &[i8], x: &[i8]) -> i32 {
+    if w.len() < 32 {
+        // Short rows and tails (conv0's 5 inputs, the GRU input's last 2): a plain loop;
+        // the 16 lanes below would cost more than the products.
+        return w.iter().zip(x).map(|(&a, &b)| a as i32 * b as i32).sum();
+    }
     let mut acc = [0i32; 16];
     let wc = w.chunks_exact(32);
     let xc = x.chunks_exact(32);
@@ -419,12 +419,8 @@ mod tests {
                     w,
                     b: &b,
                 };
-                let (mut q1, mut p1, mut s1) = (
-                    vec![0i8; cols],
-                    vec![0u32; cols.div_ceil(8) * 4],
-                    vec![0i32; cols.div_ceil(32)],
-                );
-                let (mut q2, mut p2, mut s2) = (vec![0i8; cols], Vec::<u32>::new(), Vec::new());
+                let (mut q1, mut p1) = (vec![0i8; cols], vec![0u32; cols.div_ceil(8) * 4]);
+                let (mut q2, mut p2) = (vec![0i8; cols], Vec::<u32>::new());
                 let (mut y1, mut y2) = (vec![0.0; rows], vec![0.0; rows]);
                 let m1 = lin.forward(
                     &x,
@@ -432,7 +428,6 @@ mod tests {
                     &mut QScratch {
                         q: &mut q1,
                         p: &mut p1,
-                        s: &mut s1,
                     },
                 );
                 let m2 = lin.forward(
@@ -441,16 +436,14 @@ mod tests {
                     &mut QScratch {
                         q: &mut q2,
                         p: &mut p2,
-                        s: &mut s2,
                     },
                 );
                 assert_eq!(y1, y2, "{rows} x {cols} {w:?}");
                 assert_eq!((m1, m2), (rows * cols, rows * cols));
                 // And against a plain dequantised dot product (loose: activation rounding).
-                let (_, _, _, sx) = QScratch {
+                let (_, _, sx) = QScratch {
                     q: &mut q1,
                     p: &mut p1,
-                    s: &mut s1,
                 }
                 .load(&x, Packing::None);
                 for (ro, (yv, bv)) in y1.iter().zip(&b).enumerate() {

@@ -117,11 +117,7 @@ impl<'a> Policy<'a> {
         // for both, and the exclusive borrow moves to the new slice.
         let pw =
             unsafe { core::slice::from_raw_parts_mut(pf.as_mut_ptr().cast::<u32>(), pf.len()) };
-        let sf = take(r, l.s_slots)?;
-        // SAFETY: as for `pw` (f32 and i32).
-        let sw =
-            unsafe { core::slice::from_raw_parts_mut(sf.as_mut_ptr().cast::<i32>(), sf.len()) };
-        let qs = QScratch { q, p: pw, s: sw };
+        let qs = QScratch { q, p: pw };
         let mut p = Policy {
             model,
             h,

@@ -31,8 +31,8 @@ pub enum Packing {
     None,
     /// int8 weights: per 4 inputs `(x0, x2) (x1, x3)` ([`crate::dsp::pack_pairs`]).
     Pairs,
-    /// int4 weights: per 8 inputs `(x0, x4) (x1, x5) (x2, x6) (x3, x7)` and per 32 inputs
-    /// a correction sum ([`crate::dsp::pack_i4`]).
+    /// int4 weights: per 8 inputs `(x0, x4) (x1, x5) (x2, x6) (x3, x7)`, the last 8
+    /// zero-padded ([`crate::dsp::pack_i4`]).
     Quads,
 }
 
@@ -42,15 +42,12 @@ pub struct QScratch<'s> {
     pub q: &'s mut [i8],
     /// Two 16-bit values per word (see `dsp::pack_pairs`); half as many words as `q` values.
     pub p: &'s mut [u32],
-    /// int4 block corrections (`dsp::pack_i4`): one per 32 `q` values.
-    pub s: &'s mut [i32],
 }
 
 impl QScratch<'_> {
-    /// Quantises `x`; returns `(q, packed, sums, scale)` views of the first `x.len()`
-    /// values. The packing is only done where the DSP kernels use it (ARM); elsewhere it is
-    /// empty, and so are the sums except for int4 packing.
-    pub fn load(&mut self, x: &[f32], packing: Packing) -> (&[i8], &[u32], &[i32], f32) {
+    /// Quantises `x`; returns `(q, packed, scale)` views of the first `x.len()` values.
+    /// The packing is only done where the DSP kernels use it (ARM); elsewhere it is empty.
+    pub fn load(&mut self, x: &[f32], packing: Packing) -> (&[i8], &[u32], f32) {
         let n = x.len().min(self.q.len());
         let (q, _) = self.q.split_at_mut(n);
         let sx = quantize(x, q);
@@ -63,27 +60,21 @@ impl QScratch<'_> {
         }
         .min(self.p.len());
         let (p, _) = self.p.split_at_mut(words);
-        let nsums = if packing == Packing::Quads && words > 0 {
-            n.div_ceil(crate::dsp::I4_BLOCK).min(self.s.len())
-        } else {
-            0
-        };
-        let (s, _) = self.s.split_at_mut(nsums);
         match packing {
             Packing::Pairs => crate::dsp::pack_pairs(q, p),
-            Packing::Quads => crate::dsp::pack_i4(q, p, s),
+            Packing::Quads => crate::dsp::pack_i4(q, p),
             Packing::None => {}
         }
-        (q, p, s, sx)
+        (q, p, sx)
     }
 
-    /// Quantises `x` without packing; returns the int8 values, the whole packing and sums
-    /// buffers (for a caller that packs pieces of `q` itself, e.g. conv windows that do not
-    /// start on whole int4 blocks) and the scale.
-    pub fn load_unpacked(&mut self, x: &[f32]) -> (&[i8], &mut [u32], &mut [i32], f32) {
+    /// Quantises `x` without packing; returns the int8 values, the whole packing buffer
+    /// (for a caller that packs pieces of `q` itself, e.g. conv windows that do not start
+    /// on whole groups of 8) and the scale.
+    pub fn load_unpacked(&mut self, x: &[f32]) -> (&[i8], &mut [u32], f32) {
         let n = x.len().min(self.q.len());
         let (q, _) = self.q.split_at_mut(n);
         let sx = quantize(x, q);
-        (q, &mut *self.p, &mut *self.s, sx)
+        (q, &mut *self.p, sx)
     }
 }

@@ -173,11 +173,10 @@ fn main() -> ! {
                 }
             }
             let mut xp = [0u32; COLS4 / 2];
-            let mut sums = [0i32; COLS4 / 32];
             let mut got = [0.0f32; ROWS];
             let (ok, n) = counter::measure(|| {
-                dsp::pack_i4(&x8, &mut xp, &mut sums);
-                dsp::matvec_i4(w4, scales, |v| v, group, cols, &xp, &sums, &mut got)
+                dsp::pack_i4(&x8, &mut xp);
+                dsp::matvec_i4(w4, scales, |v| v, group, cols, &xp, &mut got)
             });
             let label = if group == 32 {
                 "i4_runtime_g32_256x288"
