@@ -1,17 +1,17 @@
 //! Scalar activations over libm, written so their work does not depend on the sign of `x`.
 
 /// ELU with alpha 1. `expm1` is evaluated for every input so the cost is value-independent.
+///
+/// `max(expm1(min(x, 0)), x)` is ELU without a compare-and-select: for `x > 0` the first
+/// term is 0, for `x <= 0` it is `e^x - 1 >= x`; a NaN `x` gives 0 (`min` and `max` return
+/// the other operand). On the Cortex-M7 these are single `VMINNM` / `VMAXNM` instructions.
 #[inline]
 pub fn elu(x: f32) -> f32 {
-    let neg = expm1_nonpos(x.min(0.0));
-    if x > 0.0 {
-        x
-    } else {
-        neg
-    }
+    expm1_nonpos(x.min(0.0)).max(x)
 }
 
-/// `e^x - 1` for `x <= 0` (NaN and `x > 0` give values, but not meaningful ones), within
+/// `e^x - 1` for `x <= 0` (NaN and `x > 0` give values, but not meaningful ones: NaN gives
+/// `e^-17.5 - 1`, i.e. -1), within
 /// 2 ulp of the exact value (test `expm1_matches_libm`), branch-free so it vectorises on
 /// the host and costs about half of libm's `expm1f` on the Cortex-M7.
 ///
@@ -27,7 +27,9 @@ pub fn expm1_nonpos(x: f32) -> f32 {
     const LN2_LO: f32 = f32::from_bits(0x35bf_be8e); // 1.4286068e-6
                                                      // Adding and subtracting 1.5 * 2^23 rounds to the nearest integer.
     const ROUND: f32 = 12_582_912.0;
-    let x = x.clamp(-17.5, 0.0);
+    // `max` then `min` (not `clamp`, whose NaN rule costs a compare and select on the M7).
+    #[allow(clippy::manual_clamp)]
+    let x = x.max(-17.5).min(0.0);
     let nf = (x * LOG2E + ROUND) - ROUND;
     let r = (x - nf * LN2_HI) - nf * LN2_LO;
     let c = 1.0 / 720.0 + r * (1.0 / 5040.0);

@@ -8,9 +8,12 @@
 /// come out as finite garbage; the loader rejects them in scales.
 #[inline(always)]
 pub fn f16_to_f32(h: u16) -> f32 {
-    // The Cortex-M4/M7 FPU converts in hardware (VCVTB, exact, IEEE format: FPSCR.AHP is 0
-    // after reset and nothing sets it), two instructions instead of five.
-    #[cfg(all(target_arch = "arm", target_abi = "eabihf"))]
+    // Feature `fpu-f16`: the Cortex-M4/M7 FPU converts in hardware (VCVTB, exact, IEEE
+    // format: FPSCR.AHP is 0 after reset and nothing sets it), two instructions instead of
+    // five. A feature, not a cfg on the target: the inline assembly needs the FPU registers,
+    // which rustc only grants with a `target-cpu` that has them (e.g. cortex-m7), and stable
+    // Rust does not expose that as a cfg.
+    #[cfg(all(target_arch = "arm", feature = "fpu-f16"))]
     {
         let r: f32;
         // SAFETY: register-only FPU instructions, no memory, no flags.
@@ -25,12 +28,12 @@ pub fn f16_to_f32(h: u16) -> f32 {
         }
         r
     }
-    #[cfg(not(all(target_arch = "arm", target_abi = "eabihf")))]
+    #[cfg(not(all(target_arch = "arm", feature = "fpu-f16")))]
     f16_to_f32_soft(h)
 }
 
 /// The portable conversion of [`f16_to_f32`].
-#[cfg_attr(all(target_arch = "arm", target_abi = "eabihf"), allow(dead_code))]
+#[cfg_attr(all(target_arch = "arm", feature = "fpu-f16"), allow(dead_code))]
 #[inline(always)]
 fn f16_to_f32_soft(h: u16) -> f32 {
     let h = h as u32;
