@@ -8,6 +8,34 @@
 /// come out as finite garbage; the loader rejects them in scales.
 #[inline(always)]
 pub fn f16_to_f32(h: u16) -> f32 {
+    // Feature `fpu-f16`: the Cortex-M4/M7 FPU converts in hardware (VCVTB, exact, IEEE
+    // format: FPSCR.AHP is 0 after reset and nothing sets it), two instructions instead of
+    // five. A feature, not a cfg on the target: the inline assembly needs the FPU registers,
+    // which rustc only grants with a `target-cpu` that has them (e.g. cortex-m7), and stable
+    // Rust does not expose that as a cfg.
+    #[cfg(all(target_arch = "arm", feature = "fpu-f16"))]
+    {
+        let r: f32;
+        // SAFETY: register-only FPU instructions, no memory, no flags.
+        unsafe {
+            core::arch::asm!(
+                "vmov {s}, {h}",
+                "vcvtb.f32.f16 {s}, {s}",
+                h = in(reg) h as u32,
+                s = out(sreg) r,
+                options(pure, nomem, nostack, preserves_flags),
+            );
+        }
+        r
+    }
+    #[cfg(not(all(target_arch = "arm", feature = "fpu-f16")))]
+    f16_to_f32_soft(h)
+}
+
+/// The portable conversion of [`f16_to_f32`].
+#[cfg_attr(all(target_arch = "arm", feature = "fpu-f16"), allow(dead_code))]
+#[inline(always)]
+fn f16_to_f32_soft(h: u16) -> f32 {
     let h = h as u32;
     let bits = ((h & 0x8000) << 16) | ((h & 0x7fff) << 13);
     // 2^112, exactly.

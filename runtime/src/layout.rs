@@ -53,6 +53,8 @@ impl Layout {
         let gate = 3 * deter;
         qmax = max(max(qmax, flat), max(max(cat, hidden), deter));
         let q_slots = qmax.div_ceil(4);
+        // Pairs (int8): 2 words per 4 values; quads (int4): 4 words per 8, the last 8 padded.
+        let p_slots = 4 * qmax.div_ceil(8);
         // h, z, imagined h, imagined z, three padded inputs, flat, e, cat, two hidden, out,
         // posterior stats, prior stats, two gate vectors, int8 activations, packed pairs.
         let total = 2 * (deter + stoch)
@@ -67,7 +69,7 @@ impl Layout {
             + 4 * stoch
             + 2 * gate
             + q_slots
-            + 2 * q_slots;
+            + p_slots;
         Layout {
             deter,
             stoch,
@@ -80,7 +82,7 @@ impl Layout {
             gate,
             q_slots,
             q_len: q_slots * 4,
-            p_slots: 2 * q_slots,
+            p_slots,
             total,
         }
     }

@@ -16,8 +16,10 @@ pub fn quantize(x: &[f32], q: &mut [i8]) -> f32 {
     };
     for (qi, &xi) in q.iter_mut().zip(x) {
         let v = xi * inv;
-        // Round half away from zero; `as` saturates and maps NaN to 0.
-        *qi = (v + 0.5f32.copysign(v)) as i8;
+        // Round half away from zero; `as` saturates and maps NaN to 0. Through i32 and an
+        // integer clamp this is exactly `as i8`, in fewer instructions on the Cortex-M
+        // (`VCVT` saturates to i32 and maps NaN to 0 by itself, the clamp is one `SSAT`).
+        *qi = ((v + 0.5f32.copysign(v)) as i32).clamp(-128, 127) as i8;
     }
     scale
 }
@@ -29,8 +31,8 @@ pub enum Packing {
     None,
     /// int8 weights: per 4 inputs `(x0, x2) (x1, x3)` ([`crate::dsp::pack_pairs`]).
     Pairs,
-    /// int4 weights: per 8 inputs `(x0, x4) (x2, x6) (x1, x5) (x3, x7)`
-    /// ([`crate::dsp::pack_quads`]).
+    /// int4 weights: per 8 inputs `(x0, x4) (x1, x5) (x2, x6) (x3, x7)`, the last 8
+    /// zero-padded ([`crate::dsp::pack_i4`]).
     Quads,
 }
 
@@ -54,15 +56,25 @@ impl QScratch<'_> {
             _ if !cfg!(any(target_arch = "arm", test)) => 0,
             Packing::None => 0,
             Packing::Pairs => n / 4 * 2,
-            Packing::Quads => n / 8 * 4,
+            Packing::Quads => n.div_ceil(8) * 4,
         }
         .min(self.p.len());
         let (p, _) = self.p.split_at_mut(words);
         match packing {
             Packing::Pairs => crate::dsp::pack_pairs(q, p),
-            Packing::Quads => crate::dsp::pack_quads(q, p),
+            Packing::Quads => crate::dsp::pack_i4(q, p),
             Packing::None => {}
         }
         (q, p, sx)
+    }
+
+    /// Quantises `x` without packing; returns the int8 values, the whole packing buffer
+    /// (for a caller that packs pieces of `q` itself, e.g. conv windows that do not start
+    /// on whole groups of 8) and the scale.
+    pub fn load_unpacked(&mut self, x: &[f32]) -> (&[i8], &mut [u32], f32) {
+        let n = x.len().min(self.q.len());
+        let (q, _) = self.q.split_at_mut(n);
+        let sx = quantize(x, q);
+        (q, &mut *self.p, sx)
     }
 }
