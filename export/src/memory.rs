@@ -1,8 +1,8 @@
 //! Flash, RAM and time estimates for a Cortex-M7 class MCU, from figures measured on the
 //! emulated Cortex-M7 (docs/mcu.md): the firmware besides the model takes up to ~72 KB of
-//! flash, the step's peak stack is ~15 KB, and the paper-size step runs 1.994 instructions
-//! per MAC in int8, 2.73 in int4 (groups of 32) and 2.57 in int4g64 (`scripts/mcu-run`,
-//! QEMU icount). f32 was not run on the MCU; its figure is the faer matvec kernel's 3.77
+//! flash, the step's peak stack is ~15 KB, and the paper-size step runs 1.816 instructions
+//! per MAC in int8, 1.836 in int4 (groups of 32) and 1.774 in int4g64 (`scripts/mcu-run`,
+//! QEMU icount, 2026-12-14). f32 was not run on the MCU; its figure is the faer matvec kernel's 3.77
 //! instructions per MAC.
 
 use vxs_runtime::{Model, Precision};
@@ -39,9 +39,9 @@ impl McuEstimate {
     /// The estimate for a loaded model whose file is `file_len` bytes.
     pub fn new(model: &Model<'_>, file_len: usize) -> Self {
         let ipm = match model.precision() {
-            Precision::Int8 => 1.994,
-            Precision::Int4 => 2.73,
-            Precision::Int4G64 => 2.57,
+            Precision::Int8 => 1.816,
+            Precision::Int4 => 1.836,
+            Precision::Int4G64 => 1.774,
             _ => 3.77,
         };
         let macs = model.macs_per_step();
