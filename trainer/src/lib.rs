@@ -5,6 +5,7 @@ pub mod baselines;
 pub mod checkpoint;
 pub mod cli;
 pub mod config;
+pub mod experiment;
 pub mod figure;
 pub mod interrupt;
 pub mod metrics;

@@ -35,6 +35,29 @@ pub fn resolve_config(preset: &str, user: Option<&str>) -> Result<Config, Config
     Config::resolve(preset, &overlays)
 }
 
+/// The configuration a fresh `vxs train --agent {sac,td3}` run starts from: preset `preset`,
+/// its off-policy overlay, the TOML file `config` (if any), master seed `seed` and
+/// `off_policy.algo` set to `algo` (`off_policy.total_steps` is the preset's; `--steps`
+/// overrides it afterwards).
+pub fn run_config(
+    algo: Algo,
+    preset: &str,
+    config: Option<&Path>,
+    seed: u64,
+) -> Result<Config, BaselineError> {
+    let user = match config {
+        Some(p) => Some(std::fs::read_to_string(p).map_err(|source| CliError::Io {
+            path: p.to_path_buf(),
+            source,
+        })?),
+        None => None,
+    };
+    let mut cfg = resolve_config(preset, user.as_deref())?;
+    cfg.seed = seed;
+    cfg.off_policy.algo = algo.name().into();
+    Ok(cfg)
+}
+
 /// Trains `algo` on `env` into `out` (`out/checkpoint/`, `out/log.jsonl`, `out/curves.png`,
 /// `out/config.toml`). `steps` overrides `off_policy.total_steps` (also on `resume`);
 /// `config` is a TOML overlay file; with `resume` the saved config is used and `preset`,
@@ -63,16 +86,7 @@ pub fn train_cli(
         }
         t
     } else {
-        let user = match config {
-            Some(p) => Some(std::fs::read_to_string(p).map_err(|source| CliError::Io {
-                path: p.to_path_buf(),
-                source,
-            })?),
-            None => None,
-        };
-        let mut cfg = resolve_config(preset, user.as_deref())?;
-        cfg.seed = seed;
-        OffPolicyTrainer::new(cfg, algo)?
+        OffPolicyTrainer::new(run_config(algo, preset, config, seed)?, algo)?
     };
     if let Some(s) = steps {
         t.config.off_policy.total_steps = s;

@@ -3,6 +3,7 @@
 pub mod bench;
 pub mod compare;
 pub mod eval;
+pub mod experiment;
 pub mod imagination;
 pub mod render;
 pub mod train;
@@ -53,6 +54,11 @@ pub enum Command {
     ///
     /// Example: vxs imagination --checkpoint runs/main/train/best --env simple --out runs/imag
     Imagination(imagination::ImaginationArgs),
+    /// Train and evaluate every agent of the paper's experiments (suites main, ablation,
+    /// robustness, efficiency) and write their tables as markdown and JSON; resumable.
+    ///
+    /// Example: vxs experiment --suite main --budget 30000 --seeds 3 --out runs/exp
+    Experiment(experiment::ExperimentArgs),
     /// Train or evaluate the world model alone (data from a classical policy).
     ///
     /// Example: vxs world-model train --env complex --policy random --steps 20000 --out runs/wm
@@ -152,6 +158,10 @@ pub enum CliError {
     /// World-model training or evaluation.
     #[error(transparent)]
     WorldModel(Box<world_model::WmCliError>),
+    /// `vxs experiment`: a bad flag, a run or evaluation directory that does not match the
+    /// request, a failed run.
+    #[error("experiment: {0}")]
+    Experiment(String),
     /// A benchmark failed.
     #[error("bench: {0}")]
     Bench(String),
@@ -189,6 +199,7 @@ pub fn run(cli: Cli) -> Result<(), CliError> {
         Command::Render(a) => render::run(&a),
         Command::Train(a) => train::run(&a),
         Command::Compare(a) => compare::run(&a),
+        Command::Experiment(a) => experiment::run(&a),
         Command::WorldModel(a) => world_model::run(&a),
         Command::Imagination(a) => imagination::run(&a),
         Command::Bench(a) => bench::run(&a),

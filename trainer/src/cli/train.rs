@@ -65,6 +65,48 @@ fn other(e: impl std::fmt::Display) -> CliError {
     WmCliError::Other(e.to_string()).into()
 }
 
+/// The configuration a fresh run of `a` starts from and saves (every `vxs train` flag
+/// applied, `--steps` included), for either agent kind; `--resume` is ignored. The
+/// experiment runner compares it with a run directory's saved config before adopting it.
+pub fn fresh_config(a: &TrainArgs) -> Result<Config, CliError> {
+    match a.agent.as_str() {
+        "dreamer" => resolve(a),
+        name => {
+            check_baseline_flags(a)?;
+            let algo = parse_algo(name)?;
+            let mut cfg =
+                crate::baselines::cli::run_config(algo, &a.preset, a.config.as_deref(), a.seed)
+                    .map_err(other)?;
+            if let Some(s) = a.steps {
+                cfg.off_policy.total_steps = s;
+            }
+            Ok(cfg)
+        }
+    }
+}
+
+fn parse_algo(name: &str) -> Result<crate::baselines::Algo, CliError> {
+    name.parse().map_err(|_| {
+        other(format!(
+            "unknown --agent `{name}` (expected dreamer, sac or td3)"
+        ))
+    })
+}
+
+fn check_baseline_flags(a: &TrainArgs) -> Result<(), CliError> {
+    let ablation = a.no_curiosity
+        || a.deterministic
+        || a.no_recurrent
+        || a.beta.is_some()
+        || a.horizon.is_some();
+    if ablation {
+        return Err(other(
+            "the ablation flags apply to --agent dreamer only".to_string(),
+        ));
+    }
+    Ok(())
+}
+
 fn resolve(a: &TrainArgs) -> Result<Config, CliError> {
     let mut cfg = super::resolve_config(&a.preset, a.config.as_deref())?;
     cfg.seed = a.seed;
@@ -120,21 +162,8 @@ pub fn run(a: &TrainArgs) -> Result<(), CliError> {
     match a.agent.as_str() {
         "dreamer" => {}
         name => {
-            let algo: crate::baselines::Algo = name.parse().map_err(|_| {
-                other(format!(
-                    "unknown --agent `{name}` (expected dreamer, sac or td3)"
-                ))
-            })?;
-            let ablation = a.no_curiosity
-                || a.deterministic
-                || a.no_recurrent
-                || a.beta.is_some()
-                || a.horizon.is_some();
-            if ablation {
-                return Err(other(
-                    "the ablation flags apply to --agent dreamer only".to_string(),
-                ));
-            }
+            let algo = parse_algo(name)?;
+            check_baseline_flags(a)?;
             return crate::baselines::train_cli(
                 algo,
                 &a.env,
