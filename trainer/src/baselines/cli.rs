@@ -45,13 +45,7 @@ pub fn run_config(
     config: Option<&Path>,
     seed: u64,
 ) -> Result<Config, BaselineError> {
-    let user = match config {
-        Some(p) => Some(std::fs::read_to_string(p).map_err(|source| CliError::Io {
-            path: p.to_path_buf(),
-            source,
-        })?),
-        None => None,
-    };
+    let user = crate::cli::read_overlay(config)?;
     let mut cfg = resolve_config(preset, user.as_deref())?;
     cfg.seed = seed;
     cfg.off_policy.algo = algo.name().into();

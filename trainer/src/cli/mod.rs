@@ -175,18 +175,24 @@ pub enum CliError {
     },
 }
 
+/// The text of the `--config` overlay file, if one was given.
+pub fn read_overlay(config: Option<&std::path::Path>) -> Result<Option<String>, CliError> {
+    config
+        .map(|p| {
+            std::fs::read_to_string(p).map_err(|source| CliError::Io {
+                path: p.to_path_buf(),
+                source,
+            })
+        })
+        .transpose()
+}
+
 /// The preset `preset` with the TOML file `config` (if any) overlaid on it.
 pub fn resolve_config(
     preset: &str,
     config: Option<&std::path::Path>,
 ) -> Result<crate::config::Config, CliError> {
-    let text = match config {
-        Some(p) => Some(std::fs::read_to_string(p).map_err(|source| CliError::Io {
-            path: p.to_path_buf(),
-            source,
-        })?),
-        None => None,
-    };
+    let text = read_overlay(config)?;
     let overlays: Vec<(&str, &str)> = text.iter().map(|t| ("--config", t.as_str())).collect();
     crate::config::Config::resolve(preset, &overlays)
         .map_err(|e| world_model::WmCliError::from(e).into())
