@@ -3,6 +3,7 @@
 pub mod bench;
 pub mod compare;
 pub mod eval;
+pub mod experiment;
 pub mod imagination;
 pub mod render;
 pub mod train;
@@ -53,6 +54,11 @@ pub enum Command {
     ///
     /// Example: vxs imagination --checkpoint runs/main/train/best --env simple --out runs/imag
     Imagination(imagination::ImaginationArgs),
+    /// Train and evaluate every agent of the paper's experiments (suites main, ablation,
+    /// robustness, efficiency) and write their tables as markdown and JSON; resumable.
+    ///
+    /// Example: vxs experiment --suite main --budget 30000 --seeds 3 --out runs/exp
+    Experiment(experiment::ExperimentArgs),
     /// Train or evaluate the world model alone (data from a classical policy).
     ///
     /// Example: vxs world-model train --env complex --policy random --steps 20000 --out runs/wm
@@ -152,6 +158,10 @@ pub enum CliError {
     /// World-model training or evaluation.
     #[error(transparent)]
     WorldModel(Box<world_model::WmCliError>),
+    /// `vxs experiment`: a bad flag, a run or evaluation directory that does not match the
+    /// request, a failed run.
+    #[error("experiment: {0}")]
+    Experiment(String),
     /// A benchmark failed.
     #[error("bench: {0}")]
     Bench(String),
@@ -165,18 +175,24 @@ pub enum CliError {
     },
 }
 
+/// The text of the `--config` overlay file, if one was given.
+pub fn read_overlay(config: Option<&std::path::Path>) -> Result<Option<String>, CliError> {
+    config
+        .map(|p| {
+            std::fs::read_to_string(p).map_err(|source| CliError::Io {
+                path: p.to_path_buf(),
+                source,
+            })
+        })
+        .transpose()
+}
+
 /// The preset `preset` with the TOML file `config` (if any) overlaid on it.
 pub fn resolve_config(
     preset: &str,
     config: Option<&std::path::Path>,
 ) -> Result<crate::config::Config, CliError> {
-    let text = match config {
-        Some(p) => Some(std::fs::read_to_string(p).map_err(|source| CliError::Io {
-            path: p.to_path_buf(),
-            source,
-        })?),
-        None => None,
-    };
+    let text = read_overlay(config)?;
     let overlays: Vec<(&str, &str)> = text.iter().map(|t| ("--config", t.as_str())).collect();
     crate::config::Config::resolve(preset, &overlays)
         .map_err(|e| world_model::WmCliError::from(e).into())
@@ -189,6 +205,7 @@ pub fn run(cli: Cli) -> Result<(), CliError> {
         Command::Render(a) => render::run(&a),
         Command::Train(a) => train::run(&a),
         Command::Compare(a) => compare::run(&a),
+        Command::Experiment(a) => experiment::run(&a),
         Command::WorldModel(a) => world_model::run(&a),
         Command::Imagination(a) => imagination::run(&a),
         Command::Bench(a) => bench::run(&a),
