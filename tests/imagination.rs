@@ -38,7 +38,7 @@ fn windows_cover_the_real_episode_and_start_from_the_real_action() {
     for (i, &seed) in seeds.iter().enumerate() {
         let (m, _) = run_episode(&mut env(), &mut policy, seed).unwrap();
         let ws: Vec<_> = r1.windows.iter().filter(|w| w.episode == i).collect();
-        assert_eq!(ws.len(), m.steps as usize, "one window per step");
+        assert_eq!(ws.len(), m.steps, "one window per step");
         let sum: f64 = ws.iter().map(|w| w.real_extrinsic).sum();
         assert!(
             (sum - m.ret).abs() < 1e-3 * m.ret.abs().max(1.0),
