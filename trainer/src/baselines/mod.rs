@@ -126,6 +126,18 @@ impl Transitions {
     }
 }
 
+/// An Adam over the parameters whose names start with one of `prefixes`, with learning rate
+/// `lr` and gradient-norm clip `clip` (SAC's and TD3's optimisers).
+pub fn adam(varmap: &VarMap, lr: f64, clip: f64, prefixes: &[&str]) -> Result<crate::nn::Adam> {
+    let cfg = crate::nn::AdamConfig {
+        lr,
+        clip_norm: clip,
+        ..crate::nn::AdamConfig::default()
+    };
+    let owned: Vec<String> = prefixes.iter().map(|p| p.to_string()).collect();
+    crate::nn::Adam::new_filtered(varmap, cfg, move |n| owned.iter().any(|p| n.starts_with(p)))
+}
+
 /// `target = tau * online + (1 - tau) * target` for every variable named `online.*` in
 /// `varmap`, its target being `target.*` (`tau = 1` copies).
 pub fn polyak(varmap: &VarMap, online: &str, target: &str, tau: f64) -> Result<()> {

@@ -5,10 +5,10 @@
 //! Parameters (docs/tensor-names.md): `sac.enc.*`, `sac.enc_target.*`, `sac.actor.*`,
 //! `sac.q1.*`, `sac.q2.*`, `sac.q1_target.*`, `sac.q2_target.*`, `sac.log_alpha`.
 
-use super::{polyak, scalar, Agent, QNet, Terms, Transitions, Update};
+use super::{adam, polyak, scalar, Agent, QNet, Terms, Transitions, Update};
 use crate::checkpoint::{Checkpoint, CheckpointError};
 use crate::config::SacConfig;
-use crate::nn::{he_init, mlp, Adam, AdamConfig, ConvOps, Mlp, StepOutcome};
+use crate::nn::{he_init, mlp, Adam, ConvOps, Mlp, StepOutcome};
 use crate::rng::{normal, Rng};
 use crate::wm::Encoder;
 use candle_core::{Result, Tensor, Var};
@@ -90,16 +90,6 @@ pub struct Sac {
     critic_opt: Adam,
     actor_opt: Adam,
     alpha_opt: Adam,
-}
-
-fn adam(varmap: &VarMap, lr: f64, clip: f64, prefixes: &[&str]) -> Result<Adam> {
-    let cfg = AdamConfig {
-        lr,
-        clip_norm: clip,
-        ..AdamConfig::default()
-    };
-    let owned: Vec<String> = prefixes.iter().map(|p| p.to_string()).collect();
-    Adam::new_filtered(varmap, cfg, move |n| owned.iter().any(|p| n.starts_with(p)))
 }
 
 impl Sac {

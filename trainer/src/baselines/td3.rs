@@ -5,10 +5,10 @@
 //! Parameters (docs/tensor-names.md): `td3.enc.*`, `td3.enc_target.*`, `td3.actor.*`,
 //! `td3.actor_target.*`, `td3.q1.*`, `td3.q2.*`, `td3.q1_target.*`, `td3.q2_target.*`.
 
-use super::{polyak, scalar, Agent, QNet, Terms, Transitions, Update};
+use super::{adam, polyak, scalar, Agent, QNet, Terms, Transitions, Update};
 use crate::checkpoint::{Checkpoint, CheckpointError};
 use crate::config::Td3Config;
-use crate::nn::{he_init, mlp, Adam, AdamConfig, ConvOps, Mlp, StepOutcome};
+use crate::nn::{he_init, mlp, Adam, ConvOps, Mlp, StepOutcome};
 use crate::rng::{normal, Rng};
 use crate::wm::Encoder;
 use candle_core::{Result, Tensor};
@@ -60,16 +60,6 @@ const TARGETS: [(&str, &str); 4] = [
     ("td3.q1", "td3.q1_target"),
     ("td3.q2", "td3.q2_target"),
 ];
-
-fn adam(varmap: &VarMap, lr: f64, clip: f64, prefixes: &[&str]) -> Result<Adam> {
-    let cfg = AdamConfig {
-        lr,
-        clip_norm: clip,
-        ..AdamConfig::default()
-    };
-    let owned: Vec<String> = prefixes.iter().map(|p| p.to_string()).collect();
-    Adam::new_filtered(varmap, cfg, move |n| owned.iter().any(|p| n.starts_with(p)))
-}
 
 impl Td3 {
     /// Builds every network into the (empty) `varmap`, He-initialises them from `rng` and
