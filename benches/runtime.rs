@@ -13,11 +13,19 @@ use std::time::Instant;
 use criterion::{criterion_group, Criterion};
 use vxs_runtime::{Arch, Heads, Model, ModelWriter, Policy, Precision};
 
-/// Peak MACs per cycle assumed for this host's core (AVX2 + FMA: 2 x 8 f32 FMA per cycle;
-/// int8 via 16-bit multiply-add: 2 x 16 per cycle).
+/// Peak MACs per cycle assumed for this host's core: f32 with AVX2 + FMA, 2 x 8 FMA per
+/// cycle; integer with AVX-512 VNNI (the kernel the runtime then uses), 2 x 64 `VPDPBUSD`
+/// MACs per cycle (two 512-bit ports, the most any such core has, so the floor is not
+/// flattering), else AVX2's 16-bit multiply-add, 2 x 16 per cycle.
 fn peak_macs_per_cycle(p: Precision) -> f64 {
+    #[cfg(target_arch = "x86_64")]
+    let vnni =
+        std::is_x86_feature_detected!("avx512vnni") && std::is_x86_feature_detected!("avx512bw");
+    #[cfg(not(target_arch = "x86_64"))]
+    let vnni = false;
     match p {
         Precision::F32 => 16.0,
+        _ if vnni => 128.0,
         _ => 32.0,
     }
 }

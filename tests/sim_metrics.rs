@@ -1,6 +1,6 @@
 //! Metrics on a constructed trajectory and the aggregation.
 
-use vxs_trainer::metrics::{mean_ci95, t975, EpisodeRecorder, Summary};
+use vxs_trainer::metrics::{mean_ci95, t975, EpisodeRecorder, Summary, EES_MIN_PATH_M};
 
 #[test]
 fn metrics_of_a_constructed_trajectory() {
@@ -25,13 +25,16 @@ fn metrics_of_a_constructed_trajectory() {
 }
 
 #[test]
-fn standing_still_has_zero_evenness_and_efficiency() {
+fn standing_still_has_zero_evenness_and_a_floored_efficiency() {
     let mut r = EpisodeRecorder::default();
     r.start_at([0.5, 0.5], [0.0, 0.0]);
     r.record_raw(-0.01, [0.5, 0.5], false);
     r.set_explored(3.0, 0.1);
     let m = r.metrics();
-    assert_eq!((m.eqs, m.ees), (0.0, 0.0));
+    // EES divides by at least EES_MIN_PATH_M: 3 m^2 over a 1 m floor, not 3 / 0.
+    assert_eq!((m.eqs, m.ees), (0.0, 3.0 / EES_MIN_PATH_M));
+    r.record_raw(-0.01, [0.5, 0.5 + 1e-7], false);
+    assert_eq!(r.metrics().ees, 3.0 / EES_MIN_PATH_M);
 }
 
 #[test]

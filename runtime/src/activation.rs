@@ -30,7 +30,8 @@ pub fn expm1_nonpos(x: f32) -> f32 {
     // `max` then `min` (not `clamp`, whose NaN rule costs a compare and select on the M7).
     #[allow(clippy::manual_clamp)]
     let x = x.max(-17.5).min(0.0);
-    let nf = (x * LOG2E + ROUND) - ROUND;
+    let t = x * LOG2E + ROUND;
+    let nf = t - ROUND;
     let r = (x - nf * LN2_HI) - nf * LN2_LO;
     let c = 1.0 / 720.0 + r * (1.0 / 5040.0);
     let c = 1.0 / 120.0 + r * c;
@@ -38,13 +39,35 @@ pub fn expm1_nonpos(x: f32) -> f32 {
     let c = 1.0 / 6.0 + r * c;
     let c = 0.5 + r * c;
     let p = r + (r * r) * c;
-    // nf is in [-26, 0], so 2^n is a normal f32.
-    let s = f32::from_bits(((nf as i32 + 127) as u32) << 23);
+    // `t` is 1.5 * 2^23 + n with one unit per ulp, so its low mantissa bits hold n in two's
+    // complement: integer ops only (an `nf as i32` cast saturates, which costs compares and
+    // selects per element and keeps the host from vectorising). n is in [-26, 0], so 2^n is
+    // a normal f32.
+    let n = t.to_bits().wrapping_sub(ROUND.to_bits());
+    let s = f32::from_bits(n.wrapping_add(127) << 23);
     s * p + (s - 1.0)
 }
 
 /// ELU over a slice, in place.
 pub fn elu_inplace(xs: &mut [f32]) {
+    // x86-64 hosts with `std`: the same loop compiled for AVX2 (8 lanes instead of SSE2's
+    // 4). Rust never contracts `a * b + c` into an FMA, so the values are bit-identical.
+    #[cfg(all(feature = "std", target_arch = "x86_64"))]
+    if std::is_x86_feature_detected!("avx2") {
+        // SAFETY: the CPU supports AVX2, checked just above.
+        return unsafe { elu_inplace_avx2(xs) };
+    }
+    elu_slice(xs);
+}
+
+#[cfg(all(feature = "std", target_arch = "x86_64"))]
+#[target_feature(enable = "avx2")]
+unsafe fn elu_inplace_avx2(xs: &mut [f32]) {
+    elu_slice(xs);
+}
+
+#[inline(always)]
+fn elu_slice(xs: &mut [f32]) {
     for x in xs {
         *x = elu(*x);
     }
@@ -119,5 +142,27 @@ mod tests {
         assert_eq!(elu(f32::NEG_INFINITY), -1.0);
         assert_eq!(elu(f32::NAN), 0.0);
         assert!((elu(-1.0) - (-0.632_120_56)).abs() < 1e-7);
+    }
+
+    #[test]
+    fn slice_elu_equals_scalar_elu_bit_for_bit() {
+        // The host's vectorised copy must give what the MCU's scalar loop gives.
+        let mut s = 7u32;
+        let xs: Vec<f32> = (0..4099)
+            .map(|i| match i % 97 {
+                0 => f32::NAN,
+                1 => f32::NEG_INFINITY,
+                2 => -0.0,
+                _ => {
+                    s = s.wrapping_mul(1_664_525).wrapping_add(1_013_904_223);
+                    (s >> 8) as f32 / (1u32 << 24) as f32 * 40.0 - 30.0
+                }
+            })
+            .collect();
+        let mut ys = xs.clone();
+        elu_inplace(&mut ys);
+        for (x, y) in xs.iter().zip(&ys) {
+            assert_eq!(y.to_bits(), elu(*x).to_bits(), "at {x}");
+        }
     }
 }

@@ -42,6 +42,8 @@ mod model;
 mod policy;
 mod quant;
 mod scan;
+#[cfg(all(feature = "std", target_arch = "x86_64"))]
+mod vnni;
 #[cfg(feature = "std")]
 pub mod writer;
 

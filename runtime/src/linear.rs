@@ -137,13 +137,20 @@ impl<'a> Linear<'a> {
     /// packing in this layer's [`Linear::packing`] (int8: used when it covers every whole
     /// group of four inputs; int4: every group of eight, the last zero-padded; else empty).
     pub fn forward_q(&self, xq: &[i8], xp: &[u32], sx: f32, y: &mut [f32]) -> usize {
-        // Hosts built with `std` pick an AVX2 copy of the same loops at run time (integer
+        // Hosts built with `std` pick an AVX-512 VNNI or AVX2 kernel at run time (integer
         // sums are exact, so the result is bit-identical).
         #[cfg(all(feature = "std", target_arch = "x86_64"))]
         if std::is_x86_feature_detected!("avx2") {
             if let Weights::Int8 { q, scales } = self.w {
-                // SAFETY: the CPU supports AVX2, checked just above.
-                if xq.len() == self.cols && unsafe { crate::avx2::matvec_i8(q, xq, y) } {
+                let done = xq.len() == self.cols
+                    && if crate::vnni::supported() {
+                        // SAFETY: the CPU supports AVX-512 F/BW/VNNI, checked just above.
+                        unsafe { crate::vnni::matvec_i8(q, xq, y) }
+                    } else {
+                        // SAFETY: the CPU supports AVX2, checked above.
+                        unsafe { crate::avx2::matvec_i8(q, xq, y) }
+                    };
+                if done {
                     for ((yo, &s), &b) in y.iter_mut().zip(scales).zip(self.b) {
                         *yo = *yo * (s * sx) + b;
                     }

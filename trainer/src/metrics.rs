@@ -25,7 +25,7 @@ pub struct EpisodeMetrics {
     pub coverage: f64,
     /// Distance driven (m).
     pub path_length_m: f64,
-    /// Exploration efficiency: `explored_m2 / path_length_m` (0 when the robot never moved).
+    /// Exploration efficiency: `explored_m2 / max(path_length_m, EES_MIN_PATH_M)`.
     pub ees: f64,
     /// Exploration quality: `explored_m2 x evenness` of the 1 m visit counts.
     pub eqs: f64,
@@ -118,6 +118,12 @@ impl From<&EpisodeMetrics> for MetricValues {
     }
 }
 
+/// Floor on the path length in EES (m). Without it a policy that turns on the spot divides
+/// the area of its first scan by a path near 0 (a TD3 run scored 3.4e7). One metre is the
+/// order of one second of driving; for any episode that drives farther, EES is SPEC's
+/// `explored_m2 / path_length_m` unchanged.
+pub const EES_MIN_PATH_M: f64 = 1.0;
+
 /// Accumulates one episode from the steps of an env.
 #[derive(Debug, Clone, Default)]
 pub struct EpisodeRecorder {
@@ -207,11 +213,7 @@ impl EpisodeRecorder {
             explored_m2: self.explored_m2,
             coverage: self.coverage,
             path_length_m: self.path,
-            ees: if self.path > 1e-9 {
-                self.explored_m2 / self.path
-            } else {
-                0.0
-            },
+            ees: self.explored_m2 / self.path.max(EES_MIN_PATH_M),
             eqs: self.explored_m2 * self.evenness(),
             collision: self.collision,
             steps: self.steps,
