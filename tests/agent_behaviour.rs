@@ -51,14 +51,21 @@ struct Setup {
 }
 
 fn setup(slow_critic: bool) -> Setup {
+    setup_with(slow_critic, "fast")
+}
+
+fn setup_with(slow_critic: bool, conv_op: &str) -> Setup {
     let dev = Device::Cpu;
     let mut cfg = Config::preset("debug").unwrap();
     cfg.agent.slow_critic = slow_critic;
+    cfg.world_model.conv_op = conv_op.into();
     cfg.agent.horizon = 4;
     let varmap = VarMap::new();
     let vb = VarBuilder::from_varmap(&varmap, DType::F32, &dev);
     let wm = WorldModel::new(&cfg.arch, &cfg.world_model, vb.clone()).unwrap();
-    let beh = Behaviour::new(&cfg.arch, &cfg.agent, &varmap, vb).unwrap();
+    let beh = Behaviour::new(&cfg.arch, &cfg.agent, &varmap, vb)
+        .unwrap()
+        .with_ops(vxs_trainer::wm::conv_op(conv_op).unwrap());
     let mut rng = seeded(11);
     he_init(&varmap, &mut rng).unwrap();
     beh.after_init().unwrap();
@@ -165,4 +172,48 @@ fn an_update_changes_only_the_actor_and_the_critics() {
         }
     }
     assert!(s.beh.return_scale > 0.0);
+}
+
+/// The fast ops (faer linear, fused GRU gates, fused ELU) give the plain candle ops'
+/// behaviour losses and gradients: same weights, same start states, same noise.
+#[test]
+fn fast_ops_give_the_plain_behaviour_losses() {
+    let run = |op: &str| {
+        let s = setup_with(true, op);
+        let l = s.beh.losses(&s.wm, &s.start, &mut seeded(2)).unwrap();
+        let grads = l.actor.backward().unwrap();
+        let data = s.varmap.data().lock().unwrap();
+        let mut g: Vec<(String, Vec<f32>)> = data
+            .iter()
+            .filter_map(|(k, v)| {
+                let t = grads.get(v.as_tensor())?;
+                Some((k.clone(), t.flatten_all().unwrap().to_vec1().unwrap()))
+            })
+            .collect();
+        g.sort_by(|a, b| a.0.cmp(&b.0));
+        (l.terms, g)
+    };
+    let (plain, gp) = run("plain");
+    let (fast, gf) = run("fast");
+    assert_eq!(
+        plain.keys().collect::<Vec<_>>(),
+        fast.keys().collect::<Vec<_>>()
+    );
+    for (k, p) in &plain {
+        let f = fast[k];
+        assert!(
+            (p - f).abs() <= 1e-4 * (1.0 + p.abs()),
+            "{k}: plain {p} fast {f}"
+        );
+    }
+    assert_eq!(gp.len(), gf.len());
+    assert!(!gp.is_empty());
+    for ((name, p), (_, f)) in gp.iter().zip(&gf) {
+        let scale = p.iter().fold(0f32, |m, v| m.max(v.abs())).max(1e-6);
+        let max = p.iter().zip(f).fold(0f32, |m, (a, b)| m.max((a - b).abs()));
+        assert!(
+            max <= 1e-3 * scale,
+            "{name}: max gradient difference {max} (scale {scale})"
+        );
+    }
 }

@@ -4,7 +4,7 @@
 //! pre-activation with `std = softplus(.) + actor_min_std` (docs/tensor-names.md). At
 //! deployment the action is `tanh(mean)`.
 
-use crate::nn::{mlp, Mlp};
+use crate::nn::{mlp, ConvOps, Mlp};
 use crate::rng::{normal, Rng};
 use crate::wm::dist::softplus;
 use candle_core::{Result, Tensor, D};
@@ -44,6 +44,12 @@ impl Actor {
             action,
             min_std: arch.actor_min_std as f64,
         })
+    }
+
+    /// The same actor with its layers computed by `ops`.
+    pub fn with_ops(mut self, ops: ConvOps) -> Self {
+        self.net = self.net.with_ops(ops);
+        self
     }
 
     /// Pre-tanh mean and std, each `[N, action]`, for states `[N, state]`.

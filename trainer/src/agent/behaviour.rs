@@ -122,6 +122,15 @@ impl Behaviour {
         })
     }
 
+    /// The same networks computed by `ops` (the world model's `conv_op` set; the weights
+    /// are shared, only the implementation of the layers changes).
+    pub fn with_ops(mut self, ops: crate::nn::ConvOps) -> Self {
+        self.actor = self.actor.with_ops(ops);
+        self.critic = self.critic.with_ops(ops);
+        self.critic_target = self.critic_target.with_ops(ops);
+        self
+    }
+
     /// After He initialisation: shrinks the actor's output layer by `actor_out_scale` and
     /// copies the critic into the slow critic.
     pub fn after_init(&self) -> Result<()> {

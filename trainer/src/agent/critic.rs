@@ -1,6 +1,6 @@
 //! The critic `V(s)`: an MLP on the model state with one output (`critic.*`).
 
-use crate::nn::{mlp, Mlp};
+use crate::nn::{mlp, ConvOps, Mlp};
 use candle_core::{Result, Tensor, D};
 use candle_nn::VarBuilder;
 use vxs_runtime::Arch;
@@ -22,6 +22,13 @@ impl Critic {
             vb,
         )?;
         Ok(Self { net })
+    }
+
+    /// The same critic with its layers computed by `ops`.
+    pub fn with_ops(self, ops: ConvOps) -> Self {
+        Self {
+            net: self.net.with_ops(ops),
+        }
     }
 
     /// Values `[..]` of states `[.., state]`.

@@ -92,7 +92,8 @@ fn build(config: &Config, device: &Device) -> Result<(VarMap, WorldModel, Behavi
     let varmap = VarMap::new();
     let vb = VarBuilder::from_varmap(&varmap, DType::F32, device);
     let model = WorldModel::new(&config.arch, &config.world_model, vb.clone())?;
-    let behaviour = Behaviour::new(&config.arch, &config.agent, &varmap, vb)?;
+    let behaviour = Behaviour::new(&config.arch, &config.agent, &varmap, vb)?
+        .with_ops(crate::wm::conv_op(&config.world_model.conv_op)?);
     Ok((varmap, model, behaviour))
 }
 

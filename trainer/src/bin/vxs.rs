@@ -13,8 +13,12 @@ static GLOBAL: mimalloc::MiMalloc = mimalloc::MiMalloc;
 fn main() -> ExitCode {
     vxs_trainer::tuning::configure_threads();
     let cli = vxs_trainer::cli::Cli::parse();
-    if matches!(cli.command, vxs_trainer::cli::Command::Train(_)) {
-        // Training checkpoints and stops on Ctrl-C / SIGTERM instead of dying mid-round.
+    if matches!(
+        cli.command,
+        vxs_trainer::cli::Command::Train(_) | vxs_trainer::cli::Command::Experiment(_)
+    ) {
+        // Training (alone or inside a suite) checkpoints and stops on Ctrl-C / SIGTERM
+        // instead of dying mid-round.
         if let Err(e) = vxs_trainer::interrupt::install() {
             eprintln!("warning: {e}");
         }

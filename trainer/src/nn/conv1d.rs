@@ -108,7 +108,8 @@ fn elu_plain(x: &Tensor) -> Result<Tensor> {
     x.elu(1.0)
 }
 
-/// The implementations of the conv VAE's hot ops, swapped as a set (`world_model.conv_op`).
+/// The implementations of the trainer's hot ops, swapped as a set (`world_model.conv_op`):
+/// the conv VAE's convolutions, ELU, fully connected layers and the GRU's gates.
 #[derive(Clone, Copy, Debug)]
 pub struct ConvOps {
     /// Circular convolution with a stride.
@@ -117,7 +118,17 @@ pub struct ConvOps {
     pub upsample_conv: ConvFn,
     /// ELU with alpha 1.
     pub elu: fn(&Tensor) -> Result<Tensor>,
+    /// The GRU cell after its matmuls (`crate::ops::gru::gru_gates`' contract).
+    pub gru_gates: GatesFn,
+    /// `(x [R, I], weight [O, I], bias [O]) -> x W^T + b` (`crate::ops::linear::linear`).
+    pub linear: LinearFn,
 }
+
+/// `(x [R, I], weight [O, I], bias [O]) -> [R, O]`.
+pub type LinearFn = fn(&Tensor, &Tensor, &Tensor) -> Result<Tensor>;
+
+/// `(gi [N, 3H], gh [N, 3H], h [N, H]) -> h' [N, H]`.
+pub type GatesFn = fn(&Tensor, &Tensor, &Tensor) -> Result<Tensor>;
 
 impl ConvOps {
     /// Plain candle ops (the reference).
@@ -125,6 +136,8 @@ impl ConvOps {
         conv: conv1d_circular,
         upsample_conv: upsample_conv1d_circular,
         elu: elu_plain,
+        gru_gates: crate::ops::gru::gru_gates_plain,
+        linear: crate::ops::linear::linear_plain,
     };
 }
 

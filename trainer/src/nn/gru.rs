@@ -1,7 +1,9 @@
 //! GRU cell in PyTorch's layout and gate order (r, u, n).
 
 use candle_core::{Result, Tensor};
-use candle_nn::{ops::sigmoid, Init, VarBuilder};
+use candle_nn::{Init, VarBuilder};
+
+use super::{ConvOps, GatesFn, LinearFn};
 
 /// A GRU cell: `r = s(W_ir x + b_ir + W_hr h + b_hr)`, `u = s(W_iu x + b_iu + W_hu h + b_hu)`,
 /// `n = tanh(W_in x + b_in + r * (W_hn h + b_hn))`, `h' = (1 - u) * n + u * h`.
@@ -12,6 +14,8 @@ pub struct Gru {
     bias_ih: Tensor,
     bias_hh: Tensor,
     hidden: usize,
+    gates: GatesFn,
+    linear: LinearFn,
 }
 
 impl Gru {
@@ -29,7 +33,17 @@ impl Gru {
             bias_ih,
             bias_hh,
             hidden,
+            gates: crate::ops::gru::gru_gates_plain,
+            linear: crate::ops::linear::linear_plain,
         })
+    }
+
+    /// The same cell with its matmuls and gate arithmetic computed by `ops` (e.g. the
+    /// faer-backed linear and the fused gates).
+    pub fn with_ops(mut self, ops: ConvOps) -> Self {
+        self.gates = ops.gru_gates;
+        self.linear = ops.linear;
+        self
     }
 
     /// Width of the hidden state.
@@ -39,18 +53,9 @@ impl Gru {
 
     /// One step: `x [N, I]`, `h [N, H]` -> `h' [N, H]`.
     pub fn forward(&self, x: &Tensor, h: &Tensor) -> Result<Tensor> {
-        let hd = self.hidden;
-        let gi = x
-            .matmul(&self.weight_ih.t()?)?
-            .broadcast_add(&self.bias_ih)?;
-        let gh = h
-            .matmul(&self.weight_hh.t()?)?
-            .broadcast_add(&self.bias_hh)?;
-        let r = sigmoid(&(gi.narrow(1, 0, hd)? + gh.narrow(1, 0, hd)?)?)?;
-        let u = sigmoid(&(gi.narrow(1, hd, hd)? + gh.narrow(1, hd, hd)?)?)?;
-        let n = (gi.narrow(1, 2 * hd, hd)? + (r * gh.narrow(1, 2 * hd, hd)?)?)?.tanh()?;
-        // h' = n + u * (h - n) == (1 - u) * n + u * h
-        &n + (u * (h - &n)?)?
+        let gi = (self.linear)(x, &self.weight_ih, &self.bias_ih)?;
+        let gh = (self.linear)(h, &self.weight_hh, &self.bias_hh)?;
+        (self.gates)(&gi, &gh, h)
     }
 }
 

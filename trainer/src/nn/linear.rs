@@ -3,17 +3,30 @@
 use candle_core::{Result, Tensor, D};
 use candle_nn::{Init, VarBuilder};
 
+use super::LinearFn;
+
 /// A linear layer.
 #[derive(Clone, Debug)]
 pub struct Linear {
     weight: Tensor,
     bias: Tensor,
+    op: LinearFn,
 }
 
 impl Linear {
     /// Wraps existing tensors (`weight [out, in]`, `bias [out]`).
     pub fn new(weight: Tensor, bias: Tensor) -> Self {
-        Self { weight, bias }
+        Self {
+            weight,
+            bias,
+            op: crate::ops::linear::linear_plain,
+        }
+    }
+
+    /// The same layer computed by `op` (e.g. the faer-backed `ops::linear::linear`).
+    pub fn with_op(mut self, op: LinearFn) -> Self {
+        self.op = op;
+        self
     }
 
     /// The weight `[out, in]`.
@@ -31,10 +44,7 @@ impl Linear {
         let dims = x.dims().to_vec();
         let inp = *dims.last().unwrap_or(&0);
         let rows = x.elem_count() / inp.max(1);
-        let y = x
-            .reshape((rows, inp))?
-            .matmul(&self.weight.t()?)?
-            .broadcast_add(&self.bias)?;
+        let y = (self.op)(&x.reshape((rows, inp))?, &self.weight, &self.bias)?;
         let mut out = dims;
         if let Some(l) = out.last_mut() {
             *l = self.weight.dim(0)?;

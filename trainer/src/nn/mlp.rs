@@ -1,6 +1,7 @@
 //! Multi-layer perceptron: `fc0 .. fc{n-1}` each followed by ELU, then a linear `out`.
 
 use super::linear::{linear, Linear};
+use super::ConvOps;
 use candle_core::{Result, Tensor};
 use candle_nn::VarBuilder;
 
@@ -9,14 +10,32 @@ use candle_nn::VarBuilder;
 pub struct Mlp {
     hidden: Vec<Linear>,
     out: Linear,
+    elu: fn(&Tensor) -> Result<Tensor>,
+}
+
+fn elu_plain(x: &Tensor) -> Result<Tensor> {
+    x.elu(1.0)
 }
 
 impl Mlp {
+    /// The same network with its layers and ELU computed by `ops`.
+    pub fn with_ops(self, ops: ConvOps) -> Self {
+        Self {
+            hidden: self
+                .hidden
+                .into_iter()
+                .map(|l| l.with_op(ops.linear))
+                .collect(),
+            out: self.out.with_op(ops.linear),
+            elu: ops.elu,
+        }
+    }
+
     /// Applies the MLP to `x [..., in]`.
     pub fn forward(&self, x: &Tensor) -> Result<Tensor> {
         let mut x = x.clone();
         for l in &self.hidden {
-            x = l.forward(&x)?.elu(1.0)?;
+            x = (self.elu)(&l.forward(&x)?)?;
         }
         self.out.forward(&x)
     }
@@ -47,5 +66,9 @@ pub fn mlp(
         d = width;
     }
     let out = linear(d, output, vb.pp("out"))?;
-    Ok(Mlp { hidden, out })
+    Ok(Mlp {
+        hidden,
+        out,
+        elu: elu_plain,
+    })
 }

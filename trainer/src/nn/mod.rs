@@ -13,7 +13,9 @@ pub mod linear;
 pub mod mlp;
 
 pub use adam::{Adam, AdamConfig, StepOutcome};
-pub use conv1d::{conv1d, conv1d_circular, upsample_conv1d_circular, Conv1d, ConvFn, ConvOps};
+pub use conv1d::{
+    conv1d, conv1d_circular, upsample_conv1d_circular, Conv1d, ConvFn, ConvOps, GatesFn, LinearFn,
+};
 pub use gru::{gru, Gru};
 pub use init::he_init;
 pub use linear::{linear, Linear};

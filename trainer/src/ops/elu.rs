@@ -4,6 +4,8 @@
 use candle_core::{CpuStorage, CustomOp1, CustomOp2, DType, Layout, Result, Shape, Tensor};
 use rayon::prelude::*;
 
+use super::math::expm1_nonpositive;
+
 /// Elements per parallel chunk (large enough to amortise rayon's overhead).
 const CHUNK: usize = 1 << 15;
 
@@ -27,35 +29,6 @@ pub fn elu_plain(x: &Tensor, alpha: f32) -> Result<Tensor> {
 
 struct Elu {
     alpha: f32,
-}
-
-/// `exp(x) - 1` for `x <= 0`, written so the compiler vectorises it (libm's `expm1f` is a
-/// scalar call and took a quarter of a small world-model update). Relative error below
-/// 3.5e-7 (3 ulp) on `[-88, 0]`, tested against f64; below -88 it returns -1.
-#[inline(always)]
-fn expm1_nonpositive(x: f32) -> f32 {
-    let x = x.max(-88.0);
-    // Near 0, exp(x) - 1 would cancel: Taylor series to x^7 (error < x^8/8! < 2e-8 rel).
-    let t = x
-        * (1.0
-            + x * (0.5
-                + x * (1.0 / 6.0
-                    + x * (1.0 / 24.0
-                        + x * (1.0 / 120.0 + x * (1.0 / 720.0 + x * (1.0 / 5040.0)))))));
-    // Elsewhere exp(x) = 2^k exp(r), |r| <= ln2 / 2, with a degree-6 polynomial for exp(r).
-    // Round to nearest with the 1.5 * 2^23 trick (vectorises without SSE4.1's roundps).
-    let kf = (x * std::f32::consts::LOG2_E + 12_582_912.0) - 12_582_912.0;
-    let r = x - kf * 0.693_145_75 - kf * 1.428_606_8e-6;
-    let p = 1.0
-        + r * (1.0
-            + r * (0.5
-                + r * (1.0 / 6.0 + r * (1.0 / 24.0 + r * (1.0 / 120.0 + r * (1.0 / 720.0))))));
-    let scale = f32::from_bits((((kf as i32) + 127).max(0) as u32) << 23);
-    if x > -0.35 {
-        t
-    } else {
-        p * scale - 1.0
-    }
 }
 
 /// `(dy, y) -> dx`.
@@ -162,28 +135,6 @@ mod tests {
             let d = (gf - gp).unwrap().abs().unwrap().max_all().unwrap();
             assert!(d.to_scalar::<f32>().unwrap() < 1e-5);
         }
-    }
-
-    #[test]
-    fn expm1_is_accurate_on_the_negative_axis() {
-        let mut worst = 0f64;
-        for i in 0..=2_000_000 {
-            let x = -(i as f32) * 5e-5; // 0 .. -100
-            let want = (x as f64).exp_m1();
-            let got = expm1_nonpositive(x) as f64;
-            let rel = if want == 0.0 {
-                got.abs()
-            } else {
-                ((got - want) / want).abs()
-            };
-            worst = worst.max(rel);
-        }
-        for &x in &[-1e-30f32, -1e-7, -0.349_99, -0.350_01, -87.9, -88.0, -1e30] {
-            let want = (x.max(-88.0) as f64).exp_m1();
-            let got = expm1_nonpositive(x) as f64;
-            worst = worst.max(((got - want) / want).abs());
-        }
-        assert!(worst < 3.5e-7, "worst relative error {worst:e}");
     }
 
     #[test]

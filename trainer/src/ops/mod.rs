@@ -5,9 +5,14 @@
 pub mod conv1d;
 pub mod conv_vae;
 pub mod elu;
+pub mod gru;
+pub mod linear;
+mod math;
 
 pub use conv1d::{
     conv1d_circular, conv1d_circular_plain, upsample_conv1d_circular,
     upsample_conv1d_circular_plain,
 };
 pub use elu::{elu, elu_plain};
+pub use gru::{gru_gates, gru_gates_plain};
+pub use linear::{linear, linear_plain};

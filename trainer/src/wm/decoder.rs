@@ -30,7 +30,7 @@ impl Decoder {
         let last = ENC_LAYERS - 1;
         let c_last = arch.enc_channels[last] as usize;
         let l_last = arch.enc_len_out(last);
-        let fc = linear(arch.state(), c_last * l_last, vb.pp("fc"))?;
+        let fc = linear(arch.state(), c_last * l_last, vb.pp("fc"))?.with_op(ops.linear);
         let mut convs = Vec::with_capacity(ENC_LAYERS);
         for (j, i) in (0..ENC_LAYERS).rev().enumerate() {
             let (l_in, l_out) = (arch.enc_len_in(i), arch.enc_len_out(i));

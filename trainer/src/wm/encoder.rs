@@ -28,7 +28,7 @@ impl Encoder {
             )?;
             convs.push(c.with_ops(ops));
         }
-        let fc = linear(arch.enc_flat(), arch.embed as usize, vb.pp("fc"))?;
+        let fc = linear(arch.enc_flat(), arch.embed as usize, vb.pp("fc"))?.with_op(ops.linear);
         Ok(Self {
             convs,
             ops,

@@ -27,7 +27,7 @@ fn elu_fast(x: &Tensor) -> Result<Tensor> {
     crate::ops::elu::elu(x, 1.0)
 }
 
-/// The conv VAE's ops named by `WorldModelConfig::conv_op`.
+/// The world model's hot ops named by `WorldModelConfig::conv_op`.
 pub fn conv_op(name: &str) -> Result<ConvOps> {
     match name {
         "plain" => Ok(ConvOps::PLAIN),
@@ -36,6 +36,8 @@ pub fn conv_op(name: &str) -> Result<ConvOps> {
             conv: crate::ops::conv1d::conv1d_circular,
             upsample_conv: crate::ops::conv1d::upsample_conv1d_circular,
             elu: elu_fast,
+            gru_gates: crate::ops::gru::gru_gates,
+            linear: crate::ops::linear::linear,
         }),
         other => candle_core::bail!("unknown conv_op `{other}` (known: plain, fast)"),
     }

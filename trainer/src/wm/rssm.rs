@@ -7,7 +7,7 @@
 //! h carries no memory beyond the previous latent and action.
 
 use super::dist::softplus;
-use crate::nn::{gru, mlp, Gru, Mlp};
+use crate::nn::{gru, mlp, ConvOps, Gru, Mlp};
 use crate::rng::{normal, Rng};
 use candle_core::{DType, Device, Result, Tensor};
 use candle_nn::VarBuilder;
@@ -82,11 +82,13 @@ pub struct Rssm {
 }
 
 impl Rssm {
-    /// Registers the RSSM at the root of `vb` (names `gru`, `post`, `prior`, or `trans`).
+    /// Registers the RSSM at the root of `vb` (names `gru`, `post`, `prior`, or `trans`);
+    /// its layers use `ops`.
     pub fn new(
         arch: &Arch,
         deterministic: bool,
         no_recurrent: bool,
+        ops: ConvOps,
         vb: VarBuilder,
     ) -> Result<Self> {
         let (d, s, a) = (
@@ -96,15 +98,18 @@ impl Rssm {
         );
         let lh = arch.latent_hidden as usize;
         let (gru, trans) = if no_recurrent {
-            (None, Some(mlp(s + a, lh, 1, d, vb.pp("trans"))?))
+            (
+                None,
+                Some(mlp(s + a, lh, 1, d, vb.pp("trans"))?.with_ops(ops)),
+            )
         } else {
-            (Some(gru(s + a, d, vb.pp("gru"))?), None)
+            (Some(gru(s + a, d, vb.pp("gru"))?.with_ops(ops)), None)
         };
         Ok(Self {
             gru,
             trans,
-            post: mlp(d + arch.embed as usize, lh, 1, 2 * s, vb.pp("post"))?,
-            prior: mlp(d, lh, 1, 2 * s, vb.pp("prior"))?,
+            post: mlp(d + arch.embed as usize, lh, 1, 2 * s, vb.pp("post"))?.with_ops(ops),
+            prior: mlp(d, lh, 1, 2 * s, vb.pp("prior"))?.with_ops(ops),
             deter: d,
             stoch: s,
             min_std: arch.latent_min_std as f64,

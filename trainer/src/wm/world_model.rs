@@ -65,9 +65,9 @@ impl WorldModel {
             cfg: cfg.clone(),
             enc: Encoder::new(arch, ops, vb.pp("enc"))?,
             dec: Decoder::new(arch, ops, vb.pp("dec"))?,
-            rssm: Rssm::new(arch, cfg.deterministic, cfg.no_recurrent, vb.clone())?,
-            reward: mlp(arch.state(), hh, hl, 1, vb.pp("reward"))?,
-            cont: mlp(arch.state(), hh, hl, 1, vb.pp("cont"))?,
+            rssm: Rssm::new(arch, cfg.deterministic, cfg.no_recurrent, ops, vb.clone())?,
+            reward: mlp(arch.state(), hh, hl, 1, vb.pp("reward"))?.with_ops(ops),
+            cont: mlp(arch.state(), hh, hl, 1, vb.pp("cont"))?.with_ops(ops),
             device: vb.device().clone(),
         })
     }
