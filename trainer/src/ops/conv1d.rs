@@ -14,6 +14,7 @@
 //! gradient sums fixed-size blocks in a fixed order, so results do not depend on the number
 //! of threads or on scheduling.
 
+use super::slice;
 use candle_core::{CpuStorage, CustomOp2, CustomOp3, DType, Layout, Result, Shape, Tensor};
 use faer::linalg::matmul::matmul;
 use faer::{Accum, MatMut, MatRef, Par};
@@ -231,17 +232,6 @@ impl Geom {
 /// strides (it yields a column-major view that writes out of bounds).
 fn row_major_mut(s: &mut [f32], nrows: usize, ncols: usize, rs: usize) -> MatMut<'_, f32> {
     MatMut::from_column_major_slice_with_stride_mut(s, ncols, nrows, rs).transpose_mut()
-}
-
-/// Contiguous f32 slice of a storage, or an error.
-fn slice<'a>(s: &'a CpuStorage, l: &Layout) -> Result<&'a [f32]> {
-    let CpuStorage::F32(v) = s else {
-        candle_core::bail!("fast conv1d supports f32 only");
-    };
-    match l.contiguous_offsets() {
-        Some((a, b)) => Ok(&v[a..b]),
-        None => candle_core::bail!("fast conv1d needs contiguous inputs"),
-    }
 }
 
 /// `dst[t] = xc[(u0 + t) / up]` (a run of an upsampled, stride-1 read).

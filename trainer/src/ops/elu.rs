@@ -1,6 +1,7 @@
 //! ELU as one fused candle custom op (candle's own `Tensor::elu` backward builds about six
 //! full-size temporaries: masks, products, sums).
 
+use super::slice;
 use candle_core::{CpuStorage, CustomOp1, CustomOp2, DType, Layout, Result, Shape, Tensor};
 use rayon::prelude::*;
 
@@ -34,16 +35,6 @@ struct Elu {
 /// `(dy, y) -> dx`.
 struct EluBwd {
     alpha: f32,
-}
-
-fn slice<'a>(s: &'a CpuStorage, l: &Layout) -> Result<&'a [f32]> {
-    let CpuStorage::F32(v) = s else {
-        candle_core::bail!("fast elu supports f32 only");
-    };
-    match l.contiguous_offsets() {
-        Some((a, b)) => Ok(&v[a..b]),
-        None => candle_core::bail!("fast elu needs a contiguous input"),
-    }
 }
 
 impl CustomOp1 for Elu {

@@ -7,6 +7,7 @@
 //! (docs/training-speed.md). Here the forward is one pass over `[N, H]` and the backward
 //! one more, recomputing the gates from the saved pre-activations.
 
+use super::slice;
 use candle_core::{CpuStorage, CustomOp3, DType, Layout, Result, Shape, Tensor};
 use candle_nn::ops::sigmoid;
 use rayon::prelude::*;
@@ -58,16 +59,6 @@ struct GruGates {
 /// (`[N, 7H]`).
 struct GruGatesBwd {
     hidden: usize,
-}
-
-fn slice<'a>(s: &'a CpuStorage, l: &Layout) -> Result<&'a [f32]> {
-    let CpuStorage::F32(v) = s else {
-        candle_core::bail!("fused gru gates support f32 only");
-    };
-    match l.contiguous_offsets() {
-        Some((a, b)) => Ok(&v[a..b]),
-        None => candle_core::bail!("fused gru gates need contiguous inputs"),
-    }
 }
 
 /// The gates of one unit: `(r, u, n)`.

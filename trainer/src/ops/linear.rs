@@ -6,6 +6,7 @@
 //! two more faer products (`dx = dy W`, `dW = dy^T x`) and a column sum for `db`, each
 //! skipped when its input does not need a gradient.
 
+use super::slice;
 use candle_core::{CpuStorage, CustomOp2, CustomOp3, DType, Layout, Result, Shape, Tensor};
 use faer::linalg::matmul::matmul;
 use faer::{Accum, MatMut, MatRef, Par};
@@ -46,16 +47,6 @@ fn par(macs: usize) -> Par {
         Par::rayon(n)
     } else {
         Par::Seq
-    }
-}
-
-fn slice<'a>(s: &'a CpuStorage, l: &Layout) -> Result<&'a [f32]> {
-    let CpuStorage::F32(v) = s else {
-        candle_core::bail!("fast linear supports f32 only");
-    };
-    match l.contiguous_offsets() {
-        Some((a, b)) => Ok(&v[a..b]),
-        None => candle_core::bail!("fast linear needs contiguous inputs"),
     }
 }
 
