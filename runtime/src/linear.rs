@@ -453,6 +453,11 @@ mod tests {
                     p: &mut p1,
                 }
                 .load(&x, Packing::None);
+                // The dispatched kernels (AVX-512 VNNI / AVX2 on x86 hosts, DSP on ARM) give
+                // exactly the portable per-row loops' outputs.
+                let mut y3 = vec![0.0; rows];
+                lin.forward_q_impl(&q1, &[], sx, &mut y3);
+                assert_eq!(y1, y3, "dispatched vs portable, {rows} x {cols} {w:?}");
                 for (ro, (yv, bv)) in y1.iter().zip(&b).enumerate() {
                     let mut want = *bv;
                     for (c, xv) in q1.iter().enumerate() {
