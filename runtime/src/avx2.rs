@@ -122,6 +122,48 @@ fn tail(row: &[i8], x: &[i8], from: usize) -> i32 {
     r.iter().zip(x).map(|(&a, &b)| a as i32 * b as i32).sum()
 }
 
+/// Checks an int8 matrix-vector kernel against the plain integer dot product, exactly, on
+/// random matrices of the given shapes: once with inputs in [-127, 127] (what
+/// `quant::quantize` produces, the AVX2 kernel's `VPMADDUBSW` path) and once with -128 as
+/// the first input and weight (its fallback, and the value `VPDPBUSD`'s offset must cover).
+///
+/// # Safety
+/// The CPU must support what `kernel` needs.
+#[cfg(test)]
+pub(crate) unsafe fn check_matvec_i8(
+    kernel: unsafe fn(&[i8], &[i8], &mut [f32]) -> bool,
+    shapes: &[(usize, usize)],
+) {
+    let mut s = 17u32;
+    let mut r = || {
+        s = s.wrapping_mul(1_664_525).wrapping_add(1_013_904_223);
+        ((s >> 24) as u8 as i8).max(-127)
+    };
+    for extremes in [false, true] {
+        for &(rows, cols) in shapes {
+            let mut w: Vec<i8> = (0..rows * cols).map(|_| r()).collect();
+            let mut x: Vec<i8> = (0..cols).map(|_| r()).collect();
+            if extremes {
+                for v in [x.first_mut(), w.first_mut()].into_iter().flatten() {
+                    *v = -128;
+                }
+            }
+            let mut y = vec![0.0f32; rows];
+            // SAFETY: the caller vouches for the CPU.
+            assert!(unsafe { kernel(&w, &x, &mut y) }, "{rows} x {cols}");
+            for (i, yv) in y.iter().enumerate() {
+                let want: i32 = (0..cols)
+                    .map(|c| w[i * cols + c] as i32 * x[c] as i32)
+                    .sum();
+                assert_eq!(
+                    *yv, want as f32,
+                    "{rows} x {cols} row {i}, -128: {extremes}"
+                );
+            }
+        }
+    }
+}
+
 #[cfg(test)]
 mod tests {
     #[test]
@@ -129,33 +171,8 @@ mod tests {
         if !std::is_x86_feature_detected!("avx2") {
             return;
         }
-        let mut s = 17u32;
-        let mut r = || {
-            s = s.wrapping_mul(1_664_525).wrapping_add(1_013_904_223);
-            (s >> 24) as u8 as i8
-        };
-        for (rows, cols) in [
-            (1usize, 5usize),
-            (4, 16),
-            (5, 34),
-            (7, 160),
-            (8, 11520),
-            (3, 0),
-        ] {
-            let w: Vec<i8> = (0..rows * cols).map(|_| r()).collect();
-            let mut x: Vec<i8> = (0..cols).map(|_| r()).collect();
-            if let Some(v) = x.first_mut() {
-                *v = -128;
-            }
-            let mut y = vec![0.0f32; rows];
-            // SAFETY: AVX2 checked above.
-            assert!(unsafe { super::matvec_i8(&w, &x, &mut y) });
-            for (i, yv) in y.iter().enumerate() {
-                let want: i32 = (0..cols)
-                    .map(|c| w[i * cols + c] as i32 * x[c] as i32)
-                    .sum();
-                assert_eq!(*yv, want as f32, "{rows} x {cols} row {i}");
-            }
-        }
+        let shapes = [(1, 5), (4, 16), (5, 34), (7, 160), (8, 11520), (3, 0)];
+        // SAFETY: AVX2 checked above.
+        unsafe { super::check_matvec_i8(super::matvec_i8, &shapes) };
     }
 }

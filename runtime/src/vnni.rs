@@ -116,13 +116,8 @@ mod tests {
         if !super::supported() {
             return;
         }
-        let mut s = 17u32;
-        let mut r = || {
-            s = s.wrapping_mul(1_664_525).wrapping_add(1_013_904_223);
-            (s >> 24) as u8 as i8
-        };
-        for (rows, cols) in [
-            (1usize, 5usize),
+        let shapes = [
+            (1, 5),
             (4, 64),
             (5, 34),
             (7, 160),
@@ -130,26 +125,8 @@ mod tests {
             (8, 11520),
             (3, 0),
             (6, 127),
-        ] {
-            let w: Vec<i8> = (0..rows * cols).map(|_| r()).collect();
-            let mut x: Vec<i8> = (0..cols).map(|_| r()).collect();
-            // The extremes: -128 inputs and weights (the offset trick must cover them).
-            if let Some(v) = x.first_mut() {
-                *v = -128;
-            }
-            let mut w = w;
-            if let Some(v) = w.first_mut() {
-                *v = -128;
-            }
-            let mut y = vec![0.0f32; rows];
-            // SAFETY: support checked above.
-            assert!(unsafe { super::matvec_i8(&w, &x, &mut y) });
-            for (i, yv) in y.iter().enumerate() {
-                let want: i32 = (0..cols)
-                    .map(|c| w[i * cols + c] as i32 * x[c] as i32)
-                    .sum();
-                assert_eq!(*yv, want as f32, "{rows} x {cols} row {i}");
-            }
-        }
+        ];
+        // SAFETY: support checked above.
+        unsafe { crate::avx2::check_matvec_i8(super::matvec_i8, &shapes) };
     }
 }
