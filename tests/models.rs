@@ -3,18 +3,22 @@
 
 use std::path::Path;
 use vxs_trainer::cli::eval::run_episode;
+use vxs_trainer::cli::EnvArgs;
 use vxs_trainer::policy::{policy_from_spec, Policy, RuntimePolicy};
-use vxs_trainer::sim::{BuiltinEnv, Env, EnvConfig};
+use vxs_trainer::sim::{BuiltinEnv, Env};
 
+/// Simple as `vxs eval --env simple --max-steps STEPS` builds it.
 fn simple(steps: usize) -> Env {
-    let map = std::sync::Arc::new(BuiltinEnv::Simple.load_map().unwrap());
-    Env::from_map(
-        map,
-        EnvConfig {
-            max_steps: steps,
-            ..EnvConfig::default()
-        },
-    )
+    EnvArgs {
+        env: BuiltinEnv::Simple,
+        map: None,
+        max_steps: steps,
+        sensor_noise: 0.0,
+        actuator_noise: 0.0,
+        occlusion: 0.0,
+        obstacles: None,
+    }
+    .build()
     .unwrap()
 }
 

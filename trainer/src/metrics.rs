@@ -119,9 +119,9 @@ impl From<&EpisodeMetrics> for MetricValues {
 }
 
 /// Floor on the path length in EES (m). Without it a policy that turns on the spot divides
-/// the area of its first scan by a path near 0 (a TD3 run scored 3.4e7). One metre is the
-/// order of one second of driving; for any episode that drives farther, EES is SPEC's
-/// `explored_m2 / path_length_m` unchanged.
+/// the area of its first scan by a path near 0 (a TD3 run scored 3.4e7). One metre is 20
+/// steps (2 s) at the top speed of 0.5 m/s; for any episode that drives farther, EES is
+/// SPEC's `explored_m2 / path_length_m` unchanged.
 pub const EES_MIN_PATH_M: f64 = 1.0;
 
 /// Accumulates one episode from the steps of an env.

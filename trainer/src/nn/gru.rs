@@ -33,8 +33,8 @@ impl Gru {
             bias_ih,
             bias_hh,
             hidden,
-            gates: crate::ops::gru::gru_gates_plain,
-            linear: crate::ops::linear::linear_plain,
+            gates: ConvOps::PLAIN.gru_gates,
+            linear: ConvOps::PLAIN.linear,
         })
     }
 

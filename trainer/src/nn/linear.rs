@@ -3,7 +3,7 @@
 use candle_core::{Result, Tensor, D};
 use candle_nn::{Init, VarBuilder};
 
-use super::LinearFn;
+use super::{ConvOps, LinearFn};
 
 /// A linear layer.
 #[derive(Clone, Debug)]
@@ -19,7 +19,7 @@ impl Linear {
         Self {
             weight,
             bias,
-            op: crate::ops::linear::linear_plain,
+            op: ConvOps::PLAIN.linear,
         }
     }
 

@@ -13,10 +13,6 @@ pub struct Mlp {
     elu: fn(&Tensor) -> Result<Tensor>,
 }
 
-fn elu_plain(x: &Tensor) -> Result<Tensor> {
-    x.elu(1.0)
-}
-
 impl Mlp {
     /// The same network with its layers and ELU computed by `ops`.
     pub fn with_ops(self, ops: ConvOps) -> Self {
@@ -69,6 +65,6 @@ pub fn mlp(
     Ok(Mlp {
         hidden,
         out,
-        elu: elu_plain,
+        elu: ConvOps::PLAIN.elu,
     })
 }

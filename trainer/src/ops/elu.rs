@@ -1,11 +1,11 @@
 //! ELU as one fused candle custom op (candle's own `Tensor::elu` backward builds about six
 //! full-size temporaries: masks, products, sums).
 
-use super::slice;
 use candle_core::{CpuStorage, CustomOp1, CustomOp2, DType, Layout, Result, Shape, Tensor};
 use rayon::prelude::*;
 
 use super::math::expm1_nonpositive;
+use super::slice;
 
 /// Elements per parallel chunk (large enough to amortise rayon's overhead).
 const CHUNK: usize = 1 << 15;

@@ -200,54 +200,31 @@ impl CustomOp3 for GruGatesBwd {
 
 #[cfg(test)]
 mod tests {
+    use super::super::testing::{max_abs_diff, tensor};
     use super::*;
     use candle_core::{Device, Var};
-
-    fn tensor(n: usize, m: usize, seed: u32, scale: f32) -> Tensor {
-        let mut s = seed;
-        let v: Vec<f32> = (0..n * m)
-            .map(|_| {
-                s = s.wrapping_mul(1_664_525).wrapping_add(1_013_904_223);
-                ((s >> 8) as f32 / (1u32 << 24) as f32 - 0.5) * scale
-            })
-            .collect();
-        Tensor::from_vec(v, (n, m), &Device::Cpu).unwrap()
-    }
-
-    fn max_diff(a: &Tensor, b: &Tensor) -> f32 {
-        (a - b)
-            .unwrap()
-            .abs()
-            .unwrap()
-            .flatten_all()
-            .unwrap()
-            .max(0)
-            .unwrap()
-            .to_scalar::<f32>()
-            .unwrap()
-    }
 
     /// Forward and all three gradients equal plain candle's to float rounding, for a shape
     /// split over several parallel chunks (n * hd above CHUNK_ELEMS) and a ragged one.
     #[test]
     fn matches_plain_forward_and_gradients() {
         for (n, hd) in [(3usize, 5usize), (200, 130)] {
-            let gi = Var::from_tensor(&tensor(n, 3 * hd, 1, 6.0)).unwrap();
-            let gh = Var::from_tensor(&tensor(n, 3 * hd, 2, 6.0)).unwrap();
-            let h = Var::from_tensor(&tensor(n, hd, 3, 2.0)).unwrap();
-            let w = tensor(n, hd, 4, 1.0);
+            let gi = Var::from_tensor(&tensor(&[n, 3 * hd], 1, 6.0)).unwrap();
+            let gh = Var::from_tensor(&tensor(&[n, 3 * hd], 2, 6.0)).unwrap();
+            let h = Var::from_tensor(&tensor(&[n, hd], 3, 2.0)).unwrap();
+            let w = tensor(&[n, hd], 4, 1.0);
             let fast = gru_gates(gi.as_tensor(), gh.as_tensor(), h.as_tensor()).unwrap();
             let plain = gru_gates_plain(gi.as_tensor(), gh.as_tensor(), h.as_tensor()).unwrap();
-            assert!(max_diff(&fast, &plain) < 1e-6, "forward {n}x{hd}");
+            assert!(max_abs_diff(&fast, &plain) < 1e-6, "forward {n}x{hd}");
             let gf = (fast * &w).unwrap().sum_all().unwrap().backward().unwrap();
             let gp = (plain * &w).unwrap().sum_all().unwrap().backward().unwrap();
             for (name, v) in [("gi", &gi), ("gh", &gh), ("h", &h)] {
                 let (a, b) = (gf.get(v).unwrap(), gp.get(v).unwrap());
                 assert_eq!(a.dims(), b.dims());
                 assert!(
-                    max_diff(a, b) < 1e-6,
+                    max_abs_diff(a, b) < 1e-6,
                     "d{name} {n}x{hd}: {}",
-                    max_diff(a, b)
+                    max_abs_diff(a, b)
                 );
             }
         }
@@ -259,11 +236,11 @@ mod tests {
     fn gradients_match_finite_differences() {
         let (n, hd) = (2usize, 4usize);
         let base = [
-            tensor(n, 3 * hd, 5, 3.0),
-            tensor(n, 3 * hd, 6, 3.0),
-            tensor(n, hd, 7, 2.0),
+            tensor(&[n, 3 * hd], 5, 3.0),
+            tensor(&[n, 3 * hd], 6, 3.0),
+            tensor(&[n, hd], 7, 2.0),
         ];
-        let w = tensor(n, hd, 8, 1.0);
+        let w = tensor(&[n, hd], 8, 1.0);
         let loss = |t: &[Tensor; 3]| -> f64 {
             let y = gru_gates(&t[0], &t[1], &t[2]).unwrap();
             let (y, w) = (y.to_vec2::<f32>().unwrap(), w.to_vec2::<f32>().unwrap());

@@ -197,31 +197,15 @@ impl CustomOp2 for ParamGrad {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use candle_core::{Device, Var};
+    use candle_core::Var;
 
     fn tensor(dims: &[usize], seed: u32) -> Tensor {
-        let n: usize = dims.iter().product();
-        let mut s = seed;
-        let v: Vec<f32> = (0..n)
-            .map(|_| {
-                s = s.wrapping_mul(1_664_525).wrapping_add(1_013_904_223);
-                (s >> 8) as f32 / (1u32 << 24) as f32 - 0.5
-            })
-            .collect();
-        Tensor::from_vec(v, dims, &Device::Cpu).unwrap()
+        super::super::testing::tensor(dims, seed, 1.0)
     }
 
     fn rel_diff(a: &Tensor, b: &Tensor) -> f32 {
-        let d = (a - b)
-            .unwrap()
-            .abs()
-            .unwrap()
-            .flatten_all()
-            .unwrap()
-            .max(0)
-            .unwrap();
         let m = b.abs().unwrap().flatten_all().unwrap().max(0).unwrap();
-        d.to_scalar::<f32>().unwrap() / m.to_scalar::<f32>().unwrap().max(1e-30)
+        super::super::testing::max_abs_diff(a, b) / m.to_scalar::<f32>().unwrap().max(1e-30)
     }
 
     /// Forward and the three gradients equal plain candle's to float rounding, on a small

@@ -33,3 +33,36 @@ pub(crate) fn slice<'a>(
         None => candle_core::bail!("fused ops need contiguous inputs"),
     }
 }
+
+/// Shared by the fused ops' tests.
+#[cfg(test)]
+pub(crate) mod testing {
+    use candle_core::{Device, Tensor};
+
+    /// A `dims` tensor of values uniform in `[-scale / 2, scale / 2)` from a seeded LCG.
+    pub fn tensor(dims: &[usize], seed: u32, scale: f32) -> Tensor {
+        let n: usize = dims.iter().product();
+        let mut s = seed;
+        let v: Vec<f32> = (0..n)
+            .map(|_| {
+                s = s.wrapping_mul(1_664_525).wrapping_add(1_013_904_223);
+                ((s >> 8) as f32 / (1u32 << 24) as f32 - 0.5) * scale
+            })
+            .collect();
+        Tensor::from_vec(v, dims, &Device::Cpu).unwrap()
+    }
+
+    /// `max |a - b|` over all elements.
+    pub fn max_abs_diff(a: &Tensor, b: &Tensor) -> f32 {
+        (a - b)
+            .unwrap()
+            .abs()
+            .unwrap()
+            .flatten_all()
+            .unwrap()
+            .max(0)
+            .unwrap()
+            .to_scalar::<f32>()
+            .unwrap()
+    }
+}
