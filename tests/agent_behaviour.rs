@@ -116,25 +116,62 @@ fn gradients_reach_only_where_they_should() {
         assert!(!names.is_empty());
         assert!(names.iter().all(|n| n.starts_with("critic.")), "{names:?}");
 
-        // Actor loss: the actor gets gradients (through its actions and the dynamics); so do
-        // the dynamics and heads it flows through, but never the encoder/decoder/posterior.
+        // Actor loss: the gradients flow through the actions and the dynamics, but the
+        // model and the value network take part with constant weights, so only actor.*
+        // gets any.
         let g = l.actor.backward().unwrap();
         let names = with_grad(&s.varmap, &g);
         assert!(
             names.iter().any(|n| n.starts_with("actor.out")),
             "{names:?}"
         );
-        assert!(names.iter().any(|n| n.starts_with("gru.")), "{names:?}");
-        assert!(names.iter().any(|n| n.starts_with("reward.")), "{names:?}");
-        for bad in ["enc.", "dec.", "post."] {
-            assert!(
-                !names.iter().any(|n| n.starts_with(bad)),
-                "{bad}: {names:?}"
-            );
-        }
-        let value_net = if slow { "critic_target." } else { "critic." };
-        assert!(names.iter().any(|n| n.starts_with(value_net)), "{names:?}");
+        assert!(names.iter().all(|n| n.starts_with("actor.")), "{names:?}");
     }
+}
+
+/// The behaviour update imagines through `WorldModel::detached`: the same values and the
+/// same gradients for what is fed in (here an action), none for the model's weights.
+#[test]
+fn a_detached_model_gives_the_same_values_and_input_gradients_and_no_weight_gradients() {
+    let s = setup(true);
+    let frozen = s.wm.detached();
+    let a = s.wm.arch().action as usize;
+    let act = candle_core::Var::from_tensor(
+        &normal(&mut seeded(5), (6, a), &Device::Cpu)
+            .unwrap()
+            .tanh()
+            .unwrap(),
+    )
+    .unwrap();
+    let mut out = Vec::new();
+    for wm in [&s.wm, &frozen] {
+        let (next, _) = wm
+            .rssm()
+            .img_step(&s.start, act.as_tensor(), Some(&mut seeded(3)))
+            .unwrap();
+        let feat = next.feat().unwrap();
+        let y = (wm.reward(&feat).unwrap().sum_all().unwrap()
+            + wm.cont_logit(&feat).unwrap().sum_all().unwrap())
+        .unwrap();
+        let g = y.backward().unwrap();
+        let ga: Vec<f32> = g
+            .get(act.as_tensor())
+            .unwrap()
+            .flatten_all()
+            .unwrap()
+            .to_vec1()
+            .unwrap();
+        out.push((y.to_scalar::<f32>().unwrap(), ga, with_grad(&s.varmap, &g)));
+    }
+    assert_eq!(out[0].0.to_bits(), out[1].0.to_bits());
+    assert_eq!(out[0].1, out[1].1);
+    assert!(out[0].1.iter().any(|v| *v != 0.0));
+    assert!(
+        out[0].2.iter().any(|n| n.starts_with("gru.")),
+        "{:?}",
+        out[0].2
+    );
+    assert!(out[1].2.is_empty(), "{:?}", out[1].2);
 }
 
 fn snapshot(varmap: &VarMap) -> Vec<(String, Vec<f32>)> {

@@ -18,7 +18,9 @@ imagination of H = 15 steps from 2500 start states with a tanh-Gaussian actor (s
 softplus + 0.1) through the GRU and prior, reward and continue heads, lambda-returns
 (lambda 0.95, gamma 0.99 x continue) bootstrapped on a slow critic, actor loss through the
 dynamics with return scaling and entropy 1e-3, critic regression on the stopped returns,
-two backward passes, clipped Adam steps for actor and critic (lr 8e-5).
+two backward passes, clipped Adam steps for actor and critic (lr 8e-5). As in ours, the world
+model and the slow critic take part with `requires_grad` off, so backward computes no
+gradients for their weights (neither is stepped by this update).
 """
 import argparse
 import math
@@ -226,8 +228,9 @@ def main():
         tot = f + bw + ad
         res[(b, t)] = tot
         print(f"{b}x{t:<5} {f:>8.3f} {bw:>8.3f} {ad:>8.3f} {tot:>8.3f} {b * t / tot:>9.0f}")
-    wm = WorldModel(arch)
+    wm = WorldModel(arch).requires_grad_(False)
     beh = Behaviour(arch)
+    beh.slow.requires_grad_(False)
     opts = [
         torch.optim.Adam(beh.actor.parameters(), lr=8e-5),
         torch.optim.Adam(beh.critic.parameters(), lr=8e-5),

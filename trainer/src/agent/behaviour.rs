@@ -171,6 +171,10 @@ impl Behaviour {
     ) -> Result<BehaviourLosses> {
         let cfg = &self.cfg;
         let hor = cfg.horizon;
+        // Only the actor and the critic are stepped here: the model and the value network
+        // of the targets take part with constant weights, so backward computes gradients
+        // for the imagined states and actions but not for their weights.
+        let wm = wm.detached();
         let mut state = start.detach();
         let mut feats = vec![state.feat()?];
         let mut log_probs = Vec::with_capacity(hor);
@@ -191,9 +195,9 @@ impl Behaviour {
         let cont = candle_nn::ops::sigmoid(&wm.cont_logit(&after)?)?;
         let disc = (cont * cfg.gamma)?;
         let value_net = if cfg.slow_critic {
-            &self.critic_target
+            self.critic_target.detached()
         } else {
-            &self.critic
+            self.critic.detached()
         };
         let value = value_net.forward(&feat)?; // [H + 1, N]
         let ret = lambda_return(&reward, &disc, &value, cfg.lambda)?; // [H, N]

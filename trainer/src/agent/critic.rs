@@ -31,6 +31,13 @@ impl Critic {
         }
     }
 
+    /// The same critic with constant weights ([`crate::nn::Linear::detached`]).
+    pub fn detached(&self) -> Self {
+        Self {
+            net: self.net.detached(),
+        }
+    }
+
     /// Values `[..]` of states `[.., state]`.
     pub fn forward(&self, feat: &Tensor) -> Result<Tensor> {
         self.net.forward(feat)?.squeeze(D::Minus1)

@@ -167,6 +167,15 @@ impl Conv1d {
         self
     }
 
+    /// The same layer with constant weights (see [`super::Linear::detached`]).
+    pub fn detached(&self) -> Self {
+        Self {
+            weight: self.weight.detach(),
+            bias: self.bias.detach(),
+            ..self.clone()
+        }
+    }
+
     /// The weight `[out_ch, in_ch, k]`.
     pub fn weight(&self) -> &Tensor {
         &self.weight

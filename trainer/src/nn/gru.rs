@@ -46,6 +46,17 @@ impl Gru {
         self
     }
 
+    /// The same cell with constant weights (see [`super::Linear::detached`]).
+    pub fn detached(&self) -> Self {
+        Self {
+            weight_ih: self.weight_ih.detach(),
+            weight_hh: self.weight_hh.detach(),
+            bias_ih: self.bias_ih.detach(),
+            bias_hh: self.bias_hh.detach(),
+            ..self.clone()
+        }
+    }
+
     /// Width of the hidden state.
     pub fn hidden(&self) -> usize {
         self.hidden

@@ -29,6 +29,17 @@ impl Linear {
         self
     }
 
+    /// The same layer with its weights as constants (they share storage with the
+    /// parameters, so later optimiser steps show through): gradients still reach the
+    /// input, but backward computes none for the weights.
+    pub fn detached(&self) -> Self {
+        Self {
+            weight: self.weight.detach(),
+            bias: self.bias.detach(),
+            op: self.op,
+        }
+    }
+
     /// The weight `[out, in]`.
     pub fn weight(&self) -> &Tensor {
         &self.weight

@@ -36,6 +36,15 @@ impl Mlp {
         self.out.forward(&x)
     }
 
+    /// The same network with constant weights ([`Linear::detached`]).
+    pub fn detached(&self) -> Self {
+        Self {
+            hidden: self.hidden.iter().map(Linear::detached).collect(),
+            out: self.out.detached(),
+            elu: self.elu,
+        }
+    }
+
     /// The hidden layers, first to last.
     pub fn hidden(&self) -> &[Linear] {
         &self.hidden

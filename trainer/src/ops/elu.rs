@@ -4,7 +4,7 @@
 use candle_core::{CpuStorage, CustomOp1, CustomOp2, DType, Layout, Result, Shape, Tensor};
 use rayon::prelude::*;
 
-use super::math::expm1_nonpositive;
+use super::math::{expm1_nonpositive, vectorised};
 use super::slice;
 
 /// Elements per parallel chunk (large enough to amortise rayon's overhead).
@@ -37,6 +37,26 @@ struct EluBwd {
     alpha: f32,
 }
 
+// The loops take every value as an argument: a scalar read through a captured reference
+// may alias the output slice, and LLVM then leaves the loop scalar.
+
+/// `y = elu(x)`, branch-free so that it vectorises (NaN takes the second arm and stays NaN).
+#[inline(always)]
+fn elu_slice(y: &mut [f32], x: &[f32], a: f32) {
+    for (y, &x) in y.iter_mut().zip(x) {
+        let neg = a * expm1_nonpositive(if x > 0.0 { 0.0 } else { x });
+        *y = if x > 0.0 { x } else { neg };
+    }
+}
+
+/// `dx = dy * elu'(x)` from the output `y`.
+#[inline(always)]
+fn elu_grad_slice(dx: &mut [f32], dy: &[f32], y: &[f32], a: f32) {
+    for ((dx, &dy), &y) in dx.iter_mut().zip(dy).zip(y) {
+        *dx = if y > 0.0 { dy } else { dy * (y + a) };
+    }
+}
+
 impl CustomOp1 for Elu {
     fn name(&self) -> &'static str {
         "elu-fused"
@@ -49,9 +69,10 @@ impl CustomOp1 for Elu {
         y.par_chunks_mut(CHUNK)
             .zip(x.par_chunks(CHUNK))
             .for_each(|(y, x)| {
-                for (y, &x) in y.iter_mut().zip(x) {
-                    *y = if x > 0.0 { x } else { a * expm1_nonpositive(x) };
-                }
+                vectorised(
+                    #[inline(always)]
+                    || elu_slice(y, x, a),
+                )
             });
         Ok((CpuStorage::F32(y), l.shape().clone()))
     }
@@ -87,9 +108,10 @@ impl CustomOp2 for EluBwd {
         dx.par_chunks_mut(CHUNK)
             .zip(dy.par_chunks(CHUNK).zip(y.par_chunks(CHUNK)))
             .for_each(|(dx, (dy, y))| {
-                for ((dx, &dy), &y) in dx.iter_mut().zip(dy).zip(y) {
-                    *dx = if y > 0.0 { dy } else { dy * (y + a) };
-                }
+                vectorised(
+                    #[inline(always)]
+                    || elu_grad_slice(dx, dy, y, a),
+                )
             });
         Ok((CpuStorage::F32(dx), l1.shape().clone()))
     }
@@ -126,6 +148,33 @@ mod tests {
             let d = (gf - gp).unwrap().abs().unwrap().max_all().unwrap();
             assert!(d.to_scalar::<f32>().unwrap() < 1e-5);
         }
+    }
+
+    #[test]
+    fn vectorised_loops_equal_the_plain_ones_bit_for_bit() {
+        let mut x: Vec<f32> = (0..4099).map(|i| (i as f32 - 3000.0) * 0.037).collect();
+        x.extend([
+            f32::NAN,
+            -0.0,
+            0.0,
+            -1e-30,
+            -0.35,
+            -88.5,
+            -1e30,
+            f32::NEG_INFINITY,
+        ]);
+        let dy: Vec<f32> = x.iter().map(|v| (v * 1.7).sin()).collect();
+        let a = 0.7;
+        let (mut y1, mut y2) = (vec![0f32; x.len()], vec![0f32; x.len()]);
+        elu_slice(&mut y1, &x, a);
+        vectorised(|| elu_slice(&mut y2, &x, a));
+        let bits = |v: &[f32]| v.iter().map(|f| f.to_bits()).collect::<Vec<_>>();
+        assert_eq!(bits(&y1), bits(&y2));
+        assert!(y1[4099].is_nan(), "NaN must propagate");
+        let (mut d1, mut d2) = (vec![0f32; x.len()], vec![0f32; x.len()]);
+        elu_grad_slice(&mut d1, &dy, &y1, a);
+        vectorised(|| elu_grad_slice(&mut d2, &dy, &y1, a));
+        assert_eq!(bits(&d1), bits(&d2));
     }
 
     #[test]

@@ -12,7 +12,7 @@ use candle_core::{CpuStorage, CustomOp3, DType, Layout, Result, Shape, Tensor};
 use candle_nn::ops::sigmoid;
 use rayon::prelude::*;
 
-use super::math::{sigmoid as sig, tanh};
+use super::math::{sigmoid as sig, tanh, vectorised};
 
 /// Rows per parallel chunk are chosen so a chunk holds at least this many hidden units.
 const CHUNK_ELEMS: usize = 1 << 14;
@@ -70,6 +70,63 @@ fn gates(gi: [f32; 3], gh: [f32; 3]) -> (f32, f32, f32) {
     (r, u, n)
 }
 
+// The row loops take every value as an argument (see `ops::elu`): a value read through a
+// captured reference keeps LLVM from vectorising them.
+
+/// `out [rows, hd]` = the new state `n + u (h - n)` from `gi, gh [rows, 3 hd]`, `h [rows, hd]`.
+#[inline(always)]
+fn gates_rows(out: &mut [f32], gi: &[f32], gh: &[f32], h: &[f32], hd: usize) {
+    for (((o, gi), gh), h) in out
+        .chunks_exact_mut(hd)
+        .zip(gi.chunks_exact(3 * hd))
+        .zip(gh.chunks_exact(3 * hd))
+        .zip(h.chunks_exact(hd))
+    {
+        let (gir, rest) = gi.split_at(hd);
+        let (giu, gin) = rest.split_at(hd);
+        let (ghr, rest) = gh.split_at(hd);
+        let (ghu, ghn) = rest.split_at(hd);
+        for j in 0..hd {
+            let (_, u, n) = gates([gir[j], giu[j], gin[j]], [ghr[j], ghu[j], ghn[j]]);
+            o[j] = n + u * (h[j] - n);
+        }
+    }
+}
+
+/// `out [rows, 7 hd]` = `[dgi | dgh | dh]` from `gg [rows, 6 hd]` (`[gi | gh]`), `h` and the
+/// output gradient `dy [rows, hd]`.
+#[inline(always)]
+fn gates_grad_rows(out: &mut [f32], gg: &[f32], h: &[f32], dy: &[f32], hd: usize) {
+    for (((o, gg), h), dy) in out
+        .chunks_exact_mut(7 * hd)
+        .zip(gg.chunks_exact(6 * hd))
+        .zip(h.chunks_exact(hd))
+        .zip(dy.chunks_exact(hd))
+    {
+        let (gi, gh) = gg.split_at(3 * hd);
+        let (dgi, rest) = o.split_at_mut(3 * hd);
+        let (dgh, dh) = rest.split_at_mut(3 * hd);
+        for j in 0..hd {
+            let (ghn, hj, g) = (gh[2 * hd + j], h[j], dy[j]);
+            let (r, u, n) = gates(
+                [gi[j], gi[hd + j], gi[2 * hd + j]],
+                [gh[j], gh[hd + j], ghn],
+            );
+            // h' = n + u (h - n)
+            dh[j] = g * u;
+            let du = g * (hj - n) * u * (1.0 - u);
+            let dn = g * (1.0 - u) * (1.0 - n * n);
+            let dr = dn * ghn * r * (1.0 - r);
+            dgi[j] = dr;
+            dgi[hd + j] = du;
+            dgi[2 * hd + j] = dn;
+            dgh[j] = dr;
+            dgh[hd + j] = du;
+            dgh[2 * hd + j] = dn * r;
+        }
+    }
+}
+
 fn rows_per_chunk(hidden: usize) -> usize {
     (CHUNK_ELEMS / hidden.max(1)).max(1)
 }
@@ -99,21 +156,10 @@ impl CustomOp3 for GruGates {
             .zip(gi.par_chunks(rows * 3 * hd))
             .zip(gh.par_chunks(rows * 3 * hd).zip(h.par_chunks(rows * hd)))
             .for_each(|((out, gi), (gh, h))| {
-                for (((o, gi), gh), h) in out
-                    .chunks_exact_mut(hd)
-                    .zip(gi.chunks_exact(3 * hd))
-                    .zip(gh.chunks_exact(3 * hd))
-                    .zip(h.chunks_exact(hd))
-                {
-                    let (gir, rest) = gi.split_at(hd);
-                    let (giu, gin) = rest.split_at(hd);
-                    let (ghr, rest) = gh.split_at(hd);
-                    let (ghu, ghn) = rest.split_at(hd);
-                    for j in 0..hd {
-                        let (_, u, n) = gates([gir[j], giu[j], gin[j]], [ghr[j], ghu[j], ghn[j]]);
-                        o[j] = n + u * (h[j] - n);
-                    }
-                }
+                vectorised(
+                    #[inline(always)]
+                    || gates_rows(out, gi, gh, h, hd),
+                )
             });
         Ok((CpuStorage::F32(out), l3.shape().clone()))
     }
@@ -165,34 +211,10 @@ impl CustomOp3 for GruGatesBwd {
             .zip(gg.par_chunks(rows * 6 * hd))
             .zip(h.par_chunks(rows * hd).zip(dy.par_chunks(rows * hd)))
             .for_each(|((out, gg), (h, dy))| {
-                for (((o, gg), h), dy) in out
-                    .chunks_exact_mut(7 * hd)
-                    .zip(gg.chunks_exact(6 * hd))
-                    .zip(h.chunks_exact(hd))
-                    .zip(dy.chunks_exact(hd))
-                {
-                    let (gi, gh) = gg.split_at(3 * hd);
-                    let (dgi, rest) = o.split_at_mut(3 * hd);
-                    let (dgh, dh) = rest.split_at_mut(3 * hd);
-                    for j in 0..hd {
-                        let (ghn, hj, g) = (gh[2 * hd + j], h[j], dy[j]);
-                        let (r, u, n) = gates(
-                            [gi[j], gi[hd + j], gi[2 * hd + j]],
-                            [gh[j], gh[hd + j], ghn],
-                        );
-                        // h' = n + u (h - n)
-                        dh[j] = g * u;
-                        let du = g * (hj - n) * u * (1.0 - u);
-                        let dn = g * (1.0 - u) * (1.0 - n * n);
-                        let dr = dn * ghn * r * (1.0 - r);
-                        dgi[j] = dr;
-                        dgi[hd + j] = du;
-                        dgi[2 * hd + j] = dn;
-                        dgh[j] = dr;
-                        dgh[hd + j] = du;
-                        dgh[2 * hd + j] = dn * r;
-                    }
-                }
+                vectorised(
+                    #[inline(always)]
+                    || gates_grad_rows(out, gg, h, dy, hd),
+                )
             });
         Ok((CpuStorage::F32(out), Shape::from((n_rows, 7 * hd))))
     }
@@ -206,6 +228,34 @@ mod tests {
 
     /// Forward and all three gradients equal plain candle's to float rounding, for a shape
     /// split over several parallel chunks (n * hd above CHUNK_ELEMS) and a ragged one.
+    #[test]
+    fn vectorised_loops_equal_the_plain_ones_bit_for_bit() {
+        let (rows, hd) = (5, 37);
+        let v = |n: usize, k: f32| -> Vec<f32> {
+            (0..n).map(|i| ((i as f32) * k).sin() * 6.0).collect()
+        };
+        let (gi, gh, h, dy) = (
+            v(rows * 3 * hd, 0.31),
+            v(rows * 3 * hd, 0.17),
+            v(rows * hd, 0.7),
+            v(rows * hd, 1.3),
+        );
+        let bits = |v: &[f32]| v.iter().map(|f| f.to_bits()).collect::<Vec<_>>();
+        let (mut o1, mut o2) = (vec![0f32; rows * hd], vec![0f32; rows * hd]);
+        gates_rows(&mut o1, &gi, &gh, &h, hd);
+        vectorised(|| gates_rows(&mut o2, &gi, &gh, &h, hd));
+        assert_eq!(bits(&o1), bits(&o2));
+        let gg: Vec<f32> = gi
+            .chunks(3 * hd)
+            .zip(gh.chunks(3 * hd))
+            .flat_map(|(a, b)| a.iter().chain(b).copied())
+            .collect();
+        let (mut g1, mut g2) = (vec![0f32; 7 * rows * hd], vec![0f32; 7 * rows * hd]);
+        gates_grad_rows(&mut g1, &gg, &h, &dy, hd);
+        vectorised(|| gates_grad_rows(&mut g2, &gg, &h, &dy, hd));
+        assert_eq!(bits(&g1), bits(&g2));
+    }
+
     #[test]
     fn matches_plain_forward_and_gradients() {
         for (n, hd) in [(3usize, 5usize), (200, 130)] {

@@ -1,6 +1,31 @@
 //! Vectorisable `expm1`, sigmoid and tanh for the fused ops. libm's `expf` / `tanhf` are
 //! scalar calls; in the fused GRU they took a sixth of a behaviour update.
 
+/// Runs `f` compiled for AVX2 when the CPU has it, as is otherwise. The trainer is built for
+/// baseline x86-64, where LLVM vectorises the fused loops only 4-wide (SSE2); inlined into
+/// an AVX2 function they run 8-wide. The results are bit-identical: Rust never contracts
+/// `a * b + c` into an FMA, so both copies do the same IEEE operations.
+///
+/// Two things keep a loop inside `f` scalar, both checked in the disassembly: a closure
+/// LLVM declines to inline into the AVX2 copy (mark it `#[inline(always)]`), and a scalar
+/// read through a captured reference, which may alias the output (pass it by value to an
+/// `#[inline(always)]` loop function).
+#[inline(always)]
+pub(crate) fn vectorised<R>(f: impl FnOnce() -> R) -> R {
+    #[cfg(target_arch = "x86_64")]
+    if std::is_x86_feature_detected!("avx2") {
+        // SAFETY: the CPU supports AVX2 (checked on the line above).
+        return unsafe { avx2(f) };
+    }
+    f()
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+unsafe fn avx2<R>(f: impl FnOnce() -> R) -> R {
+    f()
+}
+
 /// `exp(x) - 1` for `x <= 0`, written so the compiler vectorises it. Relative error below
 /// 3.5e-7 (3 ulp) on `[-88, 0]`, tested against f64; below -88 it returns -1.
 #[inline(always)]
@@ -14,11 +39,13 @@ pub(crate) fn expm1_nonpositive(x: f32) -> f32 {
                 + x * (1.0 / 6.0
                     + x * (1.0 / 24.0
                         + x * (1.0 / 120.0 + x * (1.0 / 720.0 + x * (1.0 / 5040.0)))))));
-    // Elsewhere there is no cancellation to fear.
+    // Elsewhere there is no cancellation to fear. Both are computed and one is selected:
+    // with a branch here LLVM keeps the loops that call this scalar.
+    let e = exp_nonpositive(x) - 1.0;
     if x > -0.35 {
         t
     } else {
-        exp_nonpositive(x) - 1.0
+        e
     }
 }
 

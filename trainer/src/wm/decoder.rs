@@ -56,6 +56,15 @@ impl Decoder {
         })
     }
 
+    /// The same decoder with constant weights ([`crate::nn::Linear::detached`]).
+    pub fn detached(&self) -> Self {
+        Self {
+            fc: self.fc.detached(),
+            convs: self.convs.iter().map(|(l, c)| (*l, c.detached())).collect(),
+            ..self.clone()
+        }
+    }
+
     /// Decodes `s [N, state]` into `[N, beams]`.
     pub fn forward(&self, s: &Tensor) -> Result<Tensor> {
         let n = s.dim(0)?;

@@ -37,6 +37,15 @@ impl Encoder {
         })
     }
 
+    /// The same encoder with constant weights ([`crate::nn::Linear::detached`]).
+    pub fn detached(&self) -> Self {
+        Self {
+            convs: self.convs.iter().map(Conv1d::detached).collect(),
+            fc: self.fc.detached(),
+            ..self.clone()
+        }
+    }
+
     /// Encodes `o [N, beams]`.
     pub fn forward(&self, obs: &Tensor) -> Result<Tensor> {
         let n = obs.dim(0)?;

@@ -117,6 +117,17 @@ impl Rssm {
         })
     }
 
+    /// The same model with constant weights ([`crate::nn::Linear::detached`]).
+    pub fn detached(&self) -> Self {
+        Self {
+            gru: self.gru.as_ref().map(Gru::detached),
+            trans: self.trans.as_ref().map(Mlp::detached),
+            post: self.post.detached(),
+            prior: self.prior.detached(),
+            ..self.clone()
+        }
+    }
+
     /// The all-zero state for `n` sequences (the first step of an episode starts from h = 0).
     pub fn initial(&self, n: usize, device: &Device) -> Result<RssmState> {
         Ok(RssmState {

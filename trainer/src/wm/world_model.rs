@@ -86,6 +86,21 @@ impl WorldModel {
         Ok((varmap, wm))
     }
 
+    /// The same model with its weights as constants (sharing their storage, so optimiser
+    /// steps show through). Imagining through it still gives gradients to the states and
+    /// actions fed in, but backward computes none for the model's weights: the behaviour
+    /// update, which never steps the model, uses it to skip that work.
+    pub fn detached(&self) -> Self {
+        Self {
+            enc: self.enc.detached(),
+            dec: self.dec.detached(),
+            rssm: self.rssm.detached(),
+            reward: self.reward.detached(),
+            cont: self.cont.detached(),
+            ..self.clone()
+        }
+    }
+
     /// The architecture.
     pub fn arch(&self) -> &Arch {
         &self.arch
