@@ -7,10 +7,10 @@ use vxs_trainer::cli::EnvArgs;
 use vxs_trainer::policy::{policy_from_spec, Policy, RuntimePolicy};
 use vxs_trainer::sim::{BuiltinEnv, Env};
 
-/// Simple as `vxs eval --env simple --max-steps STEPS` builds it.
-fn simple(steps: usize) -> Env {
+/// A built-in env as `vxs eval --env ENV --max-steps STEPS` builds it.
+fn env(which: BuiltinEnv, steps: usize) -> Env {
     EnvArgs {
-        env: BuiltinEnv::Simple,
+        env: which,
         map: None,
         max_steps: steps,
         sensor_noise: 0.0,
@@ -22,27 +22,49 @@ fn simple(steps: usize) -> Env {
     .unwrap()
 }
 
+/// Mean coverage over episodes from `seeds`, and whether any of them ended in a collision.
+fn coverage(e: &mut Env, p: &mut dyn Policy, seeds: &[u64]) -> (f64, bool) {
+    let runs: Vec<_> = seeds
+        .iter()
+        .map(|&s| run_episode(e, p, s).unwrap().0)
+        .collect();
+    let c = runs.iter().map(|m| m.coverage).sum::<f64>() / runs.len() as f64;
+    (c, runs.iter().any(|m| m.collision))
+}
+
 #[test]
 fn shipped_simple_policy_explores_more_than_random_walk() {
     let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("models/simple-quick-int8.vxs");
     let mut agent = RuntimePolicy::load(&path).expect("the shipped model file loads");
     let mut random = policy_from_spec("random").unwrap();
-    let mut e = simple(300);
+    let mut e = env(BuiltinEnv::Simple, 300);
     // The README's test seeds; 300 of the 1000 steps keep a debug build quick.
     let seeds = [100_000u64, 100_001];
-    let mut cov = |p: &mut dyn Policy| -> (f64, bool) {
-        let runs: Vec<_> = seeds
-            .iter()
-            .map(|&s| run_episode(&mut e, p, s).unwrap().0)
-            .collect();
-        let c = runs.iter().map(|m| m.coverage).sum::<f64>() / runs.len() as f64;
-        (c, runs.iter().any(|m| m.collision))
-    };
-    let (ca, crash) = cov(&mut agent);
-    let (cr, _) = cov(random.as_mut());
+    let (ca, crash) = coverage(&mut e, &mut agent, &seeds);
+    let (cr, _) = coverage(&mut e, random.as_mut(), &seeds);
     assert!(!crash, "the shipped policy collided");
     assert!(
         ca > cr + 0.05,
+        "shipped policy coverage {ca} vs random walk {cr}"
+    );
+}
+
+/// The Complex agent is only level with random walk over 1000-step episodes
+/// (models/README.md), so this checks that the file loads, does not collide and explores
+/// a comparable share of the map, which a broken kernel or format would not.
+#[test]
+fn shipped_complex_policy_drives_without_collision() {
+    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("models/complex-quick-int8.vxs");
+    let mut agent = RuntimePolicy::load(&path).expect("the shipped model file loads");
+    let mut random = policy_from_spec("random").unwrap();
+    let mut e = env(BuiltinEnv::Complex, 300);
+    let seeds = [100_000u64, 100_001];
+    let (ca, crash) = coverage(&mut e, &mut agent, &seeds);
+    let (cr, _) = coverage(&mut e, random.as_mut(), &seeds);
+    eprintln!("complex agent coverage {ca}, random walk {cr}");
+    assert!(!crash, "the shipped policy collided");
+    assert!(
+        ca > 0.8 * cr,
         "shipped policy coverage {ca} vs random walk {cr}"
     );
 }
