@@ -122,6 +122,8 @@ pub struct ConvOps {
     pub gru_gates: GatesFn,
     /// `(x [R, I], weight [O, I], bias [O]) -> x W^T + b` (`crate::ops::linear::linear`).
     pub linear: LinearFn,
+    /// The same followed by ELU with alpha 1 (`crate::ops::linear::linear_elu`).
+    pub linear_elu: LinearFn,
 }
 
 /// `(x [R, I], weight [O, I], bias [O]) -> [R, O]`.
@@ -138,6 +140,7 @@ impl ConvOps {
         elu: elu_plain,
         gru_gates: crate::ops::gru::gru_gates_plain,
         linear: crate::ops::linear::linear_plain,
+        linear_elu: crate::ops::linear::linear_elu_plain,
     };
 }
 

@@ -11,6 +11,7 @@ pub struct Linear {
     weight: Tensor,
     bias: Tensor,
     op: LinearFn,
+    op_elu: LinearFn,
 }
 
 impl Linear {
@@ -20,12 +21,14 @@ impl Linear {
             weight,
             bias,
             op: ConvOps::PLAIN.linear,
+            op_elu: ConvOps::PLAIN.linear_elu,
         }
     }
 
-    /// The same layer computed by `op` (e.g. the faer-backed `ops::linear::linear`).
-    pub fn with_op(mut self, op: LinearFn) -> Self {
-        self.op = op;
+    /// The same layer computed by `ops` (`linear`, and `linear_elu` for [`Linear::forward_elu`]).
+    pub fn with_ops(mut self, ops: ConvOps) -> Self {
+        self.op = ops.linear;
+        self.op_elu = ops.linear_elu;
         self
     }
 
@@ -36,7 +39,7 @@ impl Linear {
         Self {
             weight: self.weight.detach(),
             bias: self.bias.detach(),
-            op: self.op,
+            ..self.clone()
         }
     }
 
@@ -52,10 +55,19 @@ impl Linear {
 
     /// Applies the layer to `x [..., in]`, giving `[..., out]`.
     pub fn forward(&self, x: &Tensor) -> Result<Tensor> {
+        self.apply(x, self.op)
+    }
+
+    /// `elu(x W^T + b)` (alpha 1), fused into one op by the fast ops.
+    pub fn forward_elu(&self, x: &Tensor) -> Result<Tensor> {
+        self.apply(x, self.op_elu)
+    }
+
+    fn apply(&self, x: &Tensor, op: LinearFn) -> Result<Tensor> {
         let dims = x.dims().to_vec();
         let inp = *dims.last().unwrap_or(&0);
         let rows = x.elem_count() / inp.max(1);
-        let y = (self.op)(&x.reshape((rows, inp))?, &self.weight, &self.bias)?;
+        let y = op(&x.reshape((rows, inp))?, &self.weight, &self.bias)?;
         let mut out = dims;
         if let Some(l) = out.last_mut() {
             *l = self.weight.dim(0)?;

@@ -10,20 +10,14 @@ use candle_nn::VarBuilder;
 pub struct Mlp {
     hidden: Vec<Linear>,
     out: Linear,
-    elu: fn(&Tensor) -> Result<Tensor>,
 }
 
 impl Mlp {
     /// The same network with its layers and ELU computed by `ops`.
     pub fn with_ops(self, ops: ConvOps) -> Self {
         Self {
-            hidden: self
-                .hidden
-                .into_iter()
-                .map(|l| l.with_op(ops.linear))
-                .collect(),
-            out: self.out.with_op(ops.linear),
-            elu: ops.elu,
+            hidden: self.hidden.into_iter().map(|l| l.with_ops(ops)).collect(),
+            out: self.out.with_ops(ops),
         }
     }
 
@@ -31,7 +25,7 @@ impl Mlp {
     pub fn forward(&self, x: &Tensor) -> Result<Tensor> {
         let mut x = x.clone();
         for l in &self.hidden {
-            x = (self.elu)(&l.forward(&x)?)?;
+            x = l.forward_elu(&x)?;
         }
         self.out.forward(&x)
     }
@@ -41,7 +35,6 @@ impl Mlp {
         Self {
             hidden: self.hidden.iter().map(Linear::detached).collect(),
             out: self.out.detached(),
-            elu: self.elu,
         }
     }
 
@@ -71,9 +64,5 @@ pub fn mlp(
         d = width;
     }
     let out = linear(d, output, vb.pp("out"))?;
-    Ok(Mlp {
-        hidden,
-        out,
-        elu: ConvOps::PLAIN.elu,
-    })
+    Ok(Mlp { hidden, out })
 }

@@ -57,6 +57,33 @@ fn elu_grad_slice(dx: &mut [f32], dy: &[f32], y: &[f32], a: f32) {
     }
 }
 
+/// `y <- elu(y)` in place over both cores (the fused linear layer's output).
+pub(crate) fn elu_in_place(y: &mut [f32], a: f32) {
+    y.par_chunks_mut(CHUNK).for_each(|y| {
+        vectorised(
+            #[inline(always)]
+            || elu_slice_in_place(y, a),
+        )
+    });
+}
+
+/// [`elu_slice`] writing over its input.
+#[inline(always)]
+fn elu_slice_in_place(y: &mut [f32], a: f32) {
+    for y in y.iter_mut() {
+        let x = *y;
+        let neg = a * expm1_nonpositive(if x > 0.0 { 0.0 } else { x });
+        *y = if x > 0.0 { x } else { neg };
+    }
+}
+
+/// `dy * elu'(x)` from the ELU's output `y` (the backward of [`elu`] and of the fused
+/// linear layer).
+pub(crate) fn elu_grad(dy: &Tensor, y: &Tensor, alpha: f32) -> Result<Tensor> {
+    dy.contiguous()?
+        .apply_op2_no_bwd(&y.contiguous()?, &EluBwd { alpha })
+}
+
 impl CustomOp1 for Elu {
     fn name(&self) -> &'static str {
         "elu-fused"
@@ -78,8 +105,7 @@ impl CustomOp1 for Elu {
     }
 
     fn bwd(&self, _x: &Tensor, y: &Tensor, dy: &Tensor) -> Result<Option<Tensor>> {
-        let dy = dy.contiguous()?;
-        Ok(Some(dy.apply_op2_no_bwd(y, &EluBwd { alpha: self.alpha })?))
+        Ok(Some(elu_grad(dy, y, self.alpha)?))
     }
 }
 

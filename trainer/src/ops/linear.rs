@@ -17,6 +17,22 @@ const PAR_MACS: usize = 1 << 21;
 
 /// `x [R, I]`, `weight [O, I]`, `bias [O]` -> `x W^T + b`, `[R, O]`; f32 CPU tensors.
 pub fn linear(x: &Tensor, weight: &Tensor, bias: &Tensor) -> Result<Tensor> {
+    apply(x, weight, bias, Linear { elu: None })
+}
+
+/// `elu(x W^T + b)` (alpha 1) as one op: the ELU runs in place on the matmul's output and
+/// its backward reads that output, so a hidden layer costs one tensor and one graph node
+/// instead of two.
+pub fn linear_elu(x: &Tensor, weight: &Tensor, bias: &Tensor) -> Result<Tensor> {
+    apply(x, weight, bias, Linear { elu: Some(1.0) })
+}
+
+/// Plain candle reference for [`linear_elu`].
+pub fn linear_elu_plain(x: &Tensor, weight: &Tensor, bias: &Tensor) -> Result<Tensor> {
+    linear_plain(x, weight, bias)?.elu(1.0)
+}
+
+fn apply(x: &Tensor, weight: &Tensor, bias: &Tensor, op: Linear) -> Result<Tensor> {
     let i = x.dims2()?.1;
     let (o, wi) = weight.dims2()?;
     if wi != i || bias.dims1()? != o {
@@ -33,7 +49,7 @@ pub fn linear(x: &Tensor, weight: &Tensor, bias: &Tensor) -> Result<Tensor> {
         }
     }
     x.contiguous()?
-        .apply_op3(&weight.contiguous()?, &bias.contiguous()?, Linear)
+        .apply_op3(&weight.contiguous()?, &bias.contiguous()?, op)
 }
 
 /// Plain candle reference for [`linear`].
@@ -54,11 +70,18 @@ fn dims2(l: &Layout) -> Result<(usize, usize)> {
     l.shape().dims2()
 }
 
-struct Linear;
+/// The forward op; `elu` is the alpha of a fused ELU on the output.
+struct Linear {
+    elu: Option<f32>,
+}
 
 impl CustomOp3 for Linear {
     fn name(&self) -> &'static str {
-        "linear-faer"
+        if self.elu.is_some() {
+            "linear-elu-faer"
+        } else {
+            "linear-faer"
+        }
     }
 
     fn cpu_fwd(
@@ -86,6 +109,9 @@ impl CustomOp3 for Linear {
                 par(r * i * o),
             );
         }
+        if let Some(a) = self.elu {
+            super::elu::elu_in_place(&mut y, a);
+        }
         Ok((CpuStorage::F32(y), Shape::from((r, o))))
     }
 
@@ -94,10 +120,13 @@ impl CustomOp3 for Linear {
         x: &Tensor,
         w: &Tensor,
         b: &Tensor,
-        _res: &Tensor,
+        res: &Tensor,
         dy: &Tensor,
     ) -> Result<(Option<Tensor>, Option<Tensor>, Option<Tensor>)> {
-        let dy = dy.contiguous()?;
+        let dy = match self.elu {
+            Some(a) => super::elu::elu_grad(dy, res, a)?,
+            None => dy.contiguous()?,
+        };
         let i = x.dim(1)?;
         let o = w.dim(0)?;
         let dx = if x.track_op() {
@@ -197,6 +226,7 @@ impl CustomOp2 for ParamGrad {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::nn::LinearFn;
     use candle_core::Var;
 
     fn tensor(dims: &[usize], seed: u32) -> Tensor {
@@ -230,24 +260,29 @@ mod tests {
                 x.as_tensor().clone()
             };
             let up = tensor(&[r, o], 4);
-            let fast = linear(&xin, w.as_tensor(), b.as_tensor()).unwrap();
-            let plain = linear_plain(&xin, w.as_tensor(), b.as_tensor()).unwrap();
-            assert!(rel_diff(&fast, &plain) < 1e-5, "forward {r}x{i}x{o}");
-            let gf = (fast * &up).unwrap().sum_all().unwrap().backward().unwrap();
-            let gp = (plain * &up)
-                .unwrap()
-                .sum_all()
-                .unwrap()
-                .backward()
-                .unwrap();
-            for (name, v) in [("x", &x), ("w", &w), ("b", &b)] {
-                let (a, c) = (gf.get(v).unwrap(), gp.get(v).unwrap());
-                assert_eq!(a.dims(), c.dims(), "d{name}");
-                assert!(
-                    rel_diff(a, c) < 1e-5,
-                    "d{name} {r}x{i}x{o}: {}",
-                    rel_diff(a, c)
-                );
+            for (fast_fn, plain_fn) in [
+                (linear as LinearFn, linear_plain as LinearFn),
+                (linear_elu, linear_elu_plain),
+            ] {
+                let fast = fast_fn(&xin, w.as_tensor(), b.as_tensor()).unwrap();
+                let plain = plain_fn(&xin, w.as_tensor(), b.as_tensor()).unwrap();
+                assert!(rel_diff(&fast, &plain) < 1e-5, "forward {r}x{i}x{o}");
+                let gf = (fast * &up).unwrap().sum_all().unwrap().backward().unwrap();
+                let gp = (plain * &up)
+                    .unwrap()
+                    .sum_all()
+                    .unwrap()
+                    .backward()
+                    .unwrap();
+                for (name, v) in [("x", &x), ("w", &w), ("b", &b)] {
+                    let (a, c) = (gf.get(v).unwrap(), gp.get(v).unwrap());
+                    assert_eq!(a.dims(), c.dims(), "d{name}");
+                    assert!(
+                        rel_diff(a, c) < 1e-5,
+                        "d{name} {r}x{i}x{o}: {}",
+                        rel_diff(a, c)
+                    );
+                }
             }
         }
     }

@@ -15,7 +15,7 @@ pub use conv1d::{
 };
 pub use elu::{elu, elu_plain};
 pub use gru::{gru_gates, gru_gates_plain};
-pub use linear::{linear, linear_plain};
+pub use linear::{linear, linear_elu, linear_elu_plain, linear_plain};
 
 /// The f32 values of a contiguous CPU storage, or an error naming the problem (every fused
 /// op takes contiguous f32 inputs; the wrappers call `contiguous()` first).

@@ -30,7 +30,7 @@ impl Decoder {
         let last = ENC_LAYERS - 1;
         let c_last = arch.enc_channels[last] as usize;
         let l_last = arch.enc_len_out(last);
-        let fc = linear(arch.state(), c_last * l_last, vb.pp("fc"))?.with_op(ops.linear);
+        let fc = linear(arch.state(), c_last * l_last, vb.pp("fc"))?.with_ops(ops);
         let mut convs = Vec::with_capacity(ENC_LAYERS);
         for (j, i) in (0..ENC_LAYERS).rev().enumerate() {
             let (l_in, l_out) = (arch.enc_len_in(i), arch.enc_len_out(i));
@@ -68,7 +68,10 @@ impl Decoder {
     /// Decodes `s [N, state]` into `[N, beams]`.
     pub fn forward(&self, s: &Tensor) -> Result<Tensor> {
         let n = s.dim(0)?;
-        let mut x = (self.ops.elu)(&self.fc.forward(s)?)?.reshape((n, self.c_last, self.l_last))?;
+        let mut x = self
+            .fc
+            .forward_elu(s)?
+            .reshape((n, self.c_last, self.l_last))?;
         let k = self.convs.len();
         for (j, (len, conv)) in self.convs.iter().enumerate() {
             let l = x.dim(2)?;

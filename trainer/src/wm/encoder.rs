@@ -28,7 +28,7 @@ impl Encoder {
             )?;
             convs.push(c.with_ops(ops));
         }
-        let fc = linear(arch.enc_flat(), arch.embed as usize, vb.pp("fc"))?.with_op(ops.linear);
+        let fc = linear(arch.enc_flat(), arch.embed as usize, vb.pp("fc"))?.with_ops(ops);
         Ok(Self {
             convs,
             ops,
@@ -55,6 +55,6 @@ impl Encoder {
         }
         // Channel-major flatten [C, L] -> C * L, as in docs/tensor-names.md.
         let x = x.flatten_from(1)?;
-        (self.ops.elu)(&self.fc.forward(&x)?)
+        self.fc.forward_elu(&x)
     }
 }

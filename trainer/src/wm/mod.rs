@@ -38,6 +38,7 @@ pub fn conv_op(name: &str) -> Result<ConvOps> {
             elu: elu_fast,
             gru_gates: crate::ops::gru::gru_gates,
             linear: crate::ops::linear::linear,
+            linear_elu: crate::ops::linear::linear_elu,
         }),
         other => candle_core::bail!("unknown conv_op `{other}` (known: plain, fast)"),
     }
