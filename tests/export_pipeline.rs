@@ -129,15 +129,7 @@ fn export_at_each_precision_matches_the_float_policy_and_inspects_back() {
 
     // `--policy runtime:FILE` drives the simulator like the float policy does.
     let f32_file = dir.join("model-F32.vxs");
-    let args = EnvArgs {
-        env: BuiltinEnv::Complex,
-        map: None,
-        max_steps: 100,
-        sensor_noise: 0.0,
-        actuator_noise: 0.0,
-        occlusion: 0.0,
-        obstacles: None,
-    };
+    let args = EnvArgs::builtin(BuiltinEnv::Complex, 100);
     let mut env = args.build().unwrap();
     let mut float = policy_from_spec(&format!("checkpoint:{}", dir.display())).unwrap();
     let mut file = policy_from_spec(&format!("runtime:{}", f32_file.display())).unwrap();

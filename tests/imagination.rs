@@ -12,17 +12,7 @@ use vxs_trainer::policy::LearnedPolicy;
 use vxs_trainer::sim::BuiltinEnv;
 
 fn env() -> vxs_trainer::sim::Env {
-    EnvArgs {
-        env: BuiltinEnv::Complex,
-        map: None,
-        max_steps: 60,
-        sensor_noise: 0.0,
-        actuator_noise: 0.0,
-        occlusion: 0.0,
-        obstacles: None,
-    }
-    .build()
-    .unwrap()
+    EnvArgs::builtin(BuiltinEnv::Complex, 60).build().unwrap()
 }
 
 #[test]

@@ -9,17 +9,7 @@ use vxs_trainer::sim::{BuiltinEnv, Env};
 
 /// A built-in env as `vxs eval --env ENV --max-steps STEPS` builds it.
 fn env(which: BuiltinEnv, steps: usize) -> Env {
-    EnvArgs {
-        env: which,
-        map: None,
-        max_steps: steps,
-        sensor_noise: 0.0,
-        actuator_noise: 0.0,
-        occlusion: 0.0,
-        obstacles: None,
-    }
-    .build()
-    .unwrap()
+    EnvArgs::builtin(which, steps).build().unwrap()
 }
 
 /// Mean coverage over episodes from `seeds`, and whether any of them ended in a collision.

@@ -31,15 +31,7 @@ pub fn tmpdir(tag: &str) -> PathBuf {
 
 /// Random-walk episodes on `env`: `episodes` of at most `steps` transitions.
 pub fn random_walk_episodes(env: BuiltinEnv, episodes: usize, steps: usize) -> Vec<Episode> {
-    let args = EnvArgs {
-        env,
-        map: None,
-        max_steps: steps,
-        sensor_noise: 0.0,
-        actuator_noise: 0.0,
-        occlusion: 0.0,
-        obstacles: None,
-    };
+    let args = EnvArgs::builtin(env, steps);
     let mut sim = args.build().unwrap();
     let mut walk = policy_from_spec("random").unwrap();
     // Every preset has the same action limits, so the debug arch normalises actions for all.

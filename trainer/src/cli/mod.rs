@@ -103,6 +103,20 @@ pub struct EnvArgs {
 }
 
 impl EnvArgs {
+    /// A built-in env with no perturbation, as `vxs eval --env ENV --max-steps STEPS` with
+    /// no other flags builds it.
+    pub fn builtin(env: BuiltinEnv, max_steps: usize) -> Self {
+        Self {
+            env,
+            map: None,
+            max_steps,
+            sensor_noise: 0.0,
+            actuator_noise: 0.0,
+            occlusion: 0.0,
+            obstacles: None,
+        }
+    }
+
     /// Short label of the world (`complex` or the map file).
     pub fn label(&self) -> String {
         match &self.map {

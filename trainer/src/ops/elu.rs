@@ -40,12 +40,23 @@ struct EluBwd {
 // The loops take every value as an argument: a scalar read through a captured reference
 // may alias the output slice, and LLVM then leaves the loop scalar.
 
-/// `y = elu(x)`, branch-free so that it vectorises (NaN takes the second arm and stays NaN).
+/// `elu(x)`, branch-free so that the loops calling it vectorise (NaN takes the second arm
+/// and stays NaN).
+#[inline(always)]
+fn elu1(x: f32, a: f32) -> f32 {
+    let neg = a * expm1_nonpositive(if x > 0.0 { 0.0 } else { x });
+    if x > 0.0 {
+        x
+    } else {
+        neg
+    }
+}
+
+/// `y = elu(x)`.
 #[inline(always)]
 fn elu_slice(y: &mut [f32], x: &[f32], a: f32) {
     for (y, &x) in y.iter_mut().zip(x) {
-        let neg = a * expm1_nonpositive(if x > 0.0 { 0.0 } else { x });
-        *y = if x > 0.0 { x } else { neg };
+        *y = elu1(x, a);
     }
 }
 
@@ -71,9 +82,7 @@ pub(crate) fn elu_in_place(y: &mut [f32], a: f32) {
 #[inline(always)]
 fn elu_slice_in_place(y: &mut [f32], a: f32) {
     for y in y.iter_mut() {
-        let x = *y;
-        let neg = a * expm1_nonpositive(if x > 0.0 { 0.0 } else { x });
-        *y = if x > 0.0 { x } else { neg };
+        *y = elu1(*y, a);
     }
 }
 

@@ -226,8 +226,7 @@ mod tests {
     use super::*;
     use candle_core::{Device, Var};
 
-    /// Forward and all three gradients equal plain candle's to float rounding, for a shape
-    /// split over several parallel chunks (n * hd above CHUNK_ELEMS) and a ragged one.
+    /// The AVX2 copies of the row loops give the same bits as the plain ones.
     #[test]
     fn vectorised_loops_equal_the_plain_ones_bit_for_bit() {
         let (rows, hd) = (5, 37);
@@ -256,6 +255,8 @@ mod tests {
         assert_eq!(bits(&g1), bits(&g2));
     }
 
+    /// Forward and all three gradients equal plain candle's to float rounding, for a shape
+    /// split over several parallel chunks (n * hd above CHUNK_ELEMS) and a ragged one.
     #[test]
     fn matches_plain_forward_and_gradients() {
         for (n, hd) in [(3usize, 5usize), (200, 130)] {
