@@ -193,6 +193,7 @@ static GLOBAL: mimalloc::MiMalloc = mimalloc::MiMalloc;
 
 fn main() {
     vxs_trainer::tuning::configure_threads();
+    vxs_trainer::tuning::configure_allocator();
     if std::env::var_os("TRAIN_OPS_SKIP_SUMMARY").is_none() {
         summary();
     }

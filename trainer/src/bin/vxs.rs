@@ -12,6 +12,7 @@ static GLOBAL: mimalloc::MiMalloc = mimalloc::MiMalloc;
 
 fn main() -> ExitCode {
     vxs_trainer::tuning::configure_threads();
+    vxs_trainer::tuning::configure_allocator();
     let cli = vxs_trainer::cli::Cli::parse();
     if matches!(
         cli.command,

@@ -48,6 +48,10 @@ pub struct TrainBenchArgs {
     /// Only the 16 x 32 shape (a quick look; the last line then has no 50 x 50 figures).
     #[arg(long)]
     pub small_only: bool,
+    /// Only the behaviour update (from 50 x 50, or 16 x 32 with --small-only): a profile
+    /// of imagination alone.
+    #[arg(long)]
+    pub behaviour_only: bool,
 }
 
 /// Seconds spent per update in each phase.
@@ -204,6 +208,45 @@ pub fn time_behaviour_updates(
     Ok((total / reps.max(1) as f64, n))
 }
 
+/// Seconds per behaviour-loss forward (imagination, heads, lambda-returns) and per backward
+/// of both losses, measured apart from [`time_behaviour_updates`] on the same start states
+/// (no optimiser step, so every repetition sees the same weights).
+pub fn time_behaviour_phases(
+    preset: &str,
+    batch: usize,
+    len: usize,
+    reps: usize,
+) -> Result<(f64, f64), String> {
+    let s = |e: candle_core::Error| e.to_string();
+    let cfg = bench_config(preset, batch, len)?;
+    let dev = Device::Cpu;
+    let mut t = AgentTrainer::new(cfg.clone(), &dev).map_err(|e| e.to_string())?;
+    add_synthetic(&mut t.wm, len)?;
+    let mut rng = seeded(1);
+    let b =
+        t.wm.replay
+            .sample(batch, len, cfg.arch.max_range, &mut rng, &dev)
+            .map_err(|e| e.to_string())?;
+    let start = posterior_starts(&t.wm.model, b, &mut rng).map_err(s)?;
+    let (mut fwd, mut bwd) = (0.0, 0.0);
+    for k in 0..=reps {
+        let t0 = Instant::now();
+        let l = t
+            .behaviour
+            .losses(&t.wm.model, &start, &mut rng)
+            .map_err(s)?;
+        let t1 = Instant::now();
+        l.actor.backward().map_err(s)?;
+        l.critic.backward().map_err(s)?;
+        if k > 0 {
+            fwd += (t1 - t0).as_secs_f64();
+            bwd += t1.elapsed().as_secs_f64();
+        }
+    }
+    let n = reps.max(1) as f64;
+    Ok((fwd / n, bwd / n))
+}
+
 /// Runs a bench subcommand.
 pub fn run(args: &BenchArgs) -> Result<(), CliError> {
     match &args.command {
@@ -213,7 +256,9 @@ pub fn run(args: &BenchArgs) -> Result<(), CliError> {
 
 fn train(a: &TrainBenchArgs) -> Result<(), CliError> {
     let err = |e: String| CliError::Bench(e);
-    let shapes: &[(usize, usize)] = if a.small_only {
+    let shapes: &[(usize, usize)] = if a.behaviour_only {
+        &[]
+    } else if a.small_only {
         &[(16, 32)]
     } else {
         &[(16, 32), (50, 50)]
@@ -261,6 +306,11 @@ fn train(a: &TrainBenchArgs) -> Result<(), CliError> {
     let (behaviour_s, starts) = time_behaviour_updates(&a.preset, bt, bb, a.reps).map_err(err)?;
     println!(
         "behaviour update: {starts} start states ({bt} x {bb} replayed), horizon from the preset: {behaviour_s:.3} s"
+    );
+    let (fwd, bwd) = time_behaviour_phases(&a.preset, bt, bb, a.reps).map_err(err)?;
+    println!(
+        "  of which imagination and losses {fwd:.3} s, backward (actor + critic) {bwd:.3} s, the rest (Adam, EMA) about {:.3} s",
+        behaviour_s - fwd - bwd
     );
     let fmt = |v: Option<&f64>| v.map_or("na".to_string(), |x| format!("{x:.3}"));
     let big = if a.small_only { (16, 32) } else { (50, 50) };

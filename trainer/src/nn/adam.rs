@@ -4,9 +4,10 @@
 //! (SPEC section 6), so the optimiser is written here. Parameters are visited in sorted name
 //! order so its state can be saved by name and updates are deterministic.
 
-use candle_core::{backprop::GradStore, Result, Tensor, Var};
+use candle_core::{backprop::GradStore, CpuStorage, InplaceOp2, Layout, Result, Tensor, Var};
 use candle_nn::VarMap;
 use serde::{Deserialize, Serialize};
+use std::cell::RefCell;
 use std::collections::HashMap;
 
 /// Adam hyperparameters.
@@ -53,12 +54,18 @@ pub enum StepOutcome {
 }
 
 /// Adam over every variable of a [`VarMap`].
+///
+/// The update of one parameter is a single pass over its weights, gradient and moments (an
+/// in-place candle op); the moments are plain vectors. It does the same f32 operations in
+/// the same order as the update written with candle's tensor ops (kept in the tests as the
+/// reference), which allocated about ten tensors per parameter: a third of the optimiser
+/// step PyTorch's fused Adam needs was all this cost at the paper's model size.
 pub struct Adam {
     cfg: AdamConfig,
     names: Vec<String>,
     vars: Vec<Var>,
-    m: Vec<Tensor>,
-    v: Vec<Tensor>,
+    m: Vec<Vec<f32>>,
+    v: Vec<Vec<f32>>,
     t: u64,
 }
 
@@ -88,8 +95,8 @@ impl Adam {
         let mut m = Vec::with_capacity(named.len());
         let mut v = Vec::with_capacity(named.len());
         for (_, var) in &named {
-            m.push(var.zeros_like()?);
-            v.push(var.zeros_like()?);
+            m.push(vec![0f32; var.elem_count()]);
+            v.push(vec![0f32; var.elem_count()]);
         }
         let (names, vars) = named.into_iter().unzip();
         Ok(Self {
@@ -122,7 +129,12 @@ impl Adam {
         let mut sq = 0f64;
         for var in &self.vars {
             if let Some(g) = grads.get(var.as_tensor()) {
-                sq += g.sqr()?.sum_all()?.to_scalar::<f32>()? as f64;
+                let g = g.contiguous()?;
+                let (storage, layout) = g.storage_and_layout();
+                let candle_core::Storage::Cpu(cpu) = &*storage else {
+                    candle_core::bail!("adam: gradients must live on the CPU");
+                };
+                sq += sum_sq(crate::ops::slice(cpu, layout)?);
             }
         }
         Ok(sq.sqrt())
@@ -142,23 +154,28 @@ impl Adam {
         let (b1, b2) = (self.cfg.beta1, self.cfg.beta2);
         let bc1 = 1.0 - b1.powi(self.t as i32);
         let bc2 = 1.0 - b2.powi(self.t as i32);
+        let k = AdamKernel {
+            scale: if clipped { Some(scale as f32) } else { None },
+            b1: b1 as f32,
+            one_minus_b1: (1.0 - b1) as f32,
+            b2: b2 as f32,
+            one_minus_b2: (1.0 - b2) as f32,
+            inv_bc1: (1.0 / bc1) as f32,
+            inv_bc2: (1.0 / bc2) as f32,
+            eps: self.cfg.eps as f32,
+            lr: self.cfg.lr as f32,
+        };
         for i in 0..self.vars.len() {
             let Some(g) = grads.get(self.vars[i].as_tensor()) else {
                 continue;
             };
-            let g = if clipped {
-                g.affine(scale, 0.0)?
-            } else {
-                g.clone()
+            let g = g.contiguous()?;
+            let op = AdamOp {
+                k,
+                m: RefCell::new(&mut self.m[i]),
+                v: RefCell::new(&mut self.v[i]),
             };
-            let m = ((&self.m[i] * b1)? + (&g * (1.0 - b1))?)?;
-            let v = ((&self.v[i] * b2)? + (g.sqr()? * (1.0 - b2))?)?;
-            let denom = ((&v / bc2)?.sqrt()? + self.cfg.eps)?;
-            let upd = ((&m / bc1)? / denom)?;
-            let theta = (self.vars[i].as_tensor() - (upd * self.cfg.lr)?)?;
-            self.vars[i].set(&theta)?;
-            self.m[i] = m;
-            self.v[i] = v;
+            self.vars[i].as_tensor().inplace_op2(&g, &op)?;
         }
         Ok(StepOutcome::Updated {
             grad_norm: norm,
@@ -170,31 +187,153 @@ impl Adam {
     pub fn state(&self) -> HashMap<String, Tensor> {
         let mut out = HashMap::new();
         for (i, n) in self.names.iter().enumerate() {
-            out.insert(format!("m.{n}"), self.m[i].clone());
-            out.insert(format!("v.{n}"), self.v[i].clone());
+            let shape = self.vars[i].shape().clone();
+            let dev = self.vars[i].device();
+            for (prefix, data) in [("m", &self.m[i]), ("v", &self.v[i])] {
+                // Same length as the variable by construction; from_vec cannot fail then.
+                if let Ok(t) = Tensor::from_vec(data.clone(), shape.clone(), dev) {
+                    out.insert(format!("{prefix}.{n}"), t);
+                }
+            }
         }
         out
     }
 
     /// Restores the moments saved by [`Adam::state`] and the step count.
     pub fn load_state(&mut self, state: &HashMap<String, Tensor>, steps: u64) -> Result<()> {
+        // Everything is checked before anything changes, so a bad state leaves the moments
+        // as they were.
+        let mut loaded = Vec::with_capacity(self.names.len());
         for (i, n) in self.names.iter().enumerate() {
-            for (prefix, slot) in [("m", &mut self.m[i]), ("v", &mut self.v[i])] {
+            let mut pair = Vec::with_capacity(2);
+            for prefix in ["m", "v"] {
                 let key = format!("{prefix}.{n}");
                 let t = state.get(&key).ok_or_else(|| {
                     candle_core::Error::msg(format!("optimiser state lacks {key}"))
                 })?;
-                if t.shape() != slot.shape() {
+                if t.shape() != self.vars[i].shape() {
                     candle_core::bail!(
                         "optimiser state {key}: shape {:?}, expected {:?}",
                         t.shape(),
-                        slot.shape()
+                        self.vars[i].shape()
                     );
                 }
-                *slot = t.clone();
+                pair.push(
+                    t.flatten_all()?
+                        .to_dtype(candle_core::DType::F32)?
+                        .to_vec1()?,
+                );
             }
+            loaded.push(pair);
+        }
+        for (i, mut pair) in loaded.into_iter().enumerate() {
+            self.v[i] = pair.pop().unwrap_or_default();
+            self.m[i] = pair.pop().unwrap_or_default();
         }
         self.t = steps;
+        Ok(())
+    }
+}
+
+/// `sum x^2` in f64 with four partial sums (a fixed order, so the norm is deterministic).
+fn sum_sq(x: &[f32]) -> f64 {
+    let mut acc = [0f64; 4];
+    let mut chunks = x.chunks_exact(4);
+    for c in &mut chunks {
+        for (a, &v) in acc.iter_mut().zip(c) {
+            *a += v as f64 * v as f64;
+        }
+    }
+    let tail: f64 = chunks
+        .remainder()
+        .iter()
+        .map(|&v| v as f64 * v as f64)
+        .sum();
+    (acc[0] + acc[1]) + (acc[2] + acc[3]) + tail
+}
+
+/// The scalars of one step, as f32 the way candle's `affine` rounds them.
+#[derive(Clone, Copy)]
+struct AdamKernel {
+    /// The clipping factor, when the gradients are clipped.
+    scale: Option<f32>,
+    b1: f32,
+    one_minus_b1: f32,
+    b2: f32,
+    one_minus_b2: f32,
+    inv_bc1: f32,
+    inv_bc2: f32,
+    eps: f32,
+    lr: f32,
+}
+
+impl AdamKernel {
+    /// One parameter's update. Each line is one of the tensor ops the reference update in
+    /// the tests performs (`x * c` there is `affine(c, 0)`, i.e. `x * c + 0`).
+    #[inline(always)]
+    fn run(self, theta: &mut [f32], g: &[f32], m: &mut [f32], v: &mut [f32]) {
+        for (((p, &g), m), v) in theta.iter_mut().zip(g).zip(m.iter_mut()).zip(v.iter_mut()) {
+            let g = match self.scale {
+                Some(s) => g * s + 0.0,
+                None => g,
+            };
+            let mi = (*m * self.b1 + 0.0) + (g * self.one_minus_b1 + 0.0);
+            let vi = (*v * self.b2 + 0.0) + ((g * g) * self.one_minus_b2 + 0.0);
+            let denom = (vi * self.inv_bc2 + 0.0).sqrt() * 1.0 + self.eps;
+            let upd = (mi * self.inv_bc1 + 0.0) / denom;
+            *p -= upd * self.lr + 0.0;
+            *m = mi;
+            *v = vi;
+        }
+    }
+}
+
+/// The in-place update of one variable (`inplace_op2(var, grad)`); the moments are
+/// borrowed for the call.
+struct AdamOp<'a> {
+    k: AdamKernel,
+    m: RefCell<&'a mut Vec<f32>>,
+    v: RefCell<&'a mut Vec<f32>>,
+}
+
+impl InplaceOp2 for AdamOp<'_> {
+    fn name(&self) -> &'static str {
+        "adam-step"
+    }
+
+    fn cpu_fwd(
+        &self,
+        s1: &mut CpuStorage,
+        l1: &Layout,
+        s2: &CpuStorage,
+        l2: &Layout,
+    ) -> Result<()> {
+        let g = crate::ops::slice(s2, l2)?;
+        let CpuStorage::F32(data) = s1 else {
+            candle_core::bail!("adam: f32 variables only");
+        };
+        let Some((a, b)) = l1.contiguous_offsets() else {
+            candle_core::bail!("adam: the variable is not contiguous");
+        };
+        let theta = data
+            .get_mut(a..b)
+            .ok_or_else(|| candle_core::Error::msg("adam: layout outside its storage"))?;
+        let mut m = self.m.borrow_mut();
+        let mut v = self.v.borrow_mut();
+        if g.len() != theta.len() || m.len() != theta.len() || v.len() != theta.len() {
+            candle_core::bail!(
+                "adam: {} weights, {} gradients, {} / {} moments",
+                theta.len(),
+                g.len(),
+                m.len(),
+                v.len()
+            );
+        }
+        let k = self.k;
+        crate::ops::math::vectorised(
+            #[inline(always)]
+            || k.run(theta, g, &mut m[..], &mut v[..]),
+        );
         Ok(())
     }
 }
@@ -236,6 +375,155 @@ mod tests {
             (w[0] - 0.9).abs() < 1e-5 && (w[1] - 1.1).abs() < 1e-5,
             "{w:?}"
         );
+        Ok(())
+    }
+
+    /// The variable `name` of `vm`.
+    fn var(vm: &VarMap, name: &str) -> Var {
+        vm.data().lock().unwrap()[name].clone()
+    }
+
+    /// The update as it was written with candle's tensor ops (one fresh tensor per op), for
+    /// variables `vars` with moments `m`, `v` at step `t`, gradients scaled by `scale`.
+    #[allow(clippy::too_many_arguments)]
+    fn reference_step(
+        cfg: &AdamConfig,
+        vars: &[Var],
+        m: &mut [Tensor],
+        v: &mut [Tensor],
+        grads: &GradStore,
+        t: u64,
+        scale: Option<f64>,
+    ) -> Result<()> {
+        let (b1, b2) = (cfg.beta1, cfg.beta2);
+        let bc1 = 1.0 - b1.powi(t as i32);
+        let bc2 = 1.0 - b2.powi(t as i32);
+        for i in 0..vars.len() {
+            let Some(g) = grads.get(vars[i].as_tensor()) else {
+                continue;
+            };
+            let g = match scale {
+                Some(s) => g.affine(s, 0.0)?,
+                None => g.clone(),
+            };
+            let mi = ((&m[i] * b1)? + (&g * (1.0 - b1))?)?;
+            let vi = ((&v[i] * b2)? + (g.sqr()? * (1.0 - b2))?)?;
+            let denom = ((&vi / bc2)?.sqrt()? + cfg.eps)?;
+            let upd = ((&mi / bc1)? / denom)?;
+            let theta = (vars[i].as_tensor() - (upd * cfg.lr)?)?;
+            vars[i].set(&theta)?;
+            m[i] = mi;
+            v[i] = vi;
+        }
+        Ok(())
+    }
+
+    /// The fused in-place update gives the same bits as the tensor-op update, clipped and
+    /// not, over several steps (so the moments are compared too, through the weights), and
+    /// its saved moments are the reference's.
+    #[test]
+    fn fused_update_equals_the_tensor_op_update_bit_for_bit() -> Result<()> {
+        let dev = Device::Cpu;
+        let init = crate::ops::testing::tensor(&[7, 13], 1, 2.0);
+        let bias = crate::ops::testing::tensor(&[13], 2, 2.0);
+        let make = || -> Result<(VarMap, Vec<Var>)> {
+            let vm = VarMap::new();
+            vm.get((7, 13), "w", candle_nn::Init::Const(0.0), DType::F32, &dev)?;
+            vm.get(13, "b", candle_nn::Init::Const(0.0), DType::F32, &dev)?;
+            let (w, b) = (var(&vm, "w"), var(&vm, "b"));
+            w.set(&init)?;
+            b.set(&bias)?;
+            Ok((vm, vec![b, w]))
+        };
+        let cfg = AdamConfig {
+            lr: 1e-2,
+            clip_norm: 5.0,
+            ..Default::default()
+        };
+        let (vm, fused_vars) = make()?;
+        let mut opt = Adam::new(&vm, cfg)?;
+        let (_vm2, ref_vars) = make()?;
+        let mut m: Vec<Tensor> = ref_vars
+            .iter()
+            .map(|v| v.zeros_like())
+            .collect::<Result<_>>()?;
+        let mut v = m.clone();
+        let x = crate::ops::testing::tensor(&[5, 7], 3, 4.0);
+        let mut clipped_seen = [false, false];
+        for step in 1..=6u64 {
+            // A loss whose gradient changes with the weights; every other step it is scaled
+            // up so that clipping happens.
+            let gain = if step % 2 == 0 { 50.0 } else { 0.01 };
+            let loss = |vars: &[Var]| -> Result<Tensor> {
+                let y = x
+                    .matmul(vars[1].as_tensor())?
+                    .broadcast_add(vars[0].as_tensor())?;
+                y.tanh()?.sqr()?.sum_all()? * gain
+            };
+            let gf = loss(&fused_vars)?.backward()?;
+            let gr = loss(&ref_vars)?.backward()?;
+            let out = opt.step(&gf)?;
+            let StepOutcome::Updated { grad_norm, clipped } = out else {
+                panic!("step {step}: {out:?}");
+            };
+            clipped_seen[clipped as usize] = true;
+            let scale = clipped.then(|| cfg.clip_norm / (grad_norm + 1e-6));
+            reference_step(&cfg, &ref_vars, &mut m, &mut v, &gr, step, scale)?;
+            for (a, b) in fused_vars.iter().zip(&ref_vars) {
+                let (a, b): (Vec<f32>, Vec<f32>) =
+                    (a.flatten_all()?.to_vec1()?, b.flatten_all()?.to_vec1()?);
+                let same = a.iter().zip(&b).all(|(x, y)| x.to_bits() == y.to_bits());
+                assert!(same, "step {step}: {a:?} vs {b:?}");
+            }
+        }
+        assert_eq!(clipped_seen, [true, true], "both branches ran");
+        let state = opt.state();
+        for (i, name) in ["b", "w"].iter().enumerate() {
+            for (prefix, want) in [("m", &m[i]), ("v", &v[i])] {
+                let got = &state[&format!("{prefix}.{name}")];
+                assert_eq!(got.shape(), want.shape());
+                let (g, w): (Vec<f32>, Vec<f32>) = (
+                    got.flatten_all()?.to_vec1()?,
+                    want.flatten_all()?.to_vec1()?,
+                );
+                assert!(g.iter().zip(&w).all(|(x, y)| x.to_bits() == y.to_bits()));
+            }
+        }
+        Ok(())
+    }
+
+    /// A saved state loads back into a fresh optimiser, which then takes the same step; a
+    /// state with a wrong shape is refused and changes nothing.
+    #[test]
+    fn state_round_trips_and_bad_state_is_refused() -> Result<()> {
+        let dev = Device::Cpu;
+        let run = |opt: &mut Adam, w: &Var| -> Result<()> {
+            let loss = (w.as_tensor().sqr()? * 3.0)?.sum_all()?;
+            opt.step(&loss.backward()?)?;
+            Ok(())
+        };
+        let vm = VarMap::new();
+        vm.get(4, "w", candle_nn::Init::Const(0.5), DType::F32, &dev)?;
+        let w = var(&vm, "w");
+        let mut opt = Adam::new(&vm, AdamConfig::default())?;
+        run(&mut opt, &w)?;
+        run(&mut opt, &w)?;
+        let (state, steps, weights) = (opt.state(), opt.steps(), w.as_tensor().copy()?);
+        run(&mut opt, &w)?;
+        let want: Vec<f32> = w.to_vec1()?;
+
+        let vm2 = VarMap::new();
+        vm2.get(4, "w", candle_nn::Init::Const(0.0), DType::F32, &dev)?;
+        let w2 = var(&vm2, "w");
+        w2.set(&weights)?;
+        let mut opt2 = Adam::new(&vm2, AdamConfig::default())?;
+        let mut bad = state.clone();
+        bad.insert("v.w".into(), Tensor::zeros(3, DType::F32, &dev)?);
+        assert!(opt2.load_state(&bad, steps).is_err());
+        assert_eq!(opt2.steps(), 0);
+        opt2.load_state(&state, steps)?;
+        run(&mut opt2, &w2)?;
+        assert_eq!(w2.to_vec1::<f32>()?, want);
         Ok(())
     }
 

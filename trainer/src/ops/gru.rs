@@ -93,19 +93,27 @@ fn gates_rows(out: &mut [f32], gi: &[f32], gh: &[f32], h: &[f32], hd: usize) {
     }
 }
 
-/// `out [rows, 7 hd]` = `[dgi | dgh | dh]` from `gg [rows, 6 hd]` (`[gi | gh]`), `h` and the
-/// output gradient `dy [rows, hd]`.
+/// `dgi, dgh [rows, 3 hd]` and `dh [rows, hd]` from `gg [rows, 6 hd]` (`[gi | gh]`), `h`
+/// and the output gradient `dy [rows, hd]`.
 #[inline(always)]
-fn gates_grad_rows(out: &mut [f32], gg: &[f32], h: &[f32], dy: &[f32], hd: usize) {
-    for (((o, gg), h), dy) in out
-        .chunks_exact_mut(7 * hd)
+fn gates_grad_rows(
+    dgi: &mut [f32],
+    dgh: &mut [f32],
+    dh: &mut [f32],
+    gg: &[f32],
+    h: &[f32],
+    dy: &[f32],
+    hd: usize,
+) {
+    for (((((dgi, dgh), dh), gg), h), dy) in dgi
+        .chunks_exact_mut(3 * hd)
+        .zip(dgh.chunks_exact_mut(3 * hd))
+        .zip(dh.chunks_exact_mut(hd))
         .zip(gg.chunks_exact(6 * hd))
         .zip(h.chunks_exact(hd))
         .zip(dy.chunks_exact(hd))
     {
         let (gi, gh) = gg.split_at(3 * hd);
-        let (dgi, rest) = o.split_at_mut(3 * hd);
-        let (dgh, dh) = rest.split_at_mut(3 * hd);
         for j in 0..hd {
             let (ghn, hj, g) = (gh[2 * hd + j], h[j], dy[j]);
             let (r, u, n) = gates(
@@ -178,9 +186,13 @@ impl CustomOp3 for GruGates {
             &grad.contiguous()?,
             &GruGatesBwd { hidden: hd },
         )?;
-        let dgi = g.narrow(1, 0, 3 * hd)?.contiguous()?;
-        let dgh = g.narrow(1, 3 * hd, 3 * hd)?.contiguous()?;
-        let dh = g.narrow(1, 6 * hd, hd)?.contiguous()?;
+        // `g` is `[dgi | dgh | dh]` block after block, so each part is a contiguous
+        // range of its storage: no copies.
+        let n = h.elem_count();
+        let rows = n / hd.max(1);
+        let dgi = g.narrow(0, 0, 3 * n)?.reshape((rows, 3 * hd))?;
+        let dgh = g.narrow(0, 3 * n, 3 * n)?.reshape((rows, 3 * hd))?;
+        let dh = g.narrow(0, 6 * n, n)?.reshape(h.shape())?;
         Ok((Some(dgi), Some(dgh), Some(dh)))
     }
 }
@@ -204,19 +216,23 @@ impl CustomOp3 for GruGatesBwd {
         if hd == 0 || gg.len() != 6 * h.len() || dy.len() != h.len() {
             candle_core::bail!("gru gates backward: inconsistent input lengths");
         }
-        let n_rows = h.len() / hd;
         let rows = rows_per_chunk(hd);
-        let mut out = vec![0f32; 7 * h.len()];
-        out.par_chunks_mut(rows * 7 * hd)
+        let n = h.len();
+        let mut out = vec![0f32; 7 * n];
+        let (dgi, rest) = out.split_at_mut(3 * n);
+        let (dgh, dh) = rest.split_at_mut(3 * n);
+        dgi.par_chunks_mut(rows * 3 * hd)
+            .zip(dgh.par_chunks_mut(rows * 3 * hd))
+            .zip(dh.par_chunks_mut(rows * hd))
             .zip(gg.par_chunks(rows * 6 * hd))
             .zip(h.par_chunks(rows * hd).zip(dy.par_chunks(rows * hd)))
-            .for_each(|((out, gg), (h, dy))| {
+            .for_each(|((((dgi, dgh), dh), gg), (h, dy))| {
                 vectorised(
                     #[inline(always)]
-                    || gates_grad_rows(out, gg, h, dy, hd),
+                    || gates_grad_rows(dgi, dgh, dh, gg, h, dy, hd),
                 )
             });
-        Ok((CpuStorage::F32(out), Shape::from((n_rows, 7 * hd))))
+        Ok((CpuStorage::F32(out), Shape::from(7 * n)))
     }
 }
 
@@ -250,8 +266,15 @@ mod tests {
             .flat_map(|(a, b)| a.iter().chain(b).copied())
             .collect();
         let (mut g1, mut g2) = (vec![0f32; 7 * rows * hd], vec![0f32; 7 * rows * hd]);
-        gates_grad_rows(&mut g1, &gg, &h, &dy, hd);
-        vectorised(|| gates_grad_rows(&mut g2, &gg, &h, &dy, hd));
+        for (g, vec) in [(&mut g1, false), (&mut g2, true)] {
+            let (dgi, rest) = g.split_at_mut(3 * rows * hd);
+            let (dgh, dh) = rest.split_at_mut(3 * rows * hd);
+            if vec {
+                vectorised(|| gates_grad_rows(dgi, dgh, dh, &gg, &h, &dy, hd));
+            } else {
+                gates_grad_rows(dgi, dgh, dh, &gg, &h, &dy, hd);
+            }
+        }
         assert_eq!(bits(&g1), bits(&g2));
     }
 

@@ -7,7 +7,7 @@ pub mod conv_vae;
 pub mod elu;
 pub mod gru;
 pub mod linear;
-mod math;
+pub(crate) mod math;
 
 pub use conv1d::{
     conv1d_circular, conv1d_circular_plain, upsample_conv1d_circular,
