@@ -9,9 +9,9 @@ use super::CliError;
 use crate::agent::train::posterior_starts;
 use crate::agent::AgentTrainer;
 use crate::config::Config;
-use crate::rng::seeded;
+use crate::rng::{seeded, Rng};
 use crate::wm::synthetic::SyntheticRoom;
-use crate::wm::WmTrainer;
+use crate::wm::{RssmState, WmTrainer};
 use candle_core::Device;
 use clap::{Args, Subcommand};
 use std::time::Instant;
@@ -173,6 +173,26 @@ pub fn time_wm_updates(
     ))
 }
 
+/// An agent of `preset` with a synthetic replay buffer, the posterior states of one
+/// replayed `batch x len` batch to imagine from, and the generator after them.
+fn behaviour_setup(
+    preset: &str,
+    batch: usize,
+    len: usize,
+) -> Result<(AgentTrainer, RssmState, Rng), String> {
+    let cfg = bench_config(preset, batch, len)?;
+    let dev = Device::Cpu;
+    let mut t = AgentTrainer::new(cfg.clone(), &dev).map_err(|e| e.to_string())?;
+    add_synthetic(&mut t.wm, len)?;
+    let mut rng = seeded(1);
+    let b =
+        t.wm.replay
+            .sample(batch, len, cfg.arch.max_range, &mut rng, &dev)
+            .map_err(|e| e.to_string())?;
+    let start = posterior_starts(&t.wm.model, b, &mut rng).map_err(|e| e.to_string())?;
+    Ok((t, start, rng))
+}
+
 /// Times `reps` behaviour updates (imagination over `horizon` steps from the posterior
 /// states of one replayed `batch x len` batch, lambda-returns, actor and critic steps) after
 /// one warm-up. Returns seconds per update and the number of start states.
@@ -183,16 +203,7 @@ pub fn time_behaviour_updates(
     reps: usize,
 ) -> Result<(f64, usize), String> {
     let s = |e: candle_core::Error| e.to_string();
-    let cfg = bench_config(preset, batch, len)?;
-    let dev = Device::Cpu;
-    let mut t = AgentTrainer::new(cfg.clone(), &dev).map_err(|e| e.to_string())?;
-    add_synthetic(&mut t.wm, len)?;
-    let mut rng = seeded(1);
-    let b =
-        t.wm.replay
-            .sample(batch, len, cfg.arch.max_range, &mut rng, &dev)
-            .map_err(|e| e.to_string())?;
-    let start = posterior_starts(&t.wm.model, b, &mut rng).map_err(s)?;
+    let (mut t, start, mut rng) = behaviour_setup(preset, batch, len)?;
     let n = start.h.dim(0).map_err(s)?;
     let mut total = 0.0;
     for k in 0..=reps {
@@ -218,16 +229,7 @@ pub fn time_behaviour_phases(
     reps: usize,
 ) -> Result<(f64, f64), String> {
     let s = |e: candle_core::Error| e.to_string();
-    let cfg = bench_config(preset, batch, len)?;
-    let dev = Device::Cpu;
-    let mut t = AgentTrainer::new(cfg.clone(), &dev).map_err(|e| e.to_string())?;
-    add_synthetic(&mut t.wm, len)?;
-    let mut rng = seeded(1);
-    let b =
-        t.wm.replay
-            .sample(batch, len, cfg.arch.max_range, &mut rng, &dev)
-            .map_err(|e| e.to_string())?;
-    let start = posterior_starts(&t.wm.model, b, &mut rng).map_err(s)?;
+    let (t, start, mut rng) = behaviour_setup(preset, batch, len)?;
     let (mut fwd, mut bwd) = (0.0, 0.0);
     for k in 0..=reps {
         let t0 = Instant::now();
