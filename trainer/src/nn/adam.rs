@@ -203,32 +203,28 @@ impl Adam {
     pub fn load_state(&mut self, state: &HashMap<String, Tensor>, steps: u64) -> Result<()> {
         // Everything is checked before anything changes, so a bad state leaves the moments
         // as they were.
-        let mut loaded = Vec::with_capacity(self.names.len());
-        for (i, n) in self.names.iter().enumerate() {
-            let mut pair = Vec::with_capacity(2);
-            for prefix in ["m", "v"] {
-                let key = format!("{prefix}.{n}");
-                let t = state.get(&key).ok_or_else(|| {
-                    candle_core::Error::msg(format!("optimiser state lacks {key}"))
-                })?;
-                if t.shape() != self.vars[i].shape() {
-                    candle_core::bail!(
-                        "optimiser state {key}: shape {:?}, expected {:?}",
-                        t.shape(),
-                        self.vars[i].shape()
-                    );
-                }
-                pair.push(
-                    t.flatten_all()?
-                        .to_dtype(candle_core::DType::F32)?
-                        .to_vec1()?,
+        let read = |key: String, var: &Var| -> Result<Vec<f32>> {
+            let t = state
+                .get(&key)
+                .ok_or_else(|| candle_core::Error::msg(format!("optimiser state lacks {key}")))?;
+            if t.shape() != var.shape() {
+                candle_core::bail!(
+                    "optimiser state {key}: shape {:?}, expected {:?}",
+                    t.shape(),
+                    var.shape()
                 );
             }
-            loaded.push(pair);
+            t.flatten_all()?
+                .to_dtype(candle_core::DType::F32)?
+                .to_vec1()
+        };
+        let mut loaded = Vec::with_capacity(self.names.len());
+        for (n, var) in self.names.iter().zip(&self.vars) {
+            loaded.push((read(format!("m.{n}"), var)?, read(format!("v.{n}"), var)?));
         }
-        for (i, mut pair) in loaded.into_iter().enumerate() {
-            self.v[i] = pair.pop().unwrap_or_default();
-            self.m[i] = pair.pop().unwrap_or_default();
+        for (i, (m, v)) in loaded.into_iter().enumerate() {
+            self.m[i] = m;
+            self.v[i] = v;
         }
         self.t = steps;
         Ok(())
@@ -309,15 +305,7 @@ impl InplaceOp2 for AdamOp<'_> {
         l2: &Layout,
     ) -> Result<()> {
         let g = crate::ops::slice(s2, l2)?;
-        let CpuStorage::F32(data) = s1 else {
-            candle_core::bail!("adam: f32 variables only");
-        };
-        let Some((a, b)) = l1.contiguous_offsets() else {
-            candle_core::bail!("adam: the variable is not contiguous");
-        };
-        let theta = data
-            .get_mut(a..b)
-            .ok_or_else(|| candle_core::Error::msg("adam: layout outside its storage"))?;
+        let theta = crate::ops::slice_mut(s1, l1)?;
         let mut m = self.m.borrow_mut();
         let mut v = self.v.borrow_mut();
         if g.len() != theta.len() || m.len() != theta.len() || v.len() != theta.len() {

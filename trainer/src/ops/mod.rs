@@ -34,6 +34,22 @@ pub(crate) fn slice<'a>(
     }
 }
 
+/// [`slice`] for writing: the f32 values of a contiguous CPU storage an in-place op updates.
+pub(crate) fn slice_mut<'a>(
+    s: &'a mut candle_core::CpuStorage,
+    l: &candle_core::Layout,
+) -> candle_core::Result<&'a mut [f32]> {
+    let candle_core::CpuStorage::F32(v) = s else {
+        candle_core::bail!("fused ops support f32 only");
+    };
+    match l.contiguous_offsets() {
+        Some((a, b)) => v
+            .get_mut(a..b)
+            .ok_or_else(|| candle_core::Error::msg("fused op: layout outside its storage")),
+        None => candle_core::bail!("fused ops need contiguous inputs"),
+    }
+}
+
 /// Shared by the fused ops' tests.
 #[cfg(test)]
 pub(crate) mod testing {
