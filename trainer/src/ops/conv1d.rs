@@ -1,5 +1,5 @@
-//! Circular 1D convolution (optionally fused with a nearest-neighbour upsample) as candle
-//! custom ops whose forward and both backward products are faer matmuls.
+//! Circular 1D convolution as candle custom ops whose forward and both backward products are
+//! faer matmuls; nearest-neighbour upsampling followed by one is built on it in polyphase form.
 //!
 //! Layouts (all row-major f32): `x` is `[N, C, L]`, `w` is `[O, C, K]` (so also a row-major
 //! `[O, C*K]` matrix), `y` is `[N, O, Lo]`. For a block of `G` samples we gather a cheap
@@ -38,21 +38,81 @@ pub fn conv1d_circular(
     b: Option<&Tensor>,
     stride: usize,
 ) -> Result<Tensor> {
-    conv_impl(x, w, b, stride, 1)
+    conv_impl(x, w, b, stride)
 }
 
 /// Nearest-neighbour upsampling by `up` along the last axis followed by a stride-1 circular
-/// convolution, fused (the upsampled tensor is never built):
+/// convolution (the upsampled tensor is never built):
 /// `y[n,o,j] = b[o] + sum_{c,i} w[o,c,i] * x[n,c,((j - K/2 + i) mod (L*up)) / up]`.
 ///
 /// `x` is `[N, C_in, L]`; the result is `[N, C_out, L * up]`.
+///
+/// Computed in polyphase form. Output `m*up + f` reads input `m + floor((f + i - K/2) / up)`
+/// (mod L) through tap `i`, so each phase `f` is a stride-1 circular convolution of `x`
+/// itself, with a kernel of `Kp` taps that sums the taps landing on the same input sample
+/// ([`phase_map`]). The `up` phases run as one convolution with `C_out * up` output
+/// channels, interleaved afterwards. For `K = 5, up = 2` that is `Kp = 3`: 40 % fewer
+/// multiplications and 70 % less im2col gathering than convolving the upsampled signal.
 pub fn upsample_conv1d_circular(
     x: &Tensor,
     w: &Tensor,
     b: Option<&Tensor>,
     up: usize,
 ) -> Result<Tensor> {
-    conv_impl(x, w, b, 1, up)
+    let (n, _, l) = x.dims3()?;
+    let (o, c, k) = w.dims3()?;
+    check_kernel(k, l, 1, up)?;
+    if up == 1 {
+        return conv_impl(x, w, b, 1);
+    }
+    let (map, kp) = phase_map(k, up, w.device())?;
+    // [O*C, K] x [K, up*Kp] -> [O, C, up, Kp] -> [O, up, C, Kp]: output channel o*up + f.
+    let wp = w
+        .reshape((o * c, k))?
+        .matmul(&map)?
+        .reshape((o, c, up, kp))?
+        .transpose(1, 2)?
+        .contiguous()?
+        .reshape((o * up, c, kp))?;
+    let bp = match b {
+        Some(b) if b.dims() != [o] => {
+            candle_core::bail!("conv1d: bias shape {:?}, expected [{o}]", b.dims())
+        }
+        Some(b) => Some(
+            b.reshape((o, 1))?
+                .broadcast_as((o, up))?
+                .contiguous()?
+                .reshape(o * up)?,
+        ),
+        None => None,
+    };
+    conv_impl(x, &wp, bp.as_ref(), 1)?
+        .reshape((n, o, up, l))?
+        .transpose(2, 3)?
+        .contiguous()?
+        .reshape((n, o, l * up))
+}
+
+/// The polyphase kernel map of [`upsample_conv1d_circular`]: a `[K, up * Kp]` 0/1 matrix
+/// `M` with `M[i, f*Kp + Kp/2 + d] = 1` where `d = floor((f + i - K/2) / up)`, so that
+/// `w [O*C, K] * M` holds every phase's kernel; and `Kp`, the smallest odd size covering
+/// every offset `d`.
+fn phase_map(k: usize, up: usize, dev: &candle_core::Device) -> Result<(Tensor, usize)> {
+    let p = (k / 2) as isize;
+    let offset = |f: usize, i: usize| (f as isize + i as isize - p).div_euclid(up as isize);
+    let half = (0..up)
+        .flat_map(|f| (0..k).map(move |i| offset(f, i).unsigned_abs()))
+        .max()
+        .unwrap_or(0);
+    let kp = 2 * half + 1;
+    let mut m = vec![0f32; k * up * kp];
+    for i in 0..k {
+        for f in 0..up {
+            let col = f * kp + (half as isize + offset(f, i)) as usize;
+            m[i * up * kp + col] = 1.0;
+        }
+    }
+    Ok((Tensor::from_vec(m, (k, up * kp), dev)?, kp))
 }
 
 /// Reference for [`conv1d_circular`] from plain candle ops: [`crate::nn::conv1d_circular`]
@@ -97,13 +157,7 @@ fn check_kernel(k: usize, l: usize, stride: usize, up: usize) -> Result<()> {
     Ok(())
 }
 
-fn conv_impl(
-    x: &Tensor,
-    w: &Tensor,
-    b: Option<&Tensor>,
-    stride: usize,
-    up: usize,
-) -> Result<Tensor> {
+fn conv_impl(x: &Tensor, w: &Tensor, b: Option<&Tensor>, stride: usize) -> Result<Tensor> {
     let (n, c, l) = x.dims3()?;
     let (o, cw, k) = w.dims3()?;
     if cw != c {
@@ -114,8 +168,7 @@ fn conv_impl(
             candle_core::bail!("fast conv1d supports f32 CPU tensors only");
         }
     }
-    check_kernel(k, l, stride, up)?;
-    let lu = l * up;
+    check_kernel(k, l, stride, 1)?;
     let g = Geom {
         n,
         c,
@@ -123,9 +176,7 @@ fn conv_impl(
         o,
         k,
         stride,
-        up,
-        lo: lu.div_ceil(stride),
-        lu,
+        lo: l.div_ceil(stride),
     };
     let x = x.contiguous()?;
     let w = w.contiguous()?;
@@ -141,20 +192,12 @@ fn conv_impl(
     }
 }
 
-/// Outputs `j0..j0+len` of one kernel tap read upsampled positions `q0, q0 + stride, ...`
-/// (input index `position / up`).
+/// Outputs `j0..j0+len` of one kernel tap read input positions `q0, q0 + stride, ...`.
 #[derive(Clone, Copy, Debug)]
 struct Run {
     j0: usize,
     q0: usize,
     len: usize,
-}
-
-/// `idx[i * lo + j]`: physical input index read by output `j` through kernel tap `i`; and
-/// the same as runs per tap (unless both stride and upsampling are > 1).
-struct Taps {
-    idx: Vec<usize>,
-    runs: Option<Vec<Vec<Run>>>,
 }
 
 /// Problem geometry shared by the forward and backward kernels.
@@ -166,9 +209,6 @@ struct Geom {
     o: usize,
     k: usize,
     stride: usize,
-    up: usize,
-    /// Logical (upsampled) input length.
-    lu: usize,
     /// Output length.
     lo: usize,
 }
@@ -178,40 +218,28 @@ impl Geom {
         self.c * self.k
     }
 
-    /// The input index every output reads through every kernel tap.
-    fn taps(&self) -> Taps {
-        let (lu, p) = (self.lu as isize, (self.k / 2) as isize);
-        let mut idx = Vec::with_capacity(self.k * self.lo);
-        for i in 0..self.k {
-            for j in 0..self.lo {
-                let q = ((j * self.stride + i) as isize - p).rem_euclid(lu) as usize;
-                idx.push(q / self.up);
-            }
-        }
-        // Each tap reads the (upsampled) input at an arithmetic run of positions, split only
-        // by the wrap-around; gathering and scattering whole runs as slices is much faster
-        // than going one index at a time. Runs are kept in upsampled coordinates `u` (input
-        // index `u / up`); the public ops never combine a stride with upsampling.
-        let runs = (self.up == 1 || self.stride == 1).then(|| {
-            (0..self.k)
-                .map(|i| {
-                    let mut r: Vec<Run> = vec![];
-                    for j in 0..self.lo {
-                        let u = ((j * self.stride + i) as isize - p).rem_euclid(lu) as usize;
-                        match r.last_mut() {
-                            Some(last) if last.q0 + last.len * self.stride == u => last.len += 1,
-                            _ => r.push(Run {
-                                j0: j,
-                                q0: u,
-                                len: 1,
-                            }),
-                        }
+    /// For each kernel tap, the input positions its outputs read, as arithmetic runs split
+    /// only by the wrap-around: gathering and scattering whole runs as slices is much faster
+    /// than going one index at a time.
+    fn taps(&self) -> Vec<Vec<Run>> {
+        let (l, p) = (self.l as isize, (self.k / 2) as isize);
+        (0..self.k)
+            .map(|i| {
+                let mut r: Vec<Run> = vec![];
+                for j in 0..self.lo {
+                    let q = ((j * self.stride + i) as isize - p).rem_euclid(l) as usize;
+                    match r.last_mut() {
+                        Some(last) if last.q0 + last.len * self.stride == q => last.len += 1,
+                        _ => r.push(Run {
+                            j0: j,
+                            q0: q,
+                            len: 1,
+                        }),
                     }
-                    r
-                })
-                .collect()
-        });
-        Taps { idx, runs }
+                }
+                r
+            })
+            .collect()
     }
 
     fn check(&self, x: usize, w: usize, y: usize) -> Result<()> {
@@ -234,64 +262,18 @@ fn row_major_mut(s: &mut [f32], nrows: usize, ncols: usize, rs: usize) -> MatMut
     MatMut::from_column_major_slice_with_stride_mut(s, ncols, nrows, rs).transpose_mut()
 }
 
-/// `dst[t] = xc[(u0 + t) / up]` (a run of an upsampled, stride-1 read).
-fn gather_up(dst: &mut [f32], xc: &[f32], u0: usize, up: usize) {
-    let head = ((up - u0 % up) % up).min(dst.len());
-    let (h, rest) = dst.split_at_mut(head);
-    h.fill(xc[u0 / up]);
-    let m0 = (u0 + head) / up;
-    let full = rest.len() / up;
-    let mut groups = rest.chunks_exact_mut(up);
-    for (k, grp) in groups.by_ref().enumerate() {
-        grp.fill(xc[m0 + k]);
-    }
-    let tail = groups.into_remainder();
-    if !tail.is_empty() {
-        tail.fill(xc[m0 + full]);
-    }
-}
-
-/// `dxc[(u0 + t) / up] += src[t]` (the transpose of [`gather_up`]).
-fn scatter_up(dxc: &mut [f32], src: &[f32], u0: usize, up: usize) {
-    let head = ((up - u0 % up) % up).min(src.len());
-    let (h, rest) = src.split_at(head);
-    if !h.is_empty() {
-        dxc[u0 / up] += h.iter().sum::<f32>();
-    }
-    let m0 = (u0 + head) / up;
-    let mut groups = rest.chunks_exact(up);
-    for (d, grp) in dxc[m0..].iter_mut().zip(groups.by_ref()) {
-        *d += grp.iter().sum::<f32>();
-    }
-    let tail = groups.remainder();
-    if !tail.is_empty() {
-        dxc[m0 + rest.len() / up] += tail.iter().sum::<f32>();
-    }
-}
-
 /// Gathers sample `xn` (`[C, L]`) into columns `col0..col0+lo` of `cols` (row stride `rs`).
-fn im2col(g: &Geom, taps: &Taps, xn: &[f32], cols: &mut [f32], rs: usize, col0: usize) {
+fn im2col(g: &Geom, taps: &[Vec<Run>], xn: &[f32], cols: &mut [f32], rs: usize, col0: usize) {
     for (ci, xc) in xn.chunks_exact(g.l).enumerate() {
-        for (i, t) in taps.idx.chunks_exact(g.lo).enumerate() {
+        for (i, runs) in taps.iter().enumerate() {
             let row = &mut cols[(ci * g.k + i) * rs + col0..][..g.lo];
-            match &taps.runs {
-                Some(runs) => {
-                    for r in &runs[i] {
-                        let dst = &mut row[r.j0..r.j0 + r.len];
-                        if g.up > 1 {
-                            gather_up(dst, xc, r.q0, g.up);
-                        } else if g.stride == 1 {
-                            dst.copy_from_slice(&xc[r.q0..r.q0 + r.len]);
-                        } else {
-                            for (d, &v) in dst.iter_mut().zip(xc[r.q0..].iter().step_by(g.stride)) {
-                                *d = v;
-                            }
-                        }
-                    }
-                }
-                None => {
-                    for (r, &q) in row.iter_mut().zip(t) {
-                        *r = xc[q];
+            for r in runs {
+                let dst = &mut row[r.j0..r.j0 + r.len];
+                if g.stride == 1 {
+                    dst.copy_from_slice(&xc[r.q0..r.q0 + r.len]);
+                } else {
+                    for (d, &v) in dst.iter_mut().zip(xc[r.q0..].iter().step_by(g.stride)) {
+                        *d = v;
                     }
                 }
             }
@@ -300,30 +282,19 @@ fn im2col(g: &Geom, taps: &Taps, xn: &[f32], cols: &mut [f32], rs: usize, col0: 
 }
 
 /// Scatter-adds columns `col0..col0+lo` of `dcols` back into `dxn` (`[C, L]`).
-fn col2im(g: &Geom, taps: &Taps, dcols: &[f32], rs: usize, col0: usize, dxn: &mut [f32]) {
+fn col2im(g: &Geom, taps: &[Vec<Run>], dcols: &[f32], rs: usize, col0: usize, dxn: &mut [f32]) {
     for (ci, dxc) in dxn.chunks_exact_mut(g.l).enumerate() {
-        for (i, t) in taps.idx.chunks_exact(g.lo).enumerate() {
+        for (i, runs) in taps.iter().enumerate() {
             let row = &dcols[(ci * g.k + i) * rs + col0..][..g.lo];
-            match &taps.runs {
-                Some(runs) => {
-                    for r in &runs[i] {
-                        let src = &row[r.j0..r.j0 + r.len];
-                        if g.up > 1 {
-                            scatter_up(dxc, src, r.q0, g.up);
-                        } else if g.stride == 1 {
-                            for (d, &v) in dxc[r.q0..r.q0 + r.len].iter_mut().zip(src) {
-                                *d += v;
-                            }
-                        } else {
-                            for (d, &v) in dxc[r.q0..].iter_mut().step_by(g.stride).zip(src) {
-                                *d += v;
-                            }
-                        }
+            for r in runs {
+                let src = &row[r.j0..r.j0 + r.len];
+                if g.stride == 1 {
+                    for (d, &v) in dxc[r.q0..r.q0 + r.len].iter_mut().zip(src) {
+                        *d += v;
                     }
-                }
-                None => {
-                    for (&r, &q) in row.iter().zip(t) {
-                        dxc[q] += r;
+                } else {
+                    for (d, &v) in dxc[r.q0..].iter_mut().step_by(g.stride).zip(src) {
+                        *d += v;
                     }
                 }
             }

@@ -257,6 +257,9 @@ fn bad_arguments_are_errors() {
     assert!(conv1d_circular(&x, &w, Some(&b_bad), 1).is_err());
     assert!(conv1d_circular(&x, &w, None, 0).is_err());
     assert!(upsample_conv1d_circular(&x, &w, None, 0).is_err());
+    assert!(upsample_conv1d_circular(&x, &w, Some(&b_bad), 2).is_err());
+    assert!(upsample_conv1d_circular(&x, &w_even, None, 2).is_err());
+    assert!(upsample_conv1d_circular(&x, &w_bad_c, None, 2).is_err());
     let x64 = x.to_dtype(DType::F64).unwrap();
     assert!(conv1d_circular(&x64, &w.to_dtype(DType::F64).unwrap(), None, 1).is_err());
     let w_long = Tensor::zeros((4, 3, 23), DType::F32, &dev).unwrap();
@@ -339,6 +342,11 @@ fn gradients_match_definition() {
         ((2, 2, 10, 3, 5), 3, 1),
         ((3, 4, 10, 2, 5), 1, 2),
         ((17, 3, 6, 1, 5), 1, 2),
+        // Polyphase kernels with a zero tap (K = 3), more phases than taps, K = 1, L = 1.
+        ((9, 3, 8, 2, 3), 1, 2),
+        ((2, 2, 5, 2, 3), 1, 3),
+        ((2, 3, 4, 2, 1), 1, 2),
+        ((3, 2, 1, 2, 5), 1, 4),
     ];
     for (shape, s, up) in cases {
         let (n, c, l, o, k) = shape;
