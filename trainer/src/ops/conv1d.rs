@@ -50,7 +50,7 @@ pub fn conv1d_circular(
 /// Computed in polyphase form. Output `m*up + f` reads input `m + floor((f + i - K/2) / up)`
 /// (mod L) through tap `i`, so each phase `f` is a stride-1 circular convolution of `x`
 /// itself, with a kernel of `Kp` taps that sums the taps landing on the same input sample
-/// ([`phase_map`]). The `up` phases run as one convolution with `C_out * up` output
+/// (`phase_map`). The `up` phases run as one convolution with `C_out * up` output
 /// channels, interleaved afterwards. For `K = 5, up = 2` that is `Kp = 3`: 40 % fewer
 /// multiplications and 70 % less im2col gathering than convolving the upsampled signal.
 pub fn upsample_conv1d_circular(
