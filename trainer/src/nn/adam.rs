@@ -218,14 +218,13 @@ impl Adam {
                 .to_dtype(candle_core::DType::F32)?
                 .to_vec1()
         };
-        let mut loaded = Vec::with_capacity(self.names.len());
-        for (n, var) in self.names.iter().zip(&self.vars) {
-            loaded.push((read(format!("m.{n}"), var)?, read(format!("v.{n}"), var)?));
-        }
-        for (i, (m, v)) in loaded.into_iter().enumerate() {
-            self.m[i] = m;
-            self.v[i] = v;
-        }
+        let loaded = self
+            .names
+            .iter()
+            .zip(&self.vars)
+            .map(|(n, var)| Ok((read(format!("m.{n}"), var)?, read(format!("v.{n}"), var)?)))
+            .collect::<Result<Vec<_>>>()?;
+        (self.m, self.v) = loaded.into_iter().unzip();
         self.t = steps;
         Ok(())
     }

@@ -74,10 +74,8 @@ pub fn upsample_conv1d_circular(
         .transpose(1, 2)?
         .contiguous()?
         .reshape((o * up, c, kp))?;
+    check_bias(b, o)?;
     let bp = match b {
-        Some(b) if b.dims() != [o] => {
-            candle_core::bail!("conv1d: bias shape {:?}, expected [{o}]", b.dims())
-        }
         Some(b) => Some(
             b.reshape((o, 1))?
                 .broadcast_as((o, up))?
@@ -157,6 +155,15 @@ fn check_kernel(k: usize, l: usize, stride: usize, up: usize) -> Result<()> {
     Ok(())
 }
 
+fn check_bias(b: Option<&Tensor>, o: usize) -> Result<()> {
+    match b {
+        Some(b) if b.dims() != [o] => {
+            candle_core::bail!("conv1d: bias shape {:?}, expected [{o}]", b.dims())
+        }
+        _ => Ok(()),
+    }
+}
+
 fn conv_impl(x: &Tensor, w: &Tensor, b: Option<&Tensor>, stride: usize) -> Result<Tensor> {
     let (n, c, l) = x.dims3()?;
     let (o, cw, k) = w.dims3()?;
@@ -180,11 +187,9 @@ fn conv_impl(x: &Tensor, w: &Tensor, b: Option<&Tensor>, stride: usize) -> Resul
     };
     let x = x.contiguous()?;
     let w = w.contiguous()?;
+    check_bias(b, o)?;
     match b {
         Some(b) => {
-            if b.dims() != [o] {
-                candle_core::bail!("conv1d: bias shape {:?}, expected [{o}]", b.dims());
-            }
             let b = b.contiguous()?;
             x.apply_op3(&w, &b, ConvOp { g })
         }

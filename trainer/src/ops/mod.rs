@@ -26,12 +26,8 @@ pub(crate) fn slice<'a>(
     let candle_core::CpuStorage::F32(v) = s else {
         candle_core::bail!("fused ops support f32 only");
     };
-    match l.contiguous_offsets() {
-        Some((a, b)) => v
-            .get(a..b)
-            .ok_or_else(|| candle_core::Error::msg("fused op: layout outside its storage")),
-        None => candle_core::bail!("fused ops need contiguous inputs"),
-    }
+    let r = contiguous_range(l, v.len())?;
+    Ok(&v[r])
 }
 
 /// [`slice`] for writing: the f32 values of a contiguous CPU storage an in-place op updates.
@@ -42,10 +38,19 @@ pub(crate) fn slice_mut<'a>(
     let candle_core::CpuStorage::F32(v) = s else {
         candle_core::bail!("fused ops support f32 only");
     };
+    let r = contiguous_range(l, v.len())?;
+    Ok(&mut v[r])
+}
+
+/// The range of a storage of `len` values that contiguous layout `l` covers (checked, so
+/// indexing with it cannot panic).
+fn contiguous_range(
+    l: &candle_core::Layout,
+    len: usize,
+) -> candle_core::Result<std::ops::Range<usize>> {
     match l.contiguous_offsets() {
-        Some((a, b)) => v
-            .get_mut(a..b)
-            .ok_or_else(|| candle_core::Error::msg("fused op: layout outside its storage")),
+        Some((a, b)) if a <= b && b <= len => Ok(a..b),
+        Some(_) => candle_core::bail!("fused op: layout outside its storage"),
         None => candle_core::bail!("fused ops need contiguous inputs"),
     }
 }
