@@ -5,12 +5,14 @@
 use candle_core::Device;
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
+use vxs_trainer::agent::train::eval_episode_seeds;
 use vxs_trainer::agent::AgentTrainer;
 use vxs_trainer::checkpoint::Checkpoint;
+use vxs_trainer::cli::eval::run_episode;
 use vxs_trainer::config::Config;
 use vxs_trainer::policy::LearnedPolicy;
 use vxs_trainer::rng::RngState;
-use vxs_trainer::sim::{BuiltinEnv, EnvConfig, World, START_CLEARANCE};
+use vxs_trainer::sim::{BuiltinEnv, Env, EnvConfig, World, START_CLEARANCE};
 
 fn tmpdir(tag: &str) -> PathBuf {
     let d = std::env::temp_dir().join(format!("vxs-agent-{tag}-{}", std::process::id()));
@@ -91,6 +93,24 @@ fn a_tiny_run_completes_checkpoints_and_resumes_bit_exactly() {
     let scan = [2.0f32; 360];
     let act = p.step_trace(&scan).unwrap().action;
     assert!(act.iter().all(|x| x.is_finite() && x.abs() <= 1.0));
+
+    // The periodic evaluation runs the episodes `eval_episode_seeds` lists: the checkpoint's
+    // policy run on them one at a time ends them at the same step with the same return (the
+    // evaluation batches its envs, so the sums may differ in the last bits).
+    let evals = ta.evaluate(&world, env, 3).unwrap();
+    let mut single = Env::new(Arc::clone(&world), env).unwrap();
+    let seeds = eval_episode_seeds(ta.wm.config.seed, 3);
+    assert_eq!(evals.len(), seeds.len());
+    for (m, &seed) in evals.iter().zip(&seeds) {
+        let (one, _) = run_episode(&mut single, &mut p, seed).unwrap();
+        assert_eq!(one.steps, m.steps, "seed {seed}");
+        assert!(
+            (one.ret - m.ret).abs() <= 1e-3 * m.ret.abs().max(1.0),
+            "seed {seed}: {} vs {}",
+            one.ret,
+            m.ret
+        );
+    }
 
     // Interrupted at 150, resumed to 300: identical weights, optimiser moments, RNG, replay.
     let b = tmpdir("b");

@@ -247,6 +247,46 @@ fn tiny_suite_writes_every_table_resumes_and_refuses_to_mix() {
     }
     let png = std::fs::read(out.join("efficiency.png")).unwrap();
     assert_eq!(&png[1..4], b"PNG");
+    // Each run's evaluation episodes replayed with random walk: the documented command,
+    // `vxs eval --policy random --episodes 1 --seed S` on every listed seed, gives its figure.
+    let rw_seeds = eff["random_walk_seeds"].as_object().unwrap();
+    assert_eq!(rw_seeds.len(), 2);
+    let rw_dir = tmpdir("rw");
+    for c in curves {
+        for sc in c["seeds"].as_array().unwrap() {
+            let name = format!("{}-s{}", c["agent"].as_str().unwrap(), sc["seed"]);
+            let list = rw_seeds[&name].as_array().unwrap();
+            assert!(!list.is_empty(), "{name}");
+            let mut sum = 0.0;
+            for seed in list {
+                let seed = seed.as_u64().unwrap().to_string();
+                let d = rw_dir.display().to_string();
+                let argv = [
+                    "vxs",
+                    "eval",
+                    "--env",
+                    "complex",
+                    "--policy",
+                    "random",
+                    "--episodes",
+                    "1",
+                    "--seed",
+                    &seed,
+                    "--out",
+                    &d,
+                ];
+                run(Cli::try_parse_from(argv).unwrap()).unwrap();
+                let m = json(&rw_dir.join("metrics.json"));
+                sum += m["episodes"][0]["return"].as_f64().unwrap();
+            }
+            let rw = sc["random_walk"].as_f64().unwrap();
+            assert!(
+                (rw - sum / list.len() as f64).abs() < 1e-9,
+                "{name}: {rw} vs {sum}"
+            );
+        }
+    }
+    let _ = std::fs::remove_dir_all(&rw_dir);
 
     // The same call again: nothing trained, nothing evaluated, checkpoints untouched.
     let before = mtimes(&out);

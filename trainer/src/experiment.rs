@@ -609,6 +609,21 @@ pub struct SeedCurve {
     pub points: Vec<EvalPoint>,
     /// Env steps of its first evaluation at or above the target (`None`: not reached).
     pub steps_to_target: Option<u64>,
+    /// Random walk's mean return on this run's evaluation episodes (`None`: not measured).
+    pub random_walk: Option<f64>,
+    /// Env steps of its first evaluation at or above `random_walk` (`None`: not reached).
+    pub steps_to_random_walk: Option<u64>,
+}
+
+/// One training seed's evaluations, with random walk's mean return on the same episodes.
+#[derive(Clone, Debug, PartialEq)]
+pub struct SeedEvals {
+    /// Training seed.
+    pub seed: u64,
+    /// Its periodic evaluations (`kind: eval` of its log).
+    pub points: Vec<EvalPoint>,
+    /// Random walk's mean return on the episodes those evaluations run (`None`: unknown).
+    pub random_walk: Option<f64>,
 }
 
 /// One agent's learning curves and sample efficiency.
@@ -624,22 +639,48 @@ pub struct Curve {
     pub mean: Vec<(u64, f64)>,
     /// Env steps of the mean curve's first point at or above the target.
     pub steps_to_target: Option<u64>,
+    /// Mean over seeds of return / random walk's return on the same episodes, at the env
+    /// steps all seeds evaluated at (empty unless every seed has a positive `random_walk`).
+    pub mean_ratio: Vec<(u64, f64)>,
+    /// Env steps of the ratio curve's first point at or above 1.
+    pub steps_to_random_walk: Option<u64>,
 }
 
 impl Curve {
     /// The curve of `agent` from each seed's evaluations.
-    pub fn new(agent: &str, label: &str, seeds: Vec<(u64, Vec<EvalPoint>)>, target: f64) -> Self {
-        let pts: Vec<Vec<EvalPoint>> = seeds.iter().map(|s| s.1.clone()).collect();
+    pub fn new(agent: &str, label: &str, seeds: Vec<SeedEvals>, target: f64) -> Self {
+        let pts: Vec<Vec<EvalPoint>> = seeds.iter().map(|s| s.points.clone()).collect();
         let mean = mean_curve(&pts);
         let steps_to_target = steps_to_reach(&mean, target);
+        // Each run's returns over random walk's on its own evaluation episodes: the two
+        // training loops evaluate on different episodes, some far easier than others.
+        let ratios: Option<Vec<Vec<EvalPoint>>> = seeds
+            .iter()
+            .map(|s| {
+                let rw = s.random_walk.filter(|r| r.is_finite() && *r > 0.0)?;
+                Some(
+                    s.points
+                        .iter()
+                        .map(|p| EvalPoint {
+                            ret: p.ret / rw,
+                            ..*p
+                        })
+                        .collect(),
+                )
+            })
+            .collect();
+        let mean_ratio = ratios.map(|r| mean_curve(&r)).unwrap_or_default();
+        let steps_to_random_walk = steps_to_reach(&mean_ratio, 1.0);
         let seeds = seeds
             .into_iter()
-            .map(|(seed, points)| {
-                let xy: Vec<(u64, f64)> = points.iter().map(|p| (p.env_steps, p.ret)).collect();
+            .map(|s| {
+                let xy: Vec<(u64, f64)> = s.points.iter().map(|p| (p.env_steps, p.ret)).collect();
                 SeedCurve {
-                    seed,
+                    seed: s.seed,
                     steps_to_target: steps_to_reach(&xy, target),
-                    points,
+                    random_walk: s.random_walk,
+                    steps_to_random_walk: s.random_walk.and_then(|r| steps_to_reach(&xy, r)),
+                    points: s.points,
                 }
             })
             .collect();
@@ -649,6 +690,8 @@ impl Curve {
             seeds,
             mean,
             steps_to_target,
+            mean_ratio,
+            steps_to_random_walk,
         }
     }
 }
@@ -658,7 +701,8 @@ fn steps_text(s: Option<u64>) -> String {
         .unwrap_or_else(|| "not reached".into())
 }
 
-/// `| Agent | Seeds | Evaluations | Env steps to reach R (mean curve) | Per seed | Last evaluation (mean) |`.
+/// Two tables: env steps to reach the fixed `target`, and env steps to reach random walk's
+/// return on each run's own evaluation episodes.
 pub fn efficiency_markdown(curves: &[Curve], target: f64) -> String {
     let mut s = format!(
         "| Agent | Seeds | Evaluations (episodes each) | Env steps to reach {target:.1} (mean over seeds) | Per seed | Last evaluation return (mean over seeds) |\n|---|---|---|---|---|---|\n"
@@ -689,11 +733,47 @@ pub fn efficiency_markdown(curves: &[Curve], target: f64) -> String {
             per.join(", "),
         );
     }
+    s += "\nAgainst random walk on the same episodes (each run's evaluation episodes replayed \
+          with random walk; the ratio is the run's evaluation return over random walk's):\n\n\
+          | Agent | Random walk on the evaluation episodes (per seed) | Env steps to reach it (per seed) | Env steps to ratio 1 (mean ratio over seeds) | Last evaluation ratio (mean over seeds) |\n\
+          |---|---|---|---|---|\n";
+    for c in curves {
+        let rw: Vec<String> = c
+            .seeds
+            .iter()
+            .map(|sc| match sc.random_walk {
+                Some(r) => format!("s{}: {r:.1}", sc.seed),
+                None => format!("s{}: -", sc.seed),
+            })
+            .collect();
+        let per: Vec<String> = c
+            .seeds
+            .iter()
+            .map(|sc| format!("s{}: {}", sc.seed, steps_text(sc.steps_to_random_walk)))
+            .collect();
+        let last = c
+            .mean_ratio
+            .last()
+            .map(|p| format!("{:.2} at {}", p.1, p.0))
+            .unwrap_or_else(|| "-".into());
+        let mean = if c.mean_ratio.is_empty() {
+            "-".to_string()
+        } else {
+            steps_text(c.steps_to_random_walk)
+        };
+        s += &format!(
+            "| {} | {} | {} | {mean} | {last} |\n",
+            c.label,
+            rw.join(", "),
+            per.join(", "),
+        );
+    }
     s
 }
 
 /// Draws `efficiency.png`: return against env steps, one line per agent (mean over seeds),
-/// the target as a dashed level.
+/// the target as a dashed level; below it, when every curve has one, the ratio to random
+/// walk on the same episodes with 1 as the level.
 pub fn efficiency_png(
     curves: &[Curve],
     target: f64,
@@ -710,7 +790,20 @@ pub fn efficiency_png(
         ch = ch.line(&c.label, pts);
     }
     ch = ch.level(target_label, target);
-    crate::figure::save_charts(&[ch], 1, 800, 420, path)
+    let mut charts = vec![ch];
+    if !curves.is_empty() && curves.iter().all(|c| !c.mean_ratio.is_empty()) {
+        let mut r = crate::figure::Chart::new(
+            "evaluation return / random walk's on the same episodes (mean over seeds)",
+            "env steps",
+            "ratio",
+        );
+        for c in curves {
+            let pts = c.mean_ratio.iter().map(|p| (p.0 as f64, p.1)).collect();
+            r = r.line(&c.label, pts);
+        }
+        charts.push(r.level("random walk", 1.0));
+    }
+    crate::figure::save_charts(&charts, 1, 800, 420, path)
 }
 
 #[cfg(test)]
@@ -852,15 +945,45 @@ mod tests {
         ];
         // Only the steps both seeds evaluated at enter the mean.
         assert_eq!(mean_curve(&[p.clone(), other.clone()]), vec![(100, 4.0)]);
-        let c = Curve::new("sac", "SAC", vec![(0, p), (1, other)], 6.5);
+        let evals = |rw: [Option<f64>; 2]| {
+            vec![
+                SeedEvals {
+                    seed: 0,
+                    points: p.clone(),
+                    random_walk: rw[0],
+                },
+                SeedEvals {
+                    seed: 1,
+                    points: other.clone(),
+                    random_walk: rw[1],
+                },
+            ]
+        };
+        let c = Curve::new("sac", "SAC", evals([Some(3.0), Some(4.0)]), 6.5);
         assert_eq!(c.steps_to_target, None);
         assert_eq!(c.seeds[0].steps_to_target, Some(200));
         assert_eq!(c.seeds[1].steps_to_target, Some(300));
+        // Seed 0: 6 / 3 = 2 at 100; seed 1: 2 / 4 = 0.5 at 100; mean 1.25 at 100.
+        assert_eq!(c.mean_ratio, vec![(100, 1.25)]);
+        assert_eq!(c.steps_to_random_walk, Some(100));
+        assert_eq!(c.seeds[0].steps_to_random_walk, Some(100));
+        assert_eq!(c.seeds[1].steps_to_random_walk, Some(300));
         let md = efficiency_markdown(&[c], 6.5);
         assert!(
             md.contains("| SAC | 2 | 2 (2) | not reached | s0: 200, s1: 300 | 4.0 at 100 |"),
             "{md}"
         );
+        assert!(
+            md.contains("| SAC | s0: 3.0, s1: 4.0 | s0: 100, s1: 300 | 100 | 1.25 at 100 |"),
+            "{md}"
+        );
+        // A seed without a random-walk figure (or a non-positive one) leaves no ratio curve.
+        for rw in [[Some(3.0), None], [Some(3.0), Some(0.0)]] {
+            let c = Curve::new("sac", "SAC", evals(rw), 6.5);
+            assert!(c.mean_ratio.is_empty());
+            assert_eq!(c.steps_to_random_walk, None);
+            assert!(efficiency_markdown(&[c], 6.5).contains("| - | - |"));
+        }
     }
 
     #[test]

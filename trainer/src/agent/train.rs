@@ -32,6 +32,17 @@ pub fn eval_seed(seed: u64) -> u64 {
     episode_seed(seed ^ 0xE7A1_5EED, usize::MAX, 0)
 }
 
+/// Seeds of the episodes [`AgentTrainer::evaluate`] runs for master seed `seed`: env `i` of
+/// its `VecEnv` starts from `episode_seed(eval_seed(seed), i, 0)`. An `Env` reset with seed
+/// `i` of this list starts the same episode (the experiment runner replays them with random
+/// walk to calibrate the learning curves).
+pub fn eval_episode_seeds(seed: u64, episodes: usize) -> Vec<u64> {
+    let s = eval_seed(seed);
+    (0..episodes.max(1))
+        .map(|i| episode_seed(s, i, 0))
+        .collect()
+}
+
 /// Seed the collector restarts from after `env_steps` steps.
 pub fn collection_seed(seed: u64, env_steps: u64) -> u64 {
     episode_seed(seed, 0x7A11, env_steps)

@@ -29,6 +29,11 @@ use std::sync::Arc;
 /// Seed of the first evaluation episode; evaluation `k` of every round uses `EVAL_SEED + k`.
 pub const EVAL_SEED: u64 = 1_000_003;
 
+/// Seeds of the episodes [`OffPolicyTrainer::evaluate`] runs: `EVAL_SEED + k`.
+pub fn eval_episode_seeds(episodes: usize) -> Vec<u64> {
+    (0..episodes.max(1) as u64).map(|k| EVAL_SEED + k).collect()
+}
+
 /// Log a line for every this many updates.
 const LOG_EVERY: u64 = 50;
 
@@ -214,7 +219,7 @@ impl OffPolicyTrainer {
         }
     }
 
-    /// Runs the deterministic actor for `episodes` episodes with seeds `EVAL_SEED + k`.
+    /// Runs the deterministic actor for `episodes` episodes, from [`eval_episode_seeds`].
     pub fn evaluate(
         &self,
         world: Arc<World>,
@@ -224,8 +229,8 @@ impl OffPolicyTrainer {
         let mut env = Env::new(world, env_cfg).map_err(src)?;
         let arch = self.config.arch;
         let mut out: Vec<EpisodeMetrics> = Vec::with_capacity(episodes);
-        for k in 0..episodes.max(1) {
-            let mut obs = env.reset(EVAL_SEED + k as u64).map_err(src)?;
+        for seed in eval_episode_seeds(episodes) {
+            let mut obs = env.reset(seed).map_err(src)?;
             let mut rec = EpisodeRecorder::default();
             rec.start(&env);
             loop {

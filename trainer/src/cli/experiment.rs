@@ -1019,6 +1019,32 @@ impl<'a> Runner<'a> {
         )
     }
 
+    /// Random walk's mean return on the episodes the periodic evaluations of run
+    /// `spec`/`seed` use (its training env, one episode per seed, as `vxs eval --policy
+    /// random --episodes 1 --seed S` runs it), and those seeds.
+    fn random_walk_on_eval_episodes(
+        &self,
+        spec: &AgentSpec,
+        seed: u64,
+    ) -> Result<(f64, Vec<u64>), CliError> {
+        let Command::Train(targs) = parse_command(&self.train_argv(spec, seed))? else {
+            return Err(err("internal: not a train command"));
+        };
+        let cfg = super::train::fresh_config(&targs)?;
+        let seeds = if spec.base == "dreamer" {
+            crate::agent::train::eval_episode_seeds(cfg.seed, cfg.agent.eval_episodes)
+        } else {
+            crate::baselines::train::eval_episode_seeds(cfg.off_policy.eval_episodes)
+        };
+        let mut env = targs.env.build()?;
+        let mut walk = crate::policy::policy_from_spec("random")?;
+        let mut sum = 0.0;
+        for &s in &seeds {
+            sum += super::eval::run_episode(&mut env, walk.as_mut(), s)?.0.ret;
+        }
+        Ok((sum / seeds.len() as f64, seeds))
+    }
+
     fn efficiency_suite(&mut self) -> Result<(), CliError> {
         let specs = self.train_suite(Suite::Efficiency)?;
         let (target, source) = match self.a.target_return {
@@ -1035,12 +1061,19 @@ impl<'a> Runner<'a> {
             }
         };
         let mut curves: Vec<Curve> = vec![];
+        let mut rw_seeds = serde_json::Map::new();
         for s in &specs {
             let mut seeds = vec![];
             for r in self.runs_of(s)? {
                 let log = PathBuf::from(&r.dir).join("log.jsonl");
                 let text = std::fs::read_to_string(&log).map_err(io(&log))?;
-                seeds.push((r.seed, ex::parse_eval_log(&text)));
+                let (rw, eps) = self.random_walk_on_eval_episodes(s, r.seed)?;
+                rw_seeds.insert(r.name.clone(), eps.into());
+                seeds.push(ex::SeedEvals {
+                    seed: r.seed,
+                    points: ex::parse_eval_log(&text),
+                    random_walk: Some(rw),
+                });
             }
             if !seeds.is_empty() {
                 curves.push(Curve::new(s.name, s.label, seeds, target));
@@ -1049,9 +1082,13 @@ impl<'a> Runner<'a> {
         let intro = format!(
             "Target return {target:.1} ({source}). Curves: the periodic evaluations each run logs \
              during training (`kind: eval` in its log.jsonl: deterministic policy on Complex, on \
-             the run's own evaluation seeds, `agent.eval_every` / `off_policy.eval_every` apart \
-             with that many episodes: these differ between DREAMer-VXS and SAC/TD3). \"Env steps \
-             to reach\" is the first evaluation at or above the target.\n\n"
+             the run's own evaluation episodes, `agent.eval_every` / `off_policy.eval_every` \
+             apart with that many episodes: these differ between DREAMer-VXS and SAC/TD3, and \
+             some episodes are far easier than others). So each run's evaluation episodes are \
+             also replayed with random walk (`vxs eval --policy random --episodes 1 --seed S` \
+             for each seed S in the JSON's `random_walk_seeds`): the second table and the lower \
+             panel compare every agent with random walk on the episodes it was evaluated on. \
+             \"Env steps to reach\" is the first evaluation at or above the target.\n\n"
         );
         let table = format!(
             "{}\n![return against env steps](efficiency.png)\n",
@@ -1062,6 +1099,7 @@ impl<'a> Runner<'a> {
         let mut x = serde_json::Map::new();
         x.insert("target_return".into(), target.into());
         x.insert("target_source".into(), source.into());
+        x.insert("random_walk_seeds".into(), rw_seeds.into());
         x.insert("figure".into(), png.display().to_string().into());
         x.insert(
             "curves".into(),
