@@ -780,28 +780,32 @@ pub fn efficiency_png(
     target_label: &str,
     path: &std::path::Path,
 ) -> Result<(), String> {
-    let mut ch = crate::figure::Chart::new(
-        "evaluation return during training on Complex (mean over seeds)",
-        "env steps",
-        "return",
-    );
-    for c in curves {
-        let pts = c.mean.iter().map(|p| (p.0 as f64, p.1)).collect();
-        ch = ch.line(&c.label, pts);
-    }
-    ch = ch.level(target_label, target);
-    let mut charts = vec![ch];
-    if !curves.is_empty() && curves.iter().all(|c| !c.mean_ratio.is_empty()) {
-        let mut r = crate::figure::Chart::new(
-            "evaluation return / random walk's on the same episodes (mean over seeds)",
-            "env steps",
-            "ratio",
-        );
+    // One line per agent, `pick` choosing which of its mean curves.
+    let chart = |title: &str, y: &str, pick: fn(&Curve) -> &[(u64, f64)]| {
+        let mut ch = crate::figure::Chart::new(title, "env steps", y);
         for c in curves {
-            let pts = c.mean_ratio.iter().map(|p| (p.0 as f64, p.1)).collect();
-            r = r.line(&c.label, pts);
+            ch = ch.line(
+                &c.label,
+                pick(c).iter().map(|p| (p.0 as f64, p.1)).collect(),
+            );
         }
-        charts.push(r.level("random walk", 1.0));
+        ch
+    };
+    let mut charts = vec![chart(
+        "evaluation return during training on Complex (mean over seeds)",
+        "return",
+        |c| &c.mean,
+    )
+    .level(target_label, target)];
+    if !curves.is_empty() && curves.iter().all(|c| !c.mean_ratio.is_empty()) {
+        charts.push(
+            chart(
+                "evaluation return / random walk's on the same episodes (mean over seeds)",
+                "ratio",
+                |c| &c.mean_ratio,
+            )
+            .level("random walk", 1.0),
+        );
     }
     crate::figure::save_charts(&charts, 1, 800, 420, path)
 }
