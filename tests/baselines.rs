@@ -250,6 +250,14 @@ fn weights(t: &OffPolicyTrainer) -> Vec<(String, Vec<f32>)> {
     v
 }
 
+fn copy_dir(from: &std::path::Path, to: &std::path::Path) {
+    std::fs::create_dir_all(to).unwrap();
+    for e in std::fs::read_dir(from).unwrap() {
+        let e = e.unwrap();
+        std::fs::copy(e.path(), to.join(e.file_name())).unwrap();
+    }
+}
+
 fn tiny_run_checkpoints_and_resumes_bit_exactly(algo: Algo) {
     let (world, env) = simple();
     let cfg = resolve_config("debug", None).unwrap();
@@ -281,6 +289,16 @@ fn tiny_run_checkpoints_and_resumes_bit_exactly(algo: Algo) {
     let mut first = OffPolicyTrainer::new(half, algo).unwrap();
     first.run(world.clone(), env, &b, |_| {}).unwrap();
     drop(first);
+    // A crash after 192 steps whose last checkpoint is the one at 128: run on, then put the
+    // 128-step checkpoint back. What the lost stretch logged must not survive the resume.
+    let kept = b.join("checkpoint-128");
+    copy_dir(&b.join("checkpoint"), &kept);
+    let mut lost = OffPolicyTrainer::resume(&b).unwrap();
+    lost.config.off_policy.total_steps = 192;
+    lost.run(world.clone(), env, &b, |_| {}).unwrap();
+    drop(lost);
+    std::fs::remove_dir_all(b.join("checkpoint")).unwrap();
+    std::fs::rename(&kept, b.join("checkpoint")).unwrap();
     let mut resumed = OffPolicyTrainer::resume(&b).unwrap();
     resumed.config.off_policy.total_steps = 256;
     resumed.run(world, env, &b, |_| {}).unwrap();
@@ -288,6 +306,17 @@ fn tiny_run_checkpoints_and_resumes_bit_exactly(algo: Algo) {
     assert!(
         weights(&resumed) == weights(&full),
         "resume is not bit-exact"
+    );
+    let blog = std::fs::read_to_string(b.join("log.jsonl")).unwrap();
+    assert_eq!(blog.matches("\"kind\":\"resume\"").count(), 2, "{blog}");
+    assert!(
+        blog.len() > log.len(),
+        "the lost stretch's records are in the file"
+    );
+    assert_eq!(
+        vxs_trainer::run_log::records(&blog),
+        vxs_trainer::run_log::records(&log),
+        "the surviving records of the interrupted run are the uninterrupted run's"
     );
 
     // The run loads as a policy and acts deterministically within the limits.

@@ -47,5 +47,11 @@ fn a_stop_request_checkpoints_after_the_round_and_resume_continues() {
     let before = r.wm.counters.env_steps;
     r.run(&world, env, &dir, |_| {}).unwrap();
     assert!(r.wm.counters.env_steps > before && r.wm.counters.env_steps < 400);
+    // The continued run says where it picked up, so readers can drop what a crashed run
+    // logged after that checkpoint (vxs_trainer::run_log).
+    let log = std::fs::read_to_string(dir.join("log.jsonl")).unwrap();
+    let first: serde_json::Value = serde_json::from_str(log.lines().next().unwrap()).unwrap();
+    assert_eq!(first["kind"], "resume", "{log}");
+    assert_eq!(first["env_steps"].as_u64(), Some(before));
     let _ = std::fs::remove_dir_all(&dir);
 }

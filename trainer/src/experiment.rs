@@ -546,15 +546,13 @@ pub struct EvalPoint {
 }
 
 /// The `kind: eval` records of a `log.jsonl`, DREAMer-VXS (`collision_rate`) and SAC/TD3
-/// (`collision`) spellings alike, sorted by env steps. A run resumed after a crash logs the
-/// evaluations between its last checkpoint and the crash twice; the later record (the one
-/// the resumed run made) is kept.
+/// (`collision`) spellings alike, sorted by env steps, from the records that survived the
+/// run's resumes ([`crate::run_log::records`]). Logs written before the `resume` marker
+/// existed hold the evaluations between a crash and its last checkpoint twice; the later
+/// record (the one the resumed run made) is kept.
 pub fn parse_eval_log(text: &str) -> Vec<EvalPoint> {
     let mut by_step = std::collections::BTreeMap::new();
-    for line in text.lines() {
-        let Ok(v) = serde_json::from_str::<serde_json::Value>(line) else {
-            continue;
-        };
+    for v in crate::run_log::records(text) {
         if v["kind"].as_str() != Some("eval") {
             continue;
         }

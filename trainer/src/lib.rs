@@ -15,6 +15,7 @@ pub mod policy;
 pub mod render;
 pub mod replay;
 pub mod rng;
+pub mod run_log;
 pub mod sim;
 pub mod tuning;
 pub mod wm;

@@ -21,13 +21,11 @@ pub struct Curves {
 }
 
 impl Curves {
-    /// Reads the `episode` and `eval` records of a `log.jsonl`.
+    /// Reads the `episode` and `eval` records of a `log.jsonl` that survived its resumes
+    /// ([`crate::run_log::records`]).
     pub fn from_log(text: &str) -> Self {
         let mut c = Curves::default();
-        for line in text.lines() {
-            let Ok(v) = serde_json::from_str::<serde_json::Value>(line) else {
-                continue;
-            };
+        for v in crate::run_log::records(text) {
             let f = |k: &str| v.get(k).and_then(|x| x.as_f64());
             let (Some(s), Some(r), Some(cov)) = (f("env_steps"), f("return"), f("coverage")) else {
                 continue;

@@ -292,7 +292,8 @@ impl AgentTrainer {
 
     /// Runs Algorithm 1 until `config.train.total_steps` environment steps on `world`.
     /// Writes `out/log.jsonl` (one record per finished episode, training round and
-    /// evaluation) and checkpoints into `out/checkpoint/`; `on_progress` sees every round.
+    /// evaluation, and a `resume` record first when it continues a checkpoint; see
+    /// [`crate::run_log`]) and checkpoints into `out/checkpoint/`; `on_progress` sees every round.
     /// Stops early, after a checkpoint, once [`crate::interrupt::requested`].
     pub fn run(
         &mut self,
@@ -311,6 +312,9 @@ impl AgentTrainer {
         let mut write = |v: serde_json::Value| -> Result<(), TrainError> {
             writeln!(log, "{v}").map_err(TrainError::Log)
         };
+        if self.wm.counters.env_steps > 0 {
+            write(crate::run_log::resume_record(self.wm.counters.env_steps))?;
+        }
         let cfg = self.wm.config.clone();
         let (t, a) = (&cfg.train, &cfg.agent);
         let mut collector = Collector::new(

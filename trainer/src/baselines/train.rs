@@ -1,8 +1,8 @@
 //! The off-policy training loop shared by SAC and TD3: collect with the current actor (plus
 //! the algorithm's exploration) through a [`VecEnv`], warm up with uniform random actions,
 //! update every `train_every` env steps, evaluate the deterministic actor on fixed seeds,
-//! checkpoint atomically into `DIR/checkpoint/`, log to `DIR/log.jsonl`, draw
-//! `DIR/curves.png`.
+//! checkpoint atomically into `DIR/checkpoint/`, log to `DIR/log.jsonl` (a continued run
+//! first writes a `resume` record, [`crate::run_log`]), draw `DIR/curves.png`.
 //!
 //! Resume is bit-exact: at every checkpoint the running episodes are handed to the replay
 //! buffer (as truncated pieces, which bootstrap) and the envs are reset from a seed derived
@@ -282,6 +282,9 @@ impl OffPolicyTrainer {
         let mut line = |rec: serde_json::Value| -> Result<(), TrainError> {
             writeln!(log, "{rec}").map_err(TrainError::Log)
         };
+        if self.counters.env_steps > 0 {
+            line(crate::run_log::resume_record(self.counters.env_steps))?;
+        }
         while (self.counters.env_steps as usize) < o.total_steps {
             let obs = venv.envs().iter().map(|e| *e.obs()).collect::<Vec<_>>();
             let acts: Vec<[f32; 2]> = if (self.counters.env_steps as usize) < o.warmup {
