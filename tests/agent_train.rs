@@ -142,3 +142,47 @@ fn a_tiny_run_completes_checkpoints_and_resumes_bit_exactly() {
         let _ = std::fs::remove_dir_all(d);
     }
 }
+
+/// `vxs train --resume --replay-capacity N` continues a run with another buffer size: the
+/// saved config and the buffer take the new size (a smaller one evicts the oldest episodes),
+/// a size below one sequence is refused, and SAC/TD3 refuse the flag.
+#[test]
+fn a_run_resumes_with_another_replay_capacity() {
+    use clap::Parser;
+    use vxs_trainer::cli::{run, Cli};
+    let d = tmpdir("capacity");
+    let out = d.display().to_string();
+    let train = |extra: &[&str]| -> Result<(), String> {
+        let mut argv = vec![
+            "vxs", "train", "--env", "simple", "--preset", "debug", "--seed", "3", "--out", &out,
+        ];
+        argv.extend_from_slice(extra);
+        run(Cli::try_parse_from(argv).map_err(|e| e.to_string())?).map_err(|e| e.to_string())
+    };
+    train(&["--steps", "128"]).unwrap();
+    let before = AgentTrainer::resume(&d.join("checkpoint"), &Device::Cpu).unwrap();
+    assert_eq!(before.wm.replay.capacity(), 4096, "the debug preset's");
+    assert!(
+        before.wm.replay.transitions() > 100,
+        "so that 100 must evict"
+    );
+    train(&["--steps", "192", "--resume", "--replay-capacity", "100"]).unwrap();
+    let t = AgentTrainer::resume(&d.join("checkpoint"), &Device::Cpu).unwrap();
+    assert!(t.wm.counters.env_steps >= 192, "{:?}", t.wm.counters);
+    assert_eq!(t.wm.config.replay.capacity, 100);
+    assert_eq!(t.wm.replay.capacity(), 100);
+    assert!(t.wm.replay.transitions() <= 100);
+    let cfg = std::fs::read_to_string(d.join("config.toml")).unwrap();
+    assert!(cfg.contains("capacity = 100\n"), "{cfg}");
+
+    let err = train(&["--resume", "--replay-capacity", "2"]).unwrap_err();
+    assert!(err.contains("replay.capacity"), "{err}");
+    let after = AgentTrainer::resume(&d.join("checkpoint"), &Device::Cpu).unwrap();
+    assert_eq!(
+        after.wm.counters, t.wm.counters,
+        "the refused call changed nothing"
+    );
+    let err = train(&["--agent", "sac", "--replay-capacity", "100"]).unwrap_err();
+    assert!(err.contains("dreamer only"), "{err}");
+    let _ = std::fs::remove_dir_all(&d);
+}

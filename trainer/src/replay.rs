@@ -165,6 +165,22 @@ impl Replay {
         self.capacity
     }
 
+    /// Sets the capacity (a run resumed with a different buffer size). Growing keeps every
+    /// stored episode; shrinking evicts the oldest whole episodes until the rest fit.
+    pub fn set_capacity(&mut self, capacity: usize) {
+        self.capacity = capacity;
+        let before = self.episodes.len();
+        while self.transitions > self.capacity {
+            let Some(old) = self.episodes.pop_front() else {
+                break;
+            };
+            self.transitions -= old.transitions();
+        }
+        if self.episodes.len() != before {
+            self.reindex();
+        }
+    }
+
     /// Stored transitions.
     pub fn transitions(&self) -> usize {
         self.transitions
@@ -445,6 +461,20 @@ mod tests {
         assert_eq!(r.iter().next().unwrap().scan_mm(0)[0], 2000);
         assert!(r.add(episode(11, 4, 1.0, false)).is_err());
         assert!(r.add(episode(2, 5, 1.0, false)).is_err());
+    }
+
+    #[test]
+    fn set_capacity_grows_without_loss_and_shrinks_from_the_oldest() {
+        let mut r = Replay::new(4, 10);
+        r.add(episode(4, 4, 1.0, false)).unwrap();
+        r.add(episode(4, 4, 2.0, false)).unwrap();
+        r.set_capacity(20);
+        assert_eq!((r.capacity(), r.transitions(), r.episodes()), (20, 8, 2));
+        r.add(episode(4, 4, 3.0, false)).unwrap();
+        assert_eq!(r.episodes(), 3, "the grown buffer keeps all three");
+        r.set_capacity(5);
+        assert_eq!((r.transitions(), r.episodes(), r.steps()), (4, 1, 5));
+        assert_eq!(r.iter().next().unwrap().scan_mm(0)[0], 3000);
     }
 
     #[test]

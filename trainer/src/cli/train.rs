@@ -59,6 +59,11 @@ pub struct TrainArgs {
     /// Ablation: imagination horizon H (paper 15; the ablation uses 5).
     #[arg(long)]
     pub horizon: Option<usize>,
+    /// Replay capacity in transitions (default: the config's `replay.capacity`). With
+    /// `--resume` it replaces the checkpoint's: a larger buffer keeps every stored episode, a
+    /// smaller one evicts the oldest. DREAMer-VXS only (SAC/TD3: `off_policy` in --config).
+    #[arg(long)]
+    pub replay_capacity: Option<usize>,
 }
 
 fn other(e: impl std::fmt::Display) -> CliError {
@@ -104,6 +109,13 @@ fn check_baseline_flags(a: &TrainArgs) -> Result<(), CliError> {
             "the ablation flags apply to --agent dreamer only".to_string(),
         ));
     }
+    if a.replay_capacity.is_some() {
+        return Err(other(
+            "--replay-capacity applies to --agent dreamer only (SAC/TD3: set the off_policy \
+             buffer in --config)"
+                .to_string(),
+        ));
+    }
     Ok(())
 }
 
@@ -123,6 +135,9 @@ fn resolve(a: &TrainArgs) -> Result<Config, CliError> {
     }
     if let Some(h) = a.horizon {
         cfg.agent.horizon = h;
+    }
+    if let Some(c) = a.replay_capacity {
+        cfg.replay.capacity = c;
     }
     cfg.validate().map_err(WmCliError::from)?;
     Ok(cfg)
@@ -183,6 +198,11 @@ pub fn run(a: &TrainArgs) -> Result<(), CliError> {
         let mut t = AgentTrainer::resume(&ckdir, &dev).map_err(WmCliError::from)?;
         if let Some(s) = a.steps {
             t.wm.config.train.total_steps = s;
+        }
+        if let Some(c) = a.replay_capacity {
+            t.wm.config.replay.capacity = c;
+            t.wm.config.validate().map_err(WmCliError::from)?;
+            t.wm.replay.set_capacity(c);
         }
         t
     } else {
