@@ -98,7 +98,7 @@ fn bench(c: &mut Criterion) {
         c.bench_function(&name, |b| {
             b.iter(|| {
                 i = (i + 1) % inputs.len();
-                black_box(policy.step(black_box(&inputs[i])).ok())
+                black_box(policy.step(black_box(&inputs[i]), None).ok())
             })
         });
         // A direct timing for the summary line (criterion prints its own estimate above).
@@ -109,7 +109,7 @@ fn bench(c: &mut Criterion) {
         let t = Instant::now();
         for k in 0..n {
             let t1 = Instant::now();
-            black_box(policy.step(&inputs[k % inputs.len()]).ok());
+            black_box(policy.step(&inputs[k % inputs.len()], None).ok());
             best = best.min(t1.elapsed().as_secs_f64());
         }
         let step = t.elapsed().as_secs_f64() / n as f64;

@@ -91,7 +91,7 @@ fn a_tiny_run_completes_checkpoints_and_resumes_bit_exactly() {
     // The checkpoint drives `--policy checkpoint:DIR`.
     let mut p = LearnedPolicy::load(&a).unwrap();
     let scan = [2.0f32; 360];
-    let act = p.step_trace(&scan).unwrap().action;
+    let act = p.step_trace(&scan, None).unwrap().action;
     assert!(act.iter().all(|x| x.is_finite() && x.abs() <= 1.0));
 
     // The periodic evaluation runs the episodes `eval_episode_seeds` lists: the checkpoint's

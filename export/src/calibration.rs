@@ -39,6 +39,7 @@ pub fn rollouts(spec: &RolloutSpec) -> Result<Vec<Sequence>, ExportError> {
         actuator_noise: 0.0,
         occlusion: 0.0,
         obstacles: None,
+        odom_drift: 0.0,
     };
     let mut env = args.build()?;
     let mut policy = policy_from_spec(&spec.drive)?;

@@ -62,6 +62,7 @@ pub fn compare(dir: &Path, spec: &CompareSpec) -> Result<Vec<CompareRow>, Export
         actuator_noise: 0.0,
         occlusion: 0.0,
         obstacles: None,
+        odom_drift: 0.0,
     };
     let mut env = args.build()?;
     let src = read_checkpoint(&cdir, HeadSet::Policy)?;
@@ -110,11 +111,12 @@ fn run_variant(
         rec.start(env);
         let (mut steps, mut diff) = (0usize, 0usize);
         loop {
-            let want = float.step_trace(&obs[..])?;
+            let odom = env.info().odom;
+            let want = float.step_trace(&obs[..], Some(&odom))?;
             let fa = [want.action[0], want.action[1]];
             let cmd = match file.as_mut() {
                 Some(f) => {
-                    let a = f.step_scan(&obs[..])?;
+                    let a = f.step_scan(&obs[..], Some(&odom))?;
                     diff += usize::from(differs_5pct(a.normalized, fa));
                     [a.v, a.w]
                 }

@@ -4,7 +4,7 @@ use crate::error::ExportError;
 use crate::memory::McuEstimate;
 use crate::plan::precision_name;
 use std::fmt::Write as _;
-use vxs_runtime::format::{Header, FORMAT_VERSION, MAGIC, PREAMBLE_LEN};
+use vxs_runtime::format::{decode_header, MAGIC, PREAMBLE_LEN};
 use vxs_runtime::{crc32, AlignedBytes, Model};
 
 /// What `inspect` found in a file that the runtime accepts.
@@ -37,12 +37,13 @@ pub fn inspect(bytes: &[u8]) -> Result<Inspection, ExportError> {
         ExportError::Model { what, err }
     })?;
     // The loader accepted it, so the preamble and header decode; read the table for display.
+    let version = u32::from_le_bytes([bytes[8], bytes[9], bytes[10], bytes[11]]);
     let hlen = u32::from_le_bytes([bytes[12], bytes[13], bytes[14], bytes[15]]) as usize;
-    let (header, _): (Header<'_>, _) =
-        postcard::take_from_bytes(&bytes[PREAMBLE_LEN..PREAMBLE_LEN + hlen]).map_err(|_| {
+    let (header, _) =
+        decode_header(version, &bytes[PREAMBLE_LEN..PREAMBLE_LEN + hlen]).map_err(|err| {
             ExportError::Model {
                 what: "header".into(),
-                err: vxs_runtime::Error::Header,
+                err,
             }
         })?;
     let n = bytes.len() - 4;
@@ -51,7 +52,7 @@ pub fn inspect(bytes: &[u8]) -> Result<Inspection, ExportError> {
     let mut s = String::new();
     let _ = writeln!(
         s,
-        "magic {} version {FORMAT_VERSION}, {} bytes, header {hlen} bytes",
+        "magic {} version {version}, {} bytes, header {hlen} bytes",
         String::from_utf8_lossy(&MAGIC),
         bytes.len()
     );
@@ -64,8 +65,10 @@ pub fn inspect(bytes: &[u8]) -> Result<Inspection, ExportError> {
     );
     let _ = writeln!(
         s,
-        "      latent min std {}, actor min std {}, max range {} m, v_max {} m/s, w_max {} rad/s",
-        a.latent_min_std, a.actor_min_std, a.max_range, a.v_max, a.w_max
+        "      latent min std {}, actor min std {}, max range {} m, v_max {} m/s, w_max {} rad/s, inputs {:?} ({} channels{})",
+        a.latent_min_std, a.actor_min_std, a.max_range, a.v_max, a.w_max, a.inputs,
+        a.inputs.channels(),
+        if a.inputs.needs_pose() { ", needs the odometry pose" } else { "" }
     );
     let h = header.heads;
     let _ = writeln!(

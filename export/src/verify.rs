@@ -13,6 +13,7 @@
 use crate::calibration::Sequence;
 use crate::error::ExportError;
 use vxs_runtime::{AlignedBytes, Arch, Model, Policy};
+use vxs_trainer::policy::runtime::pose2;
 use vxs_trainer::policy::{LearnedPolicy, Policy as _};
 
 /// Error statistics of one layer output.
@@ -244,11 +245,17 @@ pub fn verify(
         rt.reset();
         for (t, scan) in seq.iter().enumerate() {
             let h_before = rt.deter().to_vec();
-            let want = float.step_trace(scan)?;
-            let got = rt.step(scan).map_err(|err| ExportError::Model {
-                what: format!("step {t}"),
-                err,
-            })?;
+            // Calibration sequences hold scans only; a map model reads them along a
+            // synthetic slow drive (the same poses for both sides). `compare` checks the
+            // closed loop with the simulator's odometry.
+            let odom = synthetic_odom(t);
+            let want = float.step_trace(scan, Some(&odom))?;
+            let got = rt
+                .step(scan, Some(&pose2(&odom)))
+                .map_err(|err| ExportError::Model {
+                    what: format!("step {t}"),
+                    err,
+                })?;
             v.embed.add(rt.embedding(), &want.embed);
             v.h.add(&h_before, &want.h);
             v.z.add(rt.latent(), &want.z);
@@ -264,6 +271,16 @@ pub fn verify(
         v.sequences += 1;
     }
     Ok(v)
+}
+
+/// The odometry pose of step `t` on the synthetic drive `verify` feeds map models: 5 cm
+/// forward per step, turning 0.01 rad per step.
+fn synthetic_odom(t: usize) -> vxs_trainer::sim::Pose {
+    let mut p = vxs_trainer::sim::Pose::default();
+    for _ in 0..t {
+        p = p.integrate(0.5, 0.1, 0.1);
+    }
+    p
 }
 
 #[cfg(test)]

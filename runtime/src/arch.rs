@@ -53,6 +53,40 @@ pub struct Arch {
     pub v_max: f32,
     /// Largest angular velocity in rad/s; the actor's second output maps to `[-w_max, w_max]`.
     pub w_max: f32,
+    /// What the encoder reads: the scan alone, or the scan plus the robot's own map
+    /// (`docs/mapper.md`). Files older than format version 3 are scan only.
+    #[serde(default)]
+    pub inputs: Inputs,
+}
+
+/// The encoder's input channels, one value per beam each.
+///
+/// The step fills them in this order; [`Inputs::channels`] of them are stacked channel-major
+/// in the trainer (`[C, beams]`) and channels-last in the runtime's first convolution.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Inputs {
+    /// One channel: `clamp(range, 0, max_range) / max_range` (the paper's encoder).
+    #[default]
+    Scan,
+    /// Three channels: the scan, then the mapper's `unknown` and `frontier` features
+    /// (`docs/mapper.md`). The step needs the robot's odometry pose.
+    ScanMap,
+}
+
+impl Inputs {
+    /// Number of input channels.
+    pub const fn channels(self) -> usize {
+        match self {
+            Inputs::Scan => 1,
+            Inputs::ScanMap => 3,
+        }
+    }
+
+    /// Does the step need the robot's pose (and carry a map)?
+    pub const fn needs_pose(self) -> bool {
+        matches!(self, Inputs::ScanMap)
+    }
 }
 
 /// Why an [`Arch`] cannot describe a network.
@@ -88,6 +122,7 @@ impl Arch {
         max_range: 5.0,
         v_max: 0.5,
         w_max: 1.0,
+        inputs: Inputs::Scan,
     };
 
     /// A tiny network with the same structure, for tests that must run in seconds.
@@ -108,6 +143,7 @@ impl Arch {
         max_range: 5.0,
         v_max: 0.5,
         w_max: 1.0,
+        inputs: Inputs::Scan,
     };
 
     /// Output length of encoder layer `i` (0-based); `beams` for `i == usize::MAX` is not
@@ -132,13 +168,18 @@ impl Arch {
         }
     }
 
-    /// Input channels of encoder layer `i` (1 for the first: the scan).
+    /// Input channels of encoder layer `i` (the first reads [`Inputs::channels`]).
     pub const fn enc_in_channels(&self, i: usize) -> usize {
         if i == 0 {
-            1
+            self.inputs.channels()
         } else {
             self.enc_channels[i - 1] as usize
         }
+    }
+
+    /// Values of one observation: [`Inputs::channels`] x `beams`.
+    pub const fn obs_len(&self) -> usize {
+        self.inputs.channels() * self.beams as usize
     }
 
     /// Length of the flattened encoder output (128 x 90 = 11520 for the paper).

@@ -12,9 +12,9 @@ pub enum Error {
     Truncated,
     /// The file does not start with [`crate::format::MAGIC`].
     BadMagic,
-    /// The file's format version is not one this runtime reads
+    /// The file's format version (the value) is not one this runtime reads
     /// ([`crate::format::FORMAT_VERSION`] to [`crate::format::LATEST_FORMAT_VERSION`]).
-    Version,
+    Version(u32),
     /// The CRC-32 at the end of the file does not match its contents.
     Crc,
     /// The postcard header does not decode, or has bytes left over.
@@ -36,7 +36,8 @@ pub enum Error {
     Misaligned,
     /// A weight, bias or scale is NaN or infinite.
     NonFiniteWeight,
-    /// The workspace slice is shorter than [`crate::Model::workspace_len`].
+    /// The workspace slice is shorter than [`crate::Model::workspace_len`] (or a mapper's
+    /// memory shorter than [`crate::mapper::MEM_BYTES`]).
     WorkspaceTooSmall,
     /// The scan does not hold exactly `arch.beams` ranges.
     ScanLength,
@@ -44,6 +45,9 @@ pub enum Error {
     BadLaserScan,
     /// The requested output needs a head (prior, reward, continue) the file does not have.
     MissingHead,
+    /// The model reads the robot's map ([`crate::arch::Inputs::ScanMap`]) and the step was
+    /// given no pose.
+    PoseRequired,
     /// The network produced a NaN or infinite action (only possible with extreme weights);
     /// the recurrent state is reset so the next step starts clean.
     NonFiniteOutput,
@@ -57,7 +61,15 @@ impl From<ArchError> for Error {
 
 impl core::fmt::Display for Error {
     fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
-        core::fmt::Debug::fmt(self, f)
+        use crate::format::{FORMAT_VERSION, LATEST_FORMAT_VERSION};
+        match self {
+            Error::Version(v) => write!(
+                f,
+                "model file format version {v}; this runtime reads versions {FORMAT_VERSION} to {LATEST_FORMAT_VERSION}"
+            ),
+            Error::PoseRequired => f.write_str("the model reads the robot's map: the step needs the odometry pose"),
+            other => core::fmt::Debug::fmt(other, f),
+        }
     }
 }
 

@@ -5,7 +5,7 @@
 
 use serde::{Deserialize, Serialize};
 
-use crate::arch::Arch;
+use crate::arch::{Arch, Inputs, ENC_LAYERS};
 
 /// First eight bytes of every model file.
 pub const MAGIC: [u8; 8] = *b"VXSMODEL";
@@ -15,9 +15,14 @@ pub const MAGIC: [u8; 8] = *b"VXSMODEL";
 pub const FORMAT_VERSION: u32 = 1;
 
 /// Newest format version this runtime reads and writes. Version 2 adds
-/// [`Precision::Int4G64`]; the writer puts 2 in a file only when a tensor uses it, and the
-/// loader reads versions [`FORMAT_VERSION`] to `LATEST_FORMAT_VERSION`.
-pub const LATEST_FORMAT_VERSION: u32 = 2;
+/// [`Precision::Int4G64`]; version 3 adds [`Arch::inputs`] to the header (a map-reading
+/// model). The writer puts the oldest version that holds the file's contents, and the loader
+/// reads versions [`FORMAT_VERSION`] to `LATEST_FORMAT_VERSION`; files of versions 1 and 2
+/// load as scan-only models.
+pub const LATEST_FORMAT_VERSION: u32 = 3;
+
+/// The first format version whose header records [`Arch::inputs`].
+pub const INPUTS_VERSION: u32 = 3;
 
 /// Bytes before the header: magic, version, header length.
 pub const PREAMBLE_LEN: usize = 16;
@@ -127,6 +132,111 @@ pub struct Header<'a> {
     /// The tensor table.
     #[serde(borrow)]
     pub tensors: heapless::Vec<TensorEntry<'a>, MAX_TENSORS>,
+}
+
+/// The architecture as headers of format versions 1 and 2 store it: [`Arch`] without
+/// `inputs` (always [`Inputs::Scan`]). Field order is the postcard encoding; never change it.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct ArchV1 {
+    beams: u16,
+    enc_channels: [u16; ENC_LAYERS],
+    enc_kernels: [u8; ENC_LAYERS],
+    enc_strides: [u8; ENC_LAYERS],
+    embed: u16,
+    deter: u16,
+    stoch: u16,
+    latent_hidden: u16,
+    head_hidden: u16,
+    head_layers: u8,
+    action: u8,
+    latent_min_std: f32,
+    actor_min_std: f32,
+    max_range: f32,
+    v_max: f32,
+    w_max: f32,
+}
+
+impl From<ArchV1> for Arch {
+    fn from(a: ArchV1) -> Arch {
+        Arch {
+            beams: a.beams,
+            enc_channels: a.enc_channels,
+            enc_kernels: a.enc_kernels,
+            enc_strides: a.enc_strides,
+            embed: a.embed,
+            deter: a.deter,
+            stoch: a.stoch,
+            latent_hidden: a.latent_hidden,
+            head_hidden: a.head_hidden,
+            head_layers: a.head_layers,
+            action: a.action,
+            latent_min_std: a.latent_min_std,
+            actor_min_std: a.actor_min_std,
+            max_range: a.max_range,
+            v_max: a.v_max,
+            w_max: a.w_max,
+            inputs: Inputs::Scan,
+        }
+    }
+}
+
+impl ArchV1 {
+    /// The old encoding of `a`, or `None` when `a` reads more than the scan.
+    pub fn of(a: &Arch) -> Option<ArchV1> {
+        (a.inputs == Inputs::Scan).then_some(ArchV1 {
+            beams: a.beams,
+            enc_channels: a.enc_channels,
+            enc_kernels: a.enc_kernels,
+            enc_strides: a.enc_strides,
+            embed: a.embed,
+            deter: a.deter,
+            stoch: a.stoch,
+            latent_hidden: a.latent_hidden,
+            head_hidden: a.head_hidden,
+            head_layers: a.head_layers,
+            action: a.action,
+            latent_min_std: a.latent_min_std,
+            actor_min_std: a.actor_min_std,
+            max_range: a.max_range,
+            v_max: a.v_max,
+            w_max: a.w_max,
+        })
+    }
+}
+
+/// The header of format versions 1 and 2 (see [`ArchV1`]).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct HeaderV1<'a> {
+    /// The network.
+    pub arch: ArchV1,
+    /// Optional heads present.
+    pub heads: Heads,
+    /// The tensor table.
+    #[serde(borrow)]
+    pub tensors: heapless::Vec<TensorEntry<'a>, MAX_TENSORS>,
+}
+
+impl<'a> From<HeaderV1<'a>> for Header<'a> {
+    fn from(h: HeaderV1<'a>) -> Header<'a> {
+        Header {
+            arch: h.arch.into(),
+            heads: h.heads,
+            tensors: h.tensors,
+        }
+    }
+}
+
+/// Decodes the postcard header of a file of format `version` (versions before
+/// [`INPUTS_VERSION`] store [`ArchV1`] and load as scan-only). Returns the header and the
+/// bytes after it.
+pub fn decode_header(version: u32, bytes: &[u8]) -> Result<(Header<'_>, &[u8]), crate::Error> {
+    let bad = |_| crate::Error::Header;
+    if version >= INPUTS_VERSION {
+        postcard::take_from_bytes(bytes).map_err(bad)
+    } else {
+        let (h, rest): (HeaderV1<'_>, _) = postcard::take_from_bytes(bytes).map_err(bad)?;
+        Ok((h.into(), rest))
+    }
 }
 
 /// Bytes one weight matrix takes in the payload.

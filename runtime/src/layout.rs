@@ -28,6 +28,10 @@ pub(crate) struct Layout {
     pub q_len: usize,
     /// f32 slots reserved for the packed 16-bit activation pairs (one pair per slot).
     pub p_slots: usize,
+    /// Map models only: the mapper's features (`2 * beams`) and a resampled scan (`beams`).
+    pub map_obs: usize,
+    /// Map models only: f32 slots holding the mapper's [`crate::mapper::MEM_BYTES`] bytes.
+    pub map_slots: usize,
     pub total: usize,
 }
 
@@ -55,6 +59,11 @@ impl Layout {
         let q_slots = qmax.div_ceil(4);
         // Pairs (int8): 2 words per 4 values; quads (int4): 4 words per 8, the last 8 padded.
         let p_slots = 4 * qmax.div_ceil(8);
+        let (map_obs, map_slots) = if a.inputs.needs_pose() {
+            (3 * a.beams as usize, crate::mapper::MEM_BYTES.div_ceil(4))
+        } else {
+            (0, 0)
+        };
         // h, z, imagined h, imagined z, three padded inputs, flat, e, cat, two hidden, out,
         // posterior stats, prior stats, two gate vectors, int8 activations, packed pairs.
         let total = 2 * (deter + stoch)
@@ -69,7 +78,9 @@ impl Layout {
             + 4 * stoch
             + 2 * gate
             + q_slots
-            + p_slots;
+            + p_slots
+            + map_obs
+            + map_slots;
         Layout {
             deter,
             stoch,
@@ -83,6 +94,8 @@ impl Layout {
             q_slots,
             q_len: q_slots * 4,
             p_slots,
+            map_obs,
+            map_slots,
             total,
         }
     }

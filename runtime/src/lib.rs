@@ -11,7 +11,7 @@
 //! let model = Model::from_bytes(bytes)?;
 //! let mut ws = vec![0.0f32; model.workspace_len()];
 //! let mut policy = Policy::new(&model, &mut ws)?;
-//! let action = policy.step(&scan_360_metres)?;
+//! let action = policy.step(&scan_360_metres, Some(&odom_pose))?;
 //! ```
 #![cfg_attr(not(test), no_std)]
 #![deny(missing_docs)]
@@ -37,6 +37,7 @@ mod gru;
 mod half;
 mod layout;
 mod linear;
+pub mod mapper;
 mod mlp;
 mod model;
 mod policy;
@@ -47,11 +48,12 @@ mod vnni;
 #[cfg(feature = "std")]
 pub mod writer;
 
-pub use arch::{Arch, ArchError};
+pub use arch::{Arch, ArchError, Inputs};
 pub use crc::crc32;
 pub use error::Error;
 pub use format::{Heads, Precision};
 pub use layout::workspace_len;
+pub use mapper::{CellState, Frontier, Mapper, Pose2};
 pub use model::Model;
 pub use policy::{Action, Imagined, Policy, StepReport};
 pub use scan::{observe, LaserScan};

@@ -5,9 +5,9 @@ use crate::conv::Conv;
 use crate::crc::crc32;
 use crate::error::Error;
 use crate::format::{
-    data_len, head_slot, scale_len, slot_of, slot_spec, Head, Header, Heads, Precision, ALIGN,
-    FORMAT_VERSION, INT4_G64_GROUP, INT4_GROUP, LATEST_FORMAT_VERSION, MAGIC, MAX_HEAD_LAYERS,
-    PREAMBLE_LEN, SLOTS,
+    data_len, decode_header, head_slot, scale_len, slot_of, slot_spec, Head, Header, Heads,
+    Precision, ALIGN, FORMAT_VERSION, INT4_G64_GROUP, INT4_GROUP, LATEST_FORMAT_VERSION, MAGIC,
+    MAX_HEAD_LAYERS, PREAMBLE_LEN, SLOTS,
 };
 use crate::layout::Layout;
 use crate::linear::{Linear, Scales, Weights};
@@ -51,7 +51,7 @@ impl<'a> Model<'a> {
         }
         let version = read_u32(pre, 8)?;
         if !(FORMAT_VERSION..=LATEST_FORMAT_VERSION).contains(&version) {
-            return Err(Error::Version);
+            return Err(Error::Version(version));
         }
         let header_len = read_u32(pre, 12)? as usize;
         let body_len = bytes.len().checked_sub(4).ok_or(Error::Truncated)?;
@@ -67,8 +67,7 @@ impl<'a> Model<'a> {
             .filter(|&e| e <= body_len)
             .ok_or(Error::Truncated)?;
         let header_bytes = body.get(PREAMBLE_LEN..header_end).ok_or(Error::Truncated)?;
-        let (header, rest): (Header<'a>, _) =
-            postcard::take_from_bytes(header_bytes).map_err(|_| Error::Header)?;
+        let (header, rest) = decode_header(version, header_bytes)?;
         if !rest.is_empty() {
             return Err(Error::Header);
         }

@@ -4,6 +4,7 @@ use crate::activation::{elu_inplace, sigmoid, softplus, tanh};
 use crate::conv::{wrap_pad, Conv};
 use crate::error::Error;
 use crate::layout::Layout;
+use crate::mapper::{Mapper, Pose2};
 use crate::mlp::{prefix, prefix_mut};
 use crate::model::Model;
 use crate::quant::QScratch;
@@ -68,6 +69,10 @@ pub struct Policy<'a> {
     gi: &'a mut [f32],
     gh: &'a mut [f32],
     qs: QScratch<'a>,
+    /// Map models: the robot's map, its features `[unknown; frontier]` and a resampled scan.
+    map: Option<Mapper<&'a mut [u8]>>,
+    feat: &'a mut [f32],
+    scan: &'a mut [f32],
     macs: u64,
 }
 
@@ -118,6 +123,20 @@ impl<'a> Policy<'a> {
         let pw =
             unsafe { core::slice::from_raw_parts_mut(pf.as_mut_ptr().cast::<u32>(), pf.len()) };
         let qs = QScratch { q, p: pw };
+        let beams = model.arch().beams as usize;
+        let (feat, scan) = take(r, l.map_obs)?.split_at_mut(l.map_obs.min(2 * beams));
+        let map = if l.map_slots > 0 {
+            let mf = take(r, l.map_slots)?;
+            // SAFETY: `mf` is an exclusive borrow of `map_slots` f32 values, at least
+            // `MEM_BYTES` bytes; u8 has alignment 1 and every bit pattern is valid in both
+            // directions, and the new slice takes over the exclusive borrow.
+            let mb = unsafe {
+                core::slice::from_raw_parts_mut(mf.as_mut_ptr().cast::<u8>(), mf.len() * 4)
+            };
+            Some(Mapper::new(mb)?)
+        } else {
+            None
+        };
         let mut p = Policy {
             model,
             h,
@@ -138,16 +157,27 @@ impl<'a> Policy<'a> {
             gi,
             gh,
             qs,
+            map,
+            feat,
+            scan,
             macs: 0,
         };
         p.reset();
         Ok(p)
     }
 
-    /// Starts a new episode: `h = 0`, `z = 0`.
+    /// Starts a new episode: `h = 0`, `z = 0`, and an empty map (a new odom frame).
     pub fn reset(&mut self) {
         self.h.fill(0.0);
         self.z.fill(0.0);
+        if let Some(m) = self.map.as_mut() {
+            m.reset();
+        }
+    }
+
+    /// The robot's map (models that read it, [`crate::arch::Inputs::ScanMap`]).
+    pub fn map(&self) -> Option<&Mapper<&'a mut [u8]>> {
+        self.map.as_ref()
     }
 
     /// The model this policy runs.
@@ -156,22 +186,30 @@ impl<'a> Policy<'a> {
     }
 
     /// One control step on `arch.beams` ranges in metres (beam `i` at `i * 360 / beams`
-    /// degrees). Any value is accepted (NaN, infinities, negatives); a wrong length is an error.
-    pub fn step(&mut self, scan: &[f32]) -> Result<Action, Error> {
-        self.load_beams(scan)?;
+    /// degrees, counter-clockwise from the heading) seen from the odometry pose `pose`
+    /// (odom frame, REP 105). Any range is accepted (NaN, infinities, negatives); a wrong
+    /// length is an error. A model that reads the map needs the pose
+    /// ([`Error::PoseRequired`]); a scan-only model ignores it. A non-finite pose adds
+    /// nothing to the map.
+    pub fn step(&mut self, scan: &[f32], pose: Option<&Pose2>) -> Result<Action, Error> {
+        self.load_beams(scan, pose)?;
         self.run(false).map(|r| r.action)
     }
 
     /// [`Policy::step`] on a LaserScan, resampled first (see [`LaserScan::resample`]).
-    pub fn step_laser(&mut self, scan: &LaserScan<'_>) -> Result<Action, Error> {
-        self.load_laser(scan)?;
+    pub fn step_laser(
+        &mut self,
+        scan: &LaserScan<'_>,
+        pose: Option<&Pose2>,
+    ) -> Result<Action, Error> {
+        self.load_laser(scan, pose)?;
         self.run(false).map(|r| r.action)
     }
 
     /// [`Policy::step`] plus surprise, predicted reward and continue probability, each
     /// computed when the file has the head it needs.
-    pub fn step_report(&mut self, scan: &[f32]) -> Result<StepReport, Error> {
-        self.load_beams(scan)?;
+    pub fn step_report(&mut self, scan: &[f32], pose: Option<&Pose2>) -> Result<StepReport, Error> {
+        self.load_beams(scan, pose)?;
         self.run(true)
     }
 
@@ -261,22 +299,43 @@ impl<'a> Policy<'a> {
         Ok(())
     }
 
-    fn load_beams(&mut self, scan: &[f32]) -> Result<(), Error> {
+    fn load_beams(&mut self, scan: &[f32], pose: Option<&Pose2>) -> Result<(), Error> {
         let arch = self.model.arch();
         if scan.len() != arch.beams as usize {
             return Err(Error::ScanLength);
         }
         let max = arch.max_range;
         let pad = Conv::pad(arch.enc_kernels[0] as usize);
-        for (o, &r) in self.pad0.iter_mut().skip(pad).zip(scan) {
-            *o = observe(r, max);
+        let Some(map) = self.map.as_mut() else {
+            for (o, &r) in self.pad0.iter_mut().skip(pad).zip(scan) {
+                *o = observe(r, max);
+            }
+            return Ok(());
+        };
+        let pose = pose.ok_or(Error::PoseRequired)?;
+        crate::mapper::observe(map, scan, *pose, max, self.feat);
+        // Channels-last input of the first convolution: [scan, unknown, frontier] per beam.
+        let (unknown, frontier) = self.feat.split_at(scan.len().min(self.feat.len()));
+        let rows = self.pad0.chunks_exact_mut(3).skip(pad);
+        for (((o, &r), &u), &f) in rows.zip(scan).zip(unknown).zip(frontier) {
+            o.copy_from_slice(&[observe(r, max), u, f]);
         }
         Ok(())
     }
 
-    fn load_laser(&mut self, scan: &LaserScan<'_>) -> Result<(), Error> {
+    fn load_laser(&mut self, scan: &LaserScan<'_>, pose: Option<&Pose2>) -> Result<(), Error> {
         let arch = self.model.arch();
         let beams = arch.beams as usize;
+        if self.map.is_some() {
+            // Resample into the scan buffer (metres, as the mapper needs), then step on it.
+            let buf = core::mem::take(&mut self.scan);
+            let r = match buf.get_mut(..beams) {
+                Some(b) => scan.resample(b).and_then(|()| self.load_beams(b, pose)),
+                None => Err(Error::WorkspaceTooSmall),
+            };
+            self.scan = buf;
+            return r;
+        }
         let max = arch.max_range;
         let pad = Conv::pad(arch.enc_kernels[0] as usize);
         let mid = self

@@ -14,8 +14,8 @@ use std::vec::Vec;
 use crate::arch::{Arch, ArchError, ENC_LAYERS};
 use crate::crc::crc32;
 use crate::format::{
-    data_len, scale_len, Head, Header, Heads, Precision, TensorEntry, ALIGN, FORMAT_VERSION, MAGIC,
-    PREAMBLE_LEN,
+    data_len, scale_len, ArchV1, Head, Header, HeaderV1, Heads, Precision, TensorEntry, ALIGN,
+    FORMAT_VERSION, INPUTS_VERSION, MAGIC, PREAMBLE_LEN,
 };
 
 /// Why a model file could not be written.
@@ -236,15 +236,32 @@ impl ModelWriter {
                 .push(TensorEntry { name, ..*e })
                 .map_err(|_| WriteError::TooLarge)?;
         }
-        let header = Header {
-            arch: self.arch,
-            heads: self.heads,
-            tensors,
-        };
         let mut hbuf = vec![0u8; 1 << 16];
-        let hlen = postcard::to_slice(&header, &mut hbuf)
-            .map_err(|_| WriteError::TooLarge)?
-            .len();
+        // A scan-only model keeps the version-1/2 header (older runtimes read it); a model
+        // that reads the map needs version 3, whose header records the inputs.
+        let hlen = match ArchV1::of(&self.arch) {
+            Some(arch) => postcard::to_slice(
+                &HeaderV1 {
+                    arch,
+                    heads: self.heads,
+                    tensors,
+                },
+                &mut hbuf,
+            ),
+            None => {
+                version = version.max(INPUTS_VERSION);
+                postcard::to_slice(
+                    &Header {
+                        arch: self.arch,
+                        heads: self.heads,
+                        tensors,
+                    },
+                    &mut hbuf,
+                )
+            }
+        }
+        .map_err(|_| WriteError::TooLarge)?
+        .len();
         let mut out = Vec::with_capacity(PREAMBLE_LEN + hlen + ALIGN + payload.len() + 4);
         out.extend_from_slice(&MAGIC);
         out.extend_from_slice(&version.to_le_bytes());

@@ -66,12 +66,12 @@ fn steps_never_allocate() {
         let start = ALLOCS.load(Ordering::SeqCst);
         let mut policy = Policy::new(&model, &mut ws).unwrap();
         for s in &inputs {
-            policy.step(s).unwrap();
-            policy.step_report(s).unwrap();
+            policy.step(s, None).unwrap();
+            policy.step_report(s, None).unwrap();
         }
-        policy.step(&nasty).unwrap();
-        let _ = policy.step(&nasty[..10]);
-        policy.step_laser(&laser).unwrap();
+        policy.step(&nasty, None).unwrap();
+        let _ = policy.step(&nasty[..10], None);
+        policy.step_laser(&laser, None).unwrap();
         policy.imagine(&mut imagined).unwrap();
         policy.reset();
         let end = ALLOCS.load(Ordering::SeqCst);

@@ -35,13 +35,13 @@ fn version_2_file_loads_and_matches_the_writer() {
         .unwrap();
         return;
     }
-    assert_eq!(version(FIXTURE_V2), LATEST_FORMAT_VERSION);
+    assert_eq!(version(FIXTURE_V2), 2);
     assert_eq!(FIXTURE_V2, &fresh_at(Precision::Int4G64)[..]);
     let m = Model::from_bytes(FIXTURE_V2).unwrap();
     assert_eq!(m.precision(), Precision::Int4G64);
     let mut ws = vec![0.0; m.workspace_len()];
     let mut p = Policy::new(&m, &mut ws).unwrap();
-    assert!(p.step(&[2.0; 360]).is_ok());
+    assert!(p.step(&[2.0; 360], None).is_ok());
     // Only files that need version 2 say so; a version-1 label on it is refused.
     assert_eq!(version(&fresh_at(Precision::Int4)), FORMAT_VERSION);
     let mut relabeled = FIXTURE_V2.to_vec();
@@ -57,7 +57,10 @@ fn version_2_file_loads_and_matches_the_writer() {
     let c = crc32(&future[..n]);
     future[n..].copy_from_slice(&c.to_le_bytes());
     let a = AlignedBytes::from(future);
-    assert_eq!(Model::from_bytes(&a).err(), Some(Error::Version));
+    assert_eq!(
+        Model::from_bytes(&a).err(),
+        Some(Error::Version(LATEST_FORMAT_VERSION + 1))
+    );
 }
 
 #[test]
@@ -86,6 +89,55 @@ fn committed_file_loads_and_matches_the_writer() {
     assert_eq!(m.precision(), Precision::Int8);
     let mut ws = vec![0.0; m.workspace_len()];
     let mut p = Policy::new(&m, &mut ws).unwrap();
-    let r = p.step_report(&[2.0; 360]).unwrap();
+    let r = p.step_report(&[2.0; 360], None).unwrap();
     assert!(r.surprise.is_some() && r.reward.is_some() && r.cont.is_some());
+}
+
+#[test]
+fn map_models_are_version_3_need_a_pose_and_refuse_an_older_label() {
+    let arch = vxs_runtime::Arch {
+        inputs: vxs_runtime::Inputs::ScanMap,
+        ..common::MICRO
+    };
+    let bytes = ModelWriter::random(arch, Heads::ALL, 4)
+        .unwrap()
+        .to_bytes()
+        .unwrap();
+    assert_eq!(version(&bytes), 3);
+    // Scan-only files keep the older header (and version) byte for byte.
+    assert_eq!(version(&fresh()), FORMAT_VERSION);
+    let a = AlignedBytes::from(bytes.clone());
+    let m = Model::from_bytes(&a).unwrap();
+    assert_eq!(m.arch().inputs, vxs_runtime::Inputs::ScanMap);
+    assert!(m.workspace_len() > vxs_runtime::workspace_len(&common::MICRO));
+    let mut ws = vec![0.0; m.workspace_len()];
+    let mut p = Policy::new(&m, &mut ws).unwrap();
+    assert_eq!(p.step(&[2.0; 360], None).err(), Some(Error::PoseRequired));
+    let pose = vxs_runtime::Pose2 {
+        x: 0.0,
+        y: 0.0,
+        yaw: 0.0,
+    };
+    assert!(p.step(&[2.0; 360], Some(&pose)).is_ok());
+    // The scan went into the map: cells near the robot are known now.
+    let map = p.map().unwrap();
+    assert_eq!(
+        map.cell(5, 0),
+        vxs_runtime::mapper::CellState::Free,
+        "a 2 m return leaves the cells before it free"
+    );
+    // A version-3 file relabelled as version 2 is not misread as a scan-only model.
+    let mut old = bytes.clone();
+    old[8..12].copy_from_slice(&2u32.to_le_bytes());
+    let n = old.len() - 4;
+    let c = crc32(&old[..n]);
+    old[n..].copy_from_slice(&c.to_le_bytes());
+    let a = AlignedBytes::from(old);
+    assert!(Model::from_bytes(&a).is_err());
+    // And the error for a newer file names both versions.
+    let msg = Error::Version(7).to_string();
+    assert!(
+        msg.contains('7') && msg.contains(&LATEST_FORMAT_VERSION.to_string()),
+        "{msg}"
+    );
 }

@@ -23,7 +23,7 @@ fn compare(arch: Arch, p: Precision, steps: usize, seed: u64) -> (f32, f32, f32)
     let (mut e_state, mut e_heads, mut e_act) = (0.0f32, 0.0f32, 0.0f32);
     for scan in scans(seed as u32, steps, arch.beams as usize) {
         let want = r.step(&h, &scan);
-        let got = policy.step_report(&scan).unwrap();
+        let got = policy.step_report(&scan, None).unwrap();
         e_act = e_act.max(
             got.action
                 .normalized
@@ -95,7 +95,7 @@ fn imagination_matches_reference() {
     let mut policy = Policy::new(&model, &mut ws).unwrap();
     let r = Reference::new(&w);
     let scan = &scans(9, 1, 360)[0];
-    policy.step(scan).unwrap();
+    policy.step(scan, None).unwrap();
     let h = policy.deter().to_vec();
     let mut out = [Imagined::default(); 5];
     policy.imagine(&mut out).unwrap();
@@ -116,20 +116,20 @@ fn reset_restarts_the_episode() {
     let mut ws = vec![0.0; model.workspace_len()];
     let mut policy = Policy::new(&model, &mut ws).unwrap();
     let s = scans(4, 3, 360);
-    let first: Vec<_> = s.iter().map(|x| policy.step(x).unwrap()).collect();
+    let first: Vec<_> = s.iter().map(|x| policy.step(x, None).unwrap()).collect();
     policy.reset();
-    let again: Vec<_> = s.iter().map(|x| policy.step(x).unwrap()).collect();
+    let again: Vec<_> = s.iter().map(|x| policy.step(x, None).unwrap()).collect();
     assert_eq!(first, again);
     // The recurrence matters: the second step differs from a fresh first step on the same scan.
     policy.reset();
-    let fresh = policy.step(&s[1]).unwrap();
+    let fresh = policy.step(&s[1], None).unwrap();
     assert_ne!(fresh, first[1]);
     // Heads the file lacks are an error, not a silent default.
     assert_eq!(
         policy.imagine(&mut [Imagined::default()]),
         Err(vxs_runtime::Error::MissingHead)
     );
-    let rep = policy.step_report(&s[0]).unwrap();
+    let rep = policy.step_report(&s[0], None).unwrap();
     assert_eq!((rep.surprise, rep.reward, rep.cont), (None, None, None));
 }
 

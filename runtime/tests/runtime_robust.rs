@@ -3,7 +3,7 @@
 mod common;
 
 use common::MICRO;
-use vxs_runtime::format::{Header, ALIGN, PREAMBLE_LEN};
+use vxs_runtime::format::{Header, HeaderV1, ALIGN, PREAMBLE_LEN};
 use vxs_runtime::{
     crc32, AlignedBytes, Arch, Error, Heads, LaserScan, Model, ModelWriter, Policy, Precision,
 };
@@ -27,7 +27,7 @@ fn exercise(bytes: &[u8]) -> Result<(), Error> {
     let mut ws = vec![0.0; m.workspace_len()];
     let mut p = Policy::new(&m, &mut ws)?;
     let scan = vec![1.0; m.arch().beams as usize];
-    p.step_report(&scan).map(|_| ())
+    p.step_report(&scan, None).map(|_| ())
 }
 
 #[test]
@@ -86,13 +86,17 @@ fn every_truncation_is_rejected() {
 fn header_is_checked_against_the_arch() {
     let good = micro_file(Precision::F32);
     let hl = u32::from_le_bytes(good[12..16].try_into().unwrap()) as usize;
-    let header: Header = postcard::from_bytes(&good[PREAMBLE_LEN..PREAMBLE_LEN + hl]).unwrap();
+    // The scan-only file has a version-1 header; it is rewritten as version 3 (which records
+    // the inputs) so the test can change every field of the architecture.
+    let old: HeaderV1 = postcard::from_bytes(&good[PREAMBLE_LEN..PREAMBLE_LEN + hl]).unwrap();
+    let header: Header = old.into();
     let rewrite = |h: &Header| -> Vec<u8> {
         // Same payload, new header (offsets stay valid because the payload is unchanged).
         let payload_start = (PREAMBLE_LEN + hl).div_ceil(ALIGN) * ALIGN;
         let mut hb = vec![0u8; 1 << 16];
         let hb = postcard::to_slice(h, &mut hb).unwrap().to_vec();
-        let mut out = good[..8 + 4].to_vec();
+        let mut out = good[..8].to_vec();
+        out.extend_from_slice(&3u32.to_le_bytes());
         out.extend_from_slice(&(hb.len() as u32).to_le_bytes());
         out.extend_from_slice(&hb);
         out.resize(out.len().div_ceil(ALIGN) * ALIGN, 0);
@@ -177,7 +181,7 @@ fn hostile_scans_give_defined_results_and_fixed_work() {
         let mut macs = Vec::new();
         for c in &cases {
             let before = pol.macs_executed();
-            let a = pol.step(c).unwrap();
+            let a = pol.step(c, None).unwrap();
             macs.push(pol.macs_executed() - before);
             assert!(a.normalized.iter().all(|v| v.is_finite() && v.abs() <= 1.0));
             assert!((0.0..=0.5).contains(&a.v) && (-1.0..=1.0).contains(&a.w));
@@ -189,22 +193,22 @@ fn hostile_scans_give_defined_results_and_fixed_work() {
         );
         // NaN and -inf mean "too close" (0), +inf and huge mean "no return" (max range).
         pol.reset();
-        let a_nan = pol.step(&cases[0]).unwrap();
+        let a_nan = pol.step(&cases[0], None).unwrap();
         pol.reset();
-        let a_zero = pol.step(&cases[5]).unwrap();
+        let a_zero = pol.step(&cases[5], None).unwrap();
         pol.reset();
-        let a_ninf = pol.step(&cases[2]).unwrap();
+        let a_ninf = pol.step(&cases[2], None).unwrap();
         assert_eq!(a_nan, a_zero);
         assert_eq!(a_ninf, a_zero);
         pol.reset();
-        let a_inf = pol.step(&cases[1]).unwrap();
+        let a_inf = pol.step(&cases[1], None).unwrap();
         pol.reset();
-        let a_max = pol.step(&cases[4]).unwrap();
+        let a_max = pol.step(&cases[4], None).unwrap();
         assert_eq!(a_inf, a_max);
         // Wrong lengths are errors and leave the state alone.
         let h = pol.deter().to_vec();
         for n in [0, 1, 359, 361, 720] {
-            assert_eq!(pol.step(&vec![1.0; n]), Err(Error::ScanLength));
+            assert_eq!(pol.step(&vec![1.0; n], None), Err(Error::ScanLength));
         }
         assert_eq!(pol.deter(), &h[..]);
     }
@@ -283,7 +287,7 @@ fn laserscan_resampling_follows_rep117() {
     let mut ws = vec![0.0; m.workspace_len()];
     let mut pol = Policy::new(&m, &mut ws).unwrap();
     let beams = common::scans(5, 1, 360).remove(0);
-    let a = pol.step(&beams).unwrap();
+    let a = pol.step(&beams, None).unwrap();
     pol.reset();
     let full = LaserScan {
         angle_min: 0.0,
@@ -292,5 +296,5 @@ fn laserscan_resampling_follows_rep117() {
         range_min: 0.0,
         range_max: 100.0,
     };
-    assert_eq!(pol.step_laser(&full).unwrap(), a);
+    assert_eq!(pol.step_laser(&full, None).unwrap(), a);
 }

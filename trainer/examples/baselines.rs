@@ -106,6 +106,7 @@ fn main() -> anyhow::Result<()> {
                 actuator_noise: 0.0,
                 occlusion: 0.0,
                 obstacles: None,
+                odom_drift: 0.0,
             }
             .build()?;
             let mut venv = VecEnv::new(one.world().clone(), *one.config(), n)?;
@@ -115,8 +116,7 @@ fn main() -> anyhow::Result<()> {
             let t0 = Instant::now();
             let mut sim_time = 0.0;
             for _ in 0..steps.div_ceil(n) {
-                let obs: Vec<_> = venv.envs().iter().map(|e| *e.obs()).collect();
-                let x = vxs_trainer::baselines::train::obs_tensor(&obs, arch.max_range)?;
+                let x = vxs_trainer::baselines::train::obs_tensor(venv.envs(), &arch)?;
                 let a: Vec<Vec<f32>> = t.agent().explore(&x, &mut rng)?.to_vec2()?;
                 let cmds: Vec<[f32; 2]> = a.iter().map(|r| command(r, &arch)).collect();
                 let s = Instant::now();

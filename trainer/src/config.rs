@@ -10,13 +10,14 @@ use serde::{Deserialize, Serialize};
 use vxs_runtime::Arch;
 
 /// Names of the built-in presets.
-pub const PRESETS: [&str; 4] = ["paper", "cpu", "quick", "debug"];
+pub const PRESETS: [&str; 5] = ["paper", "cpu", "quick", "explorer", "debug"];
 
 fn preset_text(name: &str) -> Option<&'static str> {
     Some(match name {
         "paper" => include_str!("../presets/paper.toml"),
         "cpu" => include_str!("../presets/cpu.toml"),
         "quick" => include_str!("../presets/quick.toml"),
+        "explorer" => include_str!("../presets/explorer.toml"),
         "debug" => include_str!("../presets/debug.toml"),
         _ => return None,
     })
@@ -26,7 +27,7 @@ fn preset_text(name: &str) -> Option<&'static str> {
 #[derive(Debug, thiserror::Error)]
 pub enum ConfigError {
     /// The preset name is not one of [`PRESETS`].
-    #[error("unknown preset `{0}` (known: paper, cpu, quick, debug)")]
+    #[error("unknown preset `{0}` (known: paper, cpu, quick, explorer, debug)")]
     UnknownPreset(String),
     /// An overlay is not valid TOML.
     #[error("config overlay `{what}` is not valid TOML: {source}")]

@@ -53,11 +53,24 @@ pub fn range_to_mm(r: f32) -> u16 {
     }
 }
 
-/// One episode: `n` observations and the `n - 1` transitions between them.
+/// A feature in `[0, 1]` -> stored 1/65535ths (NaN -> 0).
+pub fn feature_to_q(f: f32) -> u16 {
+    if f.is_nan() {
+        0
+    } else {
+        (f.clamp(0.0, 1.0) * 65535.0).round() as u16
+    }
+}
+
+/// One episode: `n` observations and the `n - 1` transitions between them. An observation is
+/// a scan plus, for policies that read the robot's map, `features` values in `[0, 1]` per
+/// step (`Env::features`), stored as 1/65535ths.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Episode {
     beams: usize,
     scans_mm: Vec<u16>,
+    features: usize,
+    features_q: Vec<u16>,
     /// `prev_action[k]`: the action taken before observation `k` (zero at `k = 0`).
     prev_action: Vec<[f32; 2]>,
     /// `reward[k]`: the reward received on arriving at observation `k` (zero at `k = 0`).
@@ -68,9 +81,21 @@ pub struct Episode {
 impl Episode {
     /// Starts an episode with the scan returned by `reset` (ranges in metres).
     pub fn new(first_scan: &[f32]) -> Self {
+        Self::with_features(first_scan, &[])
+    }
+
+    /// Starts an episode at an env's current observation (with its map features, if any).
+    pub fn from_env(env: &crate::sim::Env) -> Self {
+        Self::with_features(env.obs(), env.features())
+    }
+
+    /// Starts an episode whose observations carry `first_features.len()` features per step.
+    pub fn with_features(first_scan: &[f32], first_features: &[f32]) -> Self {
         Self {
             beams: first_scan.len(),
             scans_mm: first_scan.iter().map(|&r| range_to_mm(r)).collect(),
+            features: first_features.len(),
+            features_q: first_features.iter().map(|&f| feature_to_q(f)).collect(),
             prev_action: vec![[0.0; 2]],
             reward: vec![0.0],
             terminated: false,
@@ -79,6 +104,24 @@ impl Episode {
 
     /// Appends one transition: the normalised action taken, the reward, the next scan.
     pub fn push(&mut self, action: [f32; 2], reward: f32, scan: &[f32]) -> Result<(), ReplayError> {
+        self.push_with(action, reward, scan, &[])
+    }
+
+    /// [`Episode::push`] with the next observation's features.
+    pub fn push_with(
+        &mut self,
+        action: [f32; 2],
+        reward: f32,
+        scan: &[f32],
+        features: &[f32],
+    ) -> Result<(), ReplayError> {
+        if features.len() != self.features {
+            return Err(ReplayError::BadEpisode(format!(
+                "{} features, expected {}",
+                features.len(),
+                self.features
+            )));
+        }
         if scan.len() != self.beams {
             return Err(ReplayError::BadEpisode(format!(
                 "scan of {} beams, expected {}",
@@ -92,6 +135,8 @@ impl Episode {
             ));
         }
         self.scans_mm.extend(scan.iter().map(|&r| range_to_mm(r)));
+        self.features_q
+            .extend(features.iter().map(|&f| feature_to_q(f)));
         self.prev_action.push(action);
         self.reward.push(reward);
         Ok(())
@@ -122,6 +167,16 @@ impl Episode {
         self.beams
     }
 
+    /// Features per observation (0 for scan-only episodes).
+    pub fn features(&self) -> usize {
+        self.features
+    }
+
+    /// The stored features of observation `k` in 1/65535ths.
+    pub fn features_q(&self, k: usize) -> &[u16] {
+        &self.features_q[k * self.features..(k + 1) * self.features]
+    }
+
     /// The stored scan `k` in millimetres.
     pub fn scan_mm(&self, k: usize) -> &[u16] {
         &self.scans_mm[k * self.beams..(k + 1) * self.beams]
@@ -137,6 +192,7 @@ impl Episode {
 #[derive(Clone, Debug)]
 pub struct Replay {
     beams: usize,
+    features: usize,
     capacity: usize,
     episodes: VecDeque<Episode>,
     /// Global index of each episode's first step.
@@ -149,8 +205,21 @@ pub struct Replay {
 impl Replay {
     /// An empty buffer for scans of `beams` beams holding up to `capacity` transitions.
     pub fn new(beams: usize, capacity: usize) -> Self {
+        Self::with_features(beams, 0, capacity)
+    }
+
+    /// An empty buffer for the observations `arch` reads (scan, plus map features when
+    /// its inputs include the map).
+    pub fn for_arch(arch: &vxs_runtime::Arch, capacity: usize) -> Self {
+        let beams = arch.beams as usize;
+        Self::with_features(beams, arch.obs_len() - beams, capacity)
+    }
+
+    /// An empty buffer whose observations also carry `features` values per step.
+    pub fn with_features(beams: usize, features: usize, capacity: usize) -> Self {
         Self {
             beams,
+            features,
             capacity,
             episodes: VecDeque::new(),
             starts: vec![],
@@ -220,10 +289,10 @@ impl Replay {
     /// Adds a finished episode, evicting the oldest ones to stay within capacity. Episodes
     /// without a transition are ignored.
     pub fn add(&mut self, ep: Episode) -> Result<(), ReplayError> {
-        if ep.beams != self.beams {
+        if ep.beams != self.beams || ep.features != self.features {
             return Err(ReplayError::BadEpisode(format!(
-                "{} beams, buffer holds {}",
-                ep.beams, self.beams
+                "{} beams + {} features, buffer holds {} + {}",
+                ep.beams, ep.features, self.beams, self.features
             )));
         }
         if ep.transitions() > self.capacity {
@@ -264,7 +333,8 @@ impl Replay {
             return Err(ReplayError::Empty);
         }
         let n = batch * len;
-        let mut obs = Vec::with_capacity(n * self.beams);
+        let width = self.beams + self.features;
+        let mut obs = Vec::with_capacity(n * width);
         let mut act = Vec::with_capacity(n * 2);
         let (mut rew, mut cont, mut first) = (
             Vec::with_capacity(n),
@@ -281,6 +351,7 @@ impl Replay {
             for _ in 0..len {
                 let ep = &self.episodes[e];
                 obs.extend(ep.scan_mm(k).iter().map(|&mm| lut[mm as usize]));
+                obs.extend(ep.features_q(k).iter().map(|&q| q as f32 / 65535.0));
                 act.extend_from_slice(&ep.prev_action[k]);
                 rew.push(ep.reward[k]);
                 let last = k + 1 == ep.steps();
@@ -294,7 +365,7 @@ impl Replay {
             }
         }
         Ok(Batch {
-            obs: Tensor::from_vec(obs, (batch, len, self.beams), device)?,
+            obs: Tensor::from_vec(obs, (batch, len, width), device)?,
             prev_action: Tensor::from_vec(act, (batch, len, 2), device)?,
             reward: Tensor::from_vec(rew, (batch, len), device)?,
             cont: Tensor::from_vec(cont, (batch, len), device)?,
@@ -302,7 +373,11 @@ impl Replay {
         })
     }
 
+    /// Scan-only buffers (the layout every earlier buffer has).
     const MAGIC: &'static [u8; 8] = b"VXSRPL01";
+    /// Buffers whose observations carry features: the header adds the feature count and
+    /// each episode its features after the scans.
+    const MAGIC_FEATURES: &'static [u8; 8] = b"VXSRPL02";
 
     /// Writes the buffer to `path` (little-endian binary, see `docs/world-model.md`).
     pub fn save(&self, path: &Path) -> Result<(), ReplayError> {
@@ -313,13 +388,15 @@ impl Replay {
         let f = std::fs::File::create(path).map_err(io)?;
         let mut w = std::io::BufWriter::new(f);
         let mut buf = Vec::with_capacity(1 << 16);
-        buf.extend_from_slice(Self::MAGIC);
-        for v in [
-            self.beams as u64,
-            self.capacity as u64,
-            self.added,
-            self.episodes.len() as u64,
-        ] {
+        if self.features == 0 {
+            buf.extend_from_slice(Self::MAGIC);
+            buf.extend_from_slice(&(self.beams as u64).to_le_bytes());
+        } else {
+            buf.extend_from_slice(Self::MAGIC_FEATURES);
+            buf.extend_from_slice(&(self.beams as u64).to_le_bytes());
+            buf.extend_from_slice(&(self.features as u64).to_le_bytes());
+        }
+        for v in [self.capacity as u64, self.added, self.episodes.len() as u64] {
             buf.extend_from_slice(&v.to_le_bytes());
         }
         w.write_all(&buf).map_err(io)?;
@@ -327,7 +404,7 @@ impl Replay {
             buf.clear();
             buf.extend_from_slice(&(ep.steps() as u64).to_le_bytes());
             buf.push(ep.terminated as u8);
-            for s in &ep.scans_mm {
+            for s in ep.scans_mm.iter().chain(&ep.features_q) {
                 buf.extend_from_slice(&s.to_le_bytes());
             }
             for a in &ep.prev_action {
@@ -357,30 +434,46 @@ impl Replay {
             why: why.into(),
         };
         let mut cur = Cursor { b: &bytes, i: 0 };
-        if cur.take(8).ok_or_else(|| corrupt("too short"))? != Self::MAGIC {
+        let magic = cur.take(8).ok_or_else(|| corrupt("too short"))?;
+        let with_features = if magic == Self::MAGIC {
+            false
+        } else if magic == Self::MAGIC_FEATURES {
+            true
+        } else {
             return Err(corrupt("not a replay file (bad magic)"));
-        }
-        let mut hdr = [0u64; 4];
-        for h in &mut hdr {
+        };
+        let mut hdr = [0u64; 5];
+        let fields = if with_features { 5 } else { 4 };
+        for h in &mut hdr[..fields] {
             *h = cur.u64().ok_or_else(|| corrupt("truncated header"))?;
         }
-        let [beams, capacity, added, n_eps] = hdr;
-        if beams == 0 || beams > 1 << 16 {
-            return Err(corrupt("bad beam count"));
+        let [beams, features, capacity, added, n_eps] = if with_features {
+            hdr
+        } else {
+            [hdr[0], 0, hdr[1], hdr[2], hdr[3]]
+        };
+        if beams == 0 || beams > 1 << 16 || features > 1 << 16 {
+            return Err(corrupt("bad beam or feature count"));
         }
         let beams = beams as usize;
-        let mut rb = Replay::new(beams, capacity as usize);
+        let features = features as usize;
+        let mut rb = Replay::with_features(beams, features, capacity as usize);
         for _ in 0..n_eps {
             let steps = cur.u64().ok_or_else(|| corrupt("truncated episode"))? as usize;
             let term = cur.take(1).ok_or_else(|| corrupt("truncated episode"))?[0];
             let need = steps
-                .checked_mul(beams * 2 + 12)
+                .checked_mul((beams + features) * 2 + 12)
                 .ok_or_else(|| corrupt("bad episode length"))?;
             if steps == 0 || term > 1 || need > cur.left() {
                 return Err(corrupt("bad episode header"));
             }
             let sc = cur.take(steps * beams * 2).expect("checked");
             let scans_mm = sc
+                .chunks_exact(2)
+                .map(|c| u16::from_le_bytes([c[0], c[1]]))
+                .collect();
+            let fq = cur.take(steps * features * 2).expect("checked");
+            let features_q = fq
                 .chunks_exact(2)
                 .map(|c| u16::from_le_bytes([c[0], c[1]]))
                 .collect();
@@ -399,6 +492,8 @@ impl Replay {
             rb.episodes.push_back(Episode {
                 beams,
                 scans_mm,
+                features,
+                features_q,
                 prev_action,
                 reward,
                 terminated: term == 1,

@@ -19,5 +19,5 @@ fuzz_target!(|data: &[u8]| {
         return;
     };
     let scan = vec![1.0; model.arch().beams as usize];
-    let _ = p.step_report(&scan);
+    let _ = p.step_report(&scan, None);
 });

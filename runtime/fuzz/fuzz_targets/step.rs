@@ -25,7 +25,7 @@ fuzz_target!(|data: &[u8]| {
         .chunks_exact(4)
         .map(|c| f32::from_le_bytes([c[0], c[1], c[2], c[3]]))
         .collect();
-    if let Ok(a) = p.step(&vals) {
+    if let Ok(a) = p.step(&vals, None) {
         assert!(a.normalized.iter().all(|v| v.is_finite() && v.abs() <= 1.0));
     }
     if vals.len() >= 4 {
@@ -36,7 +36,7 @@ fuzz_target!(|data: &[u8]| {
             range_max: vals[3],
             ranges: &vals[4..],
         };
-        let _ = p.step_laser(&scan);
+        let _ = p.step_laser(&scan, None);
     }
     let mut out = [Imagined::default(); 3];
     let _ = p.imagine(&mut out);

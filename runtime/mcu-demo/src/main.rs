@@ -52,7 +52,7 @@ fn main() -> ! {
         for (i, v) in scan.iter_mut().enumerate() {
             *v = f32_at(SCANS, t * BEAMS + i);
         }
-        let (action, n) = counter::measure(|| policy.step(&scan));
+        let (action, n) = counter::measure(|| policy.step(&scan, None));
         let action = action.unwrap_or_else(|_| fail("Policy::step returned an error"));
         for (k, a) in action.normalized.iter().enumerate() {
             let d = (a - f32_at(ACTIONS, 2 * t + k)).abs();

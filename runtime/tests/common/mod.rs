@@ -269,4 +269,5 @@ pub const MICRO: Arch = Arch {
     max_range: 5.0,
     v_max: 0.5,
     w_max: 1.0,
+    inputs: vxs_runtime::Inputs::Scan,
 };

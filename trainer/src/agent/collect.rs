@@ -9,9 +9,9 @@ use crate::metrics::EpisodeMetrics;
 use crate::policy::learned::command;
 use crate::replay::Episode;
 use crate::rng::{normal, Rng};
-use crate::sim::{EnvConfig, Scan, VecEnv, World};
+use crate::sim::{EnvConfig, VecEnv, World};
 use crate::wm::collect::record_step;
-use crate::wm::{normalise_action, preprocess_range, RssmState, WorldModel};
+use crate::wm::{env_observations, normalise_action, RssmState, WorldModel};
 use candle_core::{Result, Tensor};
 use rand::Rng as _;
 use std::sync::Arc;
@@ -50,25 +50,21 @@ impl Runner {
         })
     }
 
-    /// The normalised actions for `scans` (metres); `first[i]` starts env `i` from h = 0.
+    /// The normalised actions for `obs` (rows of `arch.obs_len()` network inputs, see
+    /// [`crate::wm::push_observation`]); `first[i]` starts env `i` from h = 0.
     /// Returns actions as the replay buffer stores them (normalised, clamped).
     pub fn act(
         &mut self,
         wm: &WorldModel,
         actor: &Actor,
-        scans: &[Scan],
+        obs: &[f32],
         first: &[bool],
         mode: ActMode,
         rng: &mut Rng,
     ) -> Result<Vec<[f32; 2]>> {
-        let n = scans.len();
-        let beams = self.arch.beams as usize;
+        let n = first.len();
         let dev = wm.device().clone();
-        let obs: Vec<f32> = scans
-            .iter()
-            .flat_map(|s| s.iter().map(|&r| preprocess_range(r, self.arch.max_range)))
-            .collect();
-        let obs = Tensor::from_vec(obs, (n, beams), &dev)?;
+        let obs = Tensor::from_vec(obs.to_vec(), (n, self.arch.obs_len()), &dev)?;
         let keep: Vec<f32> = first.iter().map(|&f| if f { 0.0 } else { 1.0 }).collect();
         let keep = Tensor::from_vec(keep, (n, 1), &dev)?;
         let e = wm.encode(&obs)?;
@@ -138,9 +134,14 @@ impl Collector {
         wm: &WorldModel,
         seed: u64,
     ) -> std::result::Result<Self, String> {
+        let arch = *wm.arch();
+        let cfg = EnvConfig {
+            map_features: arch.inputs.needs_pose(),
+            ..cfg
+        };
         let mut venv = VecEnv::new(world, cfg, n).map_err(|e| e.to_string())?;
-        let obs = venv.reset(seed).map_err(|e| e.to_string())?;
-        let open = obs.iter().map(|o| Episode::new(o)).collect();
+        venv.reset(seed).map_err(|e| e.to_string())?;
+        let open = venv.envs().iter().map(Episode::from_env).collect();
         Ok(Self {
             venv,
             open,
@@ -164,10 +165,10 @@ impl Collector {
         let rounds = steps.div_ceil(n).max(1);
         let (mut done, mut fin) = (Vec::new(), Vec::new());
         for _ in 0..rounds {
-            let scans: Vec<Scan> = self.venv.envs().iter().map(|e| *e.obs()).collect();
+            let obs = env_observations(self.venv.envs(), &self.arch);
             let acts = self
                 .runner
-                .act(wm, actor, &scans, &self.first, mode, rng)
+                .act(wm, actor, &obs, &self.first, mode, rng)
                 .map_err(|e| e.to_string())?;
             let cmds: Vec<[f32; 2]> = acts.iter().map(|a| command(a, &self.arch)).collect();
             let out = self.venv.step(&cmds).map_err(|e| e.to_string())?;
@@ -190,10 +191,10 @@ impl Collector {
     /// Hands over the unfinished episodes (not terminated) and restarts every environment
     /// from `seed`, so that a run and its resumed continuation see the same episodes.
     pub fn restart(&mut self, seed: u64) -> std::result::Result<Vec<Episode>, String> {
-        let obs = self.venv.reset(seed).map_err(|e| e.to_string())?.to_vec();
+        self.venv.reset(seed).map_err(|e| e.to_string())?;
         let mut out = Vec::new();
-        for (i, o) in obs.iter().enumerate() {
-            let ep = std::mem::replace(&mut self.open[i], Episode::new(o));
+        for (i, env) in self.venv.envs().iter().enumerate() {
+            let ep = std::mem::replace(&mut self.open[i], Episode::from_env(env));
             if ep.transitions() > 0 {
                 out.push(ep);
             }

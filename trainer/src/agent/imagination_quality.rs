@@ -19,10 +19,10 @@ use candle_core::{DType, Result, Tensor};
 
 use super::Actor;
 use crate::metrics::mean_ci95;
-use crate::policy::learned::command;
+use crate::policy::learned::{command, observation, robot_map_for};
 use crate::policy::LearnedPolicy;
 use crate::sim::Env;
-use crate::wm::{preprocess_range, Batch, RssmState, WorldModel};
+use crate::wm::{Batch, RssmState, WorldModel};
 
 /// One window's returns.
 #[derive(Clone, Debug, serde::Serialize)]
@@ -112,7 +112,7 @@ pub struct Report {
 
 /// One real episode as the model sees it.
 struct Episode {
-    /// Normalised scans `o_0 .. o_T`.
+    /// Network inputs `o_0 .. o_T` (`arch.obs_len()` each).
     obs: Vec<f32>,
     /// Normalised actions `a_0 .. a_{T-1}` (`a_t` taken at `o_t`).
     actions: Vec<f32>,
@@ -125,27 +125,28 @@ struct Episode {
 fn run_episode(policy: &mut LearnedPolicy, env: &mut Env, seed: u64) -> Result<Episode> {
     use crate::policy::Policy;
     let arch = *policy.arch();
-    let norm = |s: &[f32]| -> Vec<f32> {
-        s.iter()
-            .map(|&r| preprocess_range(r, arch.max_range))
-            .collect()
-    };
+    // The observations as the model saw them: a second map fed exactly as the policy's.
+    let mut map = robot_map_for(&arch);
     policy.reset(seed);
     let mut scan = env.reset(seed).map_err(candle_core::Error::wrap)?;
+    let odom = env.info().odom;
     let mut ep = Episode {
-        obs: norm(&scan[..]),
+        obs: observation(&arch, &mut map, &scan[..], Some(&odom))?,
         actions: vec![],
         rewards: vec![],
         terminated: false,
     };
     loop {
-        let a = policy.step_trace(&scan[..])?.action;
+        let odom = env.info().odom;
+        let a = policy.step_trace(&scan[..], Some(&odom))?.action;
         let step = env
             .step(command(&a, &arch))
             .map_err(candle_core::Error::wrap)?;
         ep.actions.extend_from_slice(&a);
         ep.rewards.push(step.reward);
-        ep.obs.extend(norm(&step.obs[..]));
+        let odom = step.info.odom;
+        ep.obs
+            .extend(observation(&arch, &mut map, &step.obs[..], Some(&odom))?);
         scan = step.obs;
         if step.terminated || step.truncated {
             ep.terminated = step.terminated;
@@ -211,7 +212,7 @@ pub fn evaluate(
         candle_core::bail!("horizon and stride must be >= 1");
     }
     let arch = *policy.arch();
-    let (beams, adim) = (arch.beams as usize, arch.action as usize);
+    let (beams, adim) = (arch.obs_len(), arch.action as usize);
     let mut windows = vec![];
     for (ei, &seed) in seeds.iter().enumerate() {
         let ep = run_episode(policy, env, seed)?;

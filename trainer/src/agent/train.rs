@@ -116,7 +116,7 @@ impl AgentTrainer {
         he_init(&varmap, &mut rng)?;
         behaviour.after_init()?;
         let adam = Adam::new_filtered(&varmap, config.world_model.adam, is_wm)?;
-        let replay = Replay::new(config.arch.beams as usize, config.replay.capacity);
+        let replay = Replay::for_arch(&config.arch, config.replay.capacity);
         let wm = WmTrainer::from_parts(
             config,
             varmap,
@@ -150,7 +150,7 @@ impl AgentTrainer {
             })?;
         let replay = match ck.replay {
             Some(ref r) => r.clone(),
-            None => Replay::new(config.arch.beams as usize, config.replay.capacity),
+            None => Replay::for_arch(&config.arch, config.replay.capacity),
         };
         let rng = ck.rng()?;
         let wm = WmTrainer::from_parts(config, varmap, model, adam, replay, rng, ck.meta.counters);

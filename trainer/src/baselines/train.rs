@@ -16,15 +16,16 @@ use crate::metrics::{EpisodeMetrics, EpisodeRecorder, Summary};
 use crate::policy::learned::command;
 use crate::replay::{Episode, Replay};
 use crate::rng::{seeded, Rng};
-use crate::sim::{episode_seed, Env, EnvConfig, Scan, VecEnv, World};
+use crate::sim::{episode_seed, Env, EnvConfig, VecEnv, World};
 use crate::wm::collect::record_step;
-use crate::wm::{conv_op, preprocess_range, TrainError};
+use crate::wm::{conv_op, env_observations, TrainError};
 use candle_core::{Device, Tensor};
 use candle_nn::VarMap;
 use rand::Rng as _;
 use std::io::Write;
 use std::path::Path;
 use std::sync::Arc;
+use vxs_runtime::Arch;
 
 /// Seed of the first evaluation episode; evaluation `k` of every round uses `EVAL_SEED + k`.
 pub const EVAL_SEED: u64 = 1_000_003;
@@ -83,14 +84,10 @@ fn build(
     Ok((varmap, agent))
 }
 
-/// Normalised scans `[N, beams]` (SPEC section 3 preprocessing).
-pub fn obs_tensor(scans: &[Scan], max_range: f32) -> candle_core::Result<Tensor> {
-    let beams = scans.first().map(|s| s.len()).unwrap_or(0);
-    let v: Vec<f32> = scans
-        .iter()
-        .flat_map(|s| s.iter().map(|&r| preprocess_range(r, max_range)))
-        .collect();
-    Tensor::from_vec(v, (scans.len(), beams), &Device::Cpu)
+/// Network inputs `[N, arch.obs_len()]` of each env's current observation.
+pub fn obs_tensor(envs: &[Env], arch: &Arch) -> candle_core::Result<Tensor> {
+    let v = env_observations(envs, arch);
+    Tensor::from_vec(v, (envs.len(), arch.obs_len()), &Device::Cpu)
 }
 
 impl OffPolicyTrainer {
@@ -100,7 +97,7 @@ impl OffPolicyTrainer {
         let mut rng = seeded(config.seed);
         let (varmap, agent) = build(&config, algo, &mut rng)?;
         Ok(Self {
-            replay: Replay::new(config.arch.beams as usize, config.replay.capacity),
+            replay: Replay::for_arch(&config.arch, config.replay.capacity),
             config,
             algo,
             counters: Counters::default(),
@@ -127,7 +124,7 @@ impl OffPolicyTrainer {
         agent.load_optimisers(&ck)?;
         let replay = match ck.replay {
             Some(ref r) => r.clone(),
-            None => Replay::new(config.arch.beams as usize, config.replay.capacity),
+            None => Replay::for_arch(&config.arch, config.replay.capacity),
         };
         Ok(Self {
             rng: ck.rng()?,
@@ -226,18 +223,22 @@ impl OffPolicyTrainer {
         env_cfg: EnvConfig,
         episodes: usize,
     ) -> Result<Summary, TrainError> {
-        let mut env = Env::new(world, env_cfg).map_err(src)?;
         let arch = self.config.arch;
+        let env_cfg = EnvConfig {
+            map_features: arch.inputs.needs_pose(),
+            ..env_cfg
+        };
+        let mut env = Env::new(world, env_cfg).map_err(src)?;
         let mut out: Vec<EpisodeMetrics> = Vec::with_capacity(episodes);
         for seed in eval_episode_seeds(episodes) {
-            let mut obs = env.reset(seed).map_err(src)?;
+            env.reset(seed).map_err(src)?;
             let mut rec = EpisodeRecorder::default();
             rec.start(&env);
             loop {
-                let a = rows2(&self.agent.act(&obs_tensor(&[obs], arch.max_range)?)?)?[0];
+                let x = obs_tensor(std::slice::from_ref(&env), &arch)?;
+                let a = rows2(&self.agent.act(&x)?)?[0];
                 let s = env.step(command(&a, &arch)).map_err(src)?;
                 rec.record(&s);
-                obs = s.obs;
                 if s.terminated || s.truncated {
                     break;
                 }
@@ -265,15 +266,15 @@ impl OffPolicyTrainer {
         let o = self.config.off_policy.clone();
         let arch = self.config.arch;
         let n = o.envs;
+        let env_cfg = EnvConfig {
+            map_features: arch.inputs.needs_pose(),
+            ..env_cfg
+        };
         let mut venv = VecEnv::new(world.clone(), env_cfg, n).map_err(src)?;
         let seed = self.config.seed;
         let segment = |steps: u64| episode_seed(seed ^ 0x0ff_b01c, 0, steps);
-        let mut open: Vec<Episode> = venv
-            .reset(segment(self.counters.env_steps))
-            .map_err(src)?
-            .iter()
-            .map(|s| Episode::new(s))
-            .collect();
+        venv.reset(segment(self.counters.env_steps)).map_err(src)?;
+        let mut open: Vec<Episode> = venv.envs().iter().map(Episode::from_env).collect();
         let mut last_ck = self.counters.env_steps;
         let mut prog = Progress {
             counters: self.counters,
@@ -286,7 +287,6 @@ impl OffPolicyTrainer {
             line(crate::run_log::resume_record(self.counters.env_steps))?;
         }
         while (self.counters.env_steps as usize) < o.total_steps {
-            let obs = venv.envs().iter().map(|e| *e.obs()).collect::<Vec<_>>();
             let acts: Vec<[f32; 2]> = if (self.counters.env_steps as usize) < o.warmup {
                 (0..n)
                     .map(|_| {
@@ -297,7 +297,7 @@ impl OffPolicyTrainer {
                     })
                     .collect()
             } else {
-                let x = obs_tensor(&obs, arch.max_range)?;
+                let x = obs_tensor(venv.envs(), &arch)?;
                 rows2(&self.agent.explore(&x, &mut self.rng)?)?
             };
             let cmds: Vec<[f32; 2]> = acts.iter().map(|a| command(a, &arch)).collect();
@@ -365,7 +365,7 @@ impl OffPolicyTrainer {
                 && self.counters.env_steps - last_ck >= o.checkpoint_every as u64;
             if end || ck_due {
                 for (i, ep) in open.iter_mut().enumerate() {
-                    let piece = std::mem::replace(ep, Episode::new(venv.envs()[i].obs()));
+                    let piece = std::mem::replace(ep, Episode::from_env(&venv.envs()[i]));
                     if piece.transitions() > 0 {
                         self.replay.add(piece)?;
                         self.counters.episodes += 1;
@@ -374,12 +374,8 @@ impl OffPolicyTrainer {
                 self.save(out)?;
                 last_ck = self.counters.env_steps;
                 if !end {
-                    open = venv
-                        .reset(segment(self.counters.env_steps))
-                        .map_err(src)?
-                        .iter()
-                        .map(|s| Episode::new(s))
-                        .collect();
+                    venv.reset(segment(self.counters.env_steps)).map_err(src)?;
+                    open = venv.envs().iter().map(Episode::from_env).collect();
                 }
             }
             if stop {

@@ -100,6 +100,9 @@ pub struct EnvArgs {
     /// Number of moving obstacles (default: 6 on dynamic, 0 elsewhere).
     #[arg(long)]
     pub obstacles: Option<usize>,
+    /// Odometry drift: relative error of the odometry's distance and turn (e.g. 0.03).
+    #[arg(long, default_value_t = 0.0)]
+    pub odom_drift: f64,
 }
 
 impl EnvArgs {
@@ -114,6 +117,7 @@ impl EnvArgs {
             actuator_noise: 0.0,
             occlusion: 0.0,
             obstacles: None,
+            odom_drift: 0.0,
         }
     }
 
@@ -140,6 +144,7 @@ impl EnvArgs {
             sensor_noise: self.sensor_noise,
             actuator_noise: self.actuator_noise,
             occlusion: self.occlusion,
+            odom_drift: self.odom_drift,
             obstacles: ObstacleConfig {
                 count,
                 ..ObstacleConfig::default()

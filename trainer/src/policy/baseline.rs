@@ -2,11 +2,11 @@
 //! deterministically (`tanh(mean)` for SAC, `tanh(mu)` for TD3) on one scan at a time. The
 //! critics and targets in the checkpoint are not loaded.
 
-use super::learned::{checkpoint_dir, command};
+use super::learned::{checkpoint_dir, command, observation, robot_map_for};
 use super::{Policy, PolicyContext, PolicyError};
 use crate::baselines::{detect, Algo, SacActor, Td3Actor};
 use crate::checkpoint::Checkpoint;
-use crate::sim::Scan;
+use crate::sim::{Pose, RobotMap, Scan};
 use crate::wm::{conv_op, Encoder};
 use candle_core::{DType, Device, Tensor};
 use candle_nn::{VarBuilder, VarMap};
@@ -25,6 +25,7 @@ pub struct BaselinePolicy {
     arch: Arch,
     enc: Encoder,
     head: Head,
+    map: Option<RobotMap>,
 }
 
 fn failed(e: impl std::fmt::Display) -> PolicyError {
@@ -63,6 +64,7 @@ impl BaselinePolicy {
             arch,
             enc,
             head,
+            map: robot_map_for(&arch),
         })
     }
 
@@ -71,19 +73,15 @@ impl BaselinePolicy {
         self.algo
     }
 
-    /// The normalised action `[-1, 1]^2` for a scan in metres.
-    pub fn action(&self, obs: &[f32]) -> candle_core::Result<[f32; 2]> {
-        let beams = self.arch.beams as usize;
-        if obs.len() != beams {
-            candle_core::bail!("scan has {} beams, the model needs {beams}", obs.len());
-        }
-        let scan: Vec<f32> = obs
-            .iter()
-            .map(|&r| crate::wm::preprocess_range(r, self.arch.max_range))
-            .collect();
-        let e = self
-            .enc
-            .forward(&Tensor::from_vec(scan, (1, beams), &Device::Cpu)?)?;
+    /// The normalised action `[-1, 1]^2` for a scan in metres seen from the odometry pose
+    /// `odom` (needed when the model reads the map).
+    pub fn action(&mut self, scan: &[f32], odom: Option<&Pose>) -> candle_core::Result<[f32; 2]> {
+        let o = observation(&self.arch, &mut self.map, scan, odom)?;
+        let e = self.enc.forward(&Tensor::from_vec(
+            o,
+            (1, self.arch.obs_len()),
+            &Device::Cpu,
+        )?)?;
         let a = match &self.head {
             Head::Sac(h) => h.mode(&e)?,
             Head::Td3(h) => h.forward(&e)?,
@@ -98,10 +96,14 @@ impl Policy for BaselinePolicy {
         self.name.clone()
     }
 
-    fn reset(&mut self, _seed: u64) {}
+    fn reset(&mut self, _seed: u64) {
+        if let Some(m) = self.map.as_mut() {
+            m.reset();
+        }
+    }
 
-    fn act(&mut self, obs: &Scan, _ctx: &PolicyContext<'_>) -> Result<[f32; 2], PolicyError> {
-        let a = self.action(&obs[..]).map_err(failed)?;
+    fn act(&mut self, obs: &Scan, ctx: &PolicyContext<'_>) -> Result<[f32; 2], PolicyError> {
+        let a = self.action(&obs[..], Some(&ctx.odom)).map_err(failed)?;
         Ok(command(&a, &self.arch))
     }
 }

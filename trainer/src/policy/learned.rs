@@ -8,8 +8,8 @@ use super::{Policy, PolicyContext, PolicyError};
 use crate::agent::Actor;
 use crate::checkpoint::Checkpoint;
 use crate::config::Config;
-use crate::sim::Scan;
-use crate::wm::{preprocess_range, RssmState, WorldModel};
+use crate::sim::{Pose, RobotMap, Scan};
+use crate::wm::{push_observation, RssmState, WorldModel};
 use candle_core::{DType, Device, Tensor};
 use candle_nn::{VarBuilder, VarMap};
 use std::path::{Path, PathBuf};
@@ -47,6 +47,7 @@ pub struct LearnedPolicy {
     actor: Actor,
     varmap: VarMap,
     state: Option<(RssmState, Tensor)>,
+    map: Option<RobotMap>,
 }
 
 fn failed(e: impl std::fmt::Display) -> PolicyError {
@@ -88,6 +89,7 @@ impl LearnedPolicy {
             actor,
             varmap,
             state: None,
+            map: robot_map_for(&arch),
         })
     }
 
@@ -116,19 +118,18 @@ impl LearnedPolicy {
         &self.varmap
     }
 
-    /// One deterministic step on a scan in metres: returns the normalised action and what
-    /// the step computed. The first step after [`Policy::reset`] starts from `h = 0`.
-    pub fn step_trace(&mut self, obs: &[f32]) -> candle_core::Result<StepTrace> {
-        let beams = self.arch.beams as usize;
-        if obs.len() != beams {
-            candle_core::bail!("scan has {} beams, the model needs {beams}", obs.len());
-        }
+    /// One deterministic step on a scan in metres seen from the odometry pose `odom`
+    /// (needed when the model reads the map, ignored otherwise): returns the normalised
+    /// action and what the step computed. The first step after [`Policy::reset`] starts
+    /// from `h = 0` and an empty map.
+    pub fn step_trace(
+        &mut self,
+        scan: &[f32],
+        odom: Option<&Pose>,
+    ) -> candle_core::Result<StepTrace> {
+        let o = observation(&self.arch, &mut self.map, scan, odom)?;
         let dev = self.wm.device().clone();
-        let o: Vec<f32> = obs
-            .iter()
-            .map(|&r| preprocess_range(r, self.arch.max_range))
-            .collect();
-        let o = Tensor::from_vec(o, (1, beams), &dev)?;
+        let o = Tensor::from_vec(o, (1, self.arch.obs_len()), &dev)?;
         let e = self.wm.encode(&o)?;
         let rssm = self.wm.rssm();
         let h = match &self.state {
@@ -150,6 +151,46 @@ impl LearnedPolicy {
     }
 }
 
+/// The network input for `scan` (metres): the preprocessed scan and, for a model that reads
+/// the map, the features of `map` after adding the scan at `odom`.
+pub fn observation(
+    arch: &Arch,
+    map: &mut Option<RobotMap>,
+    scan: &[f32],
+    odom: Option<&Pose>,
+) -> candle_core::Result<Vec<f32>> {
+    let beams = arch.beams as usize;
+    if scan.len() != beams {
+        candle_core::bail!("scan has {} beams, the model needs {beams}", scan.len());
+    }
+    let mut o = Vec::with_capacity(arch.obs_len());
+    match map {
+        Some(m) => {
+            let Some(pose) = odom else {
+                candle_core::bail!(
+                    "the model reads the robot's map: the step needs the odometry pose"
+                );
+            };
+            let Ok(s) = <&crate::sim::Scan>::try_from(scan) else {
+                candle_core::bail!(
+                    "scan has {} beams, the mapper needs {}",
+                    scan.len(),
+                    crate::sim::NUM_BEAMS
+                );
+            };
+            m.observe(s, pose);
+            push_observation(&mut o, arch, scan, m.features());
+        }
+        None => push_observation(&mut o, arch, scan, &[]),
+    }
+    Ok(o)
+}
+
+/// A robot map for `arch` when its inputs include the map.
+pub fn robot_map_for(arch: &Arch) -> Option<RobotMap> {
+    arch.inputs.needs_pose().then(RobotMap::new)
+}
+
 /// The robot command `[v, w]` for a normalised action (docs/tensor-names.md).
 pub fn command(a: &[f32], arch: &Arch) -> [f32; 2] {
     let a0 = a.first().copied().unwrap_or(0.0);
@@ -164,10 +205,13 @@ impl Policy for LearnedPolicy {
 
     fn reset(&mut self, _seed: u64) {
         self.state = None;
+        if let Some(m) = self.map.as_mut() {
+            m.reset();
+        }
     }
 
-    fn act(&mut self, obs: &Scan, _ctx: &PolicyContext<'_>) -> Result<[f32; 2], PolicyError> {
-        let t = self.step_trace(&obs[..]).map_err(failed)?;
+    fn act(&mut self, obs: &Scan, ctx: &PolicyContext<'_>) -> Result<[f32; 2], PolicyError> {
+        let t = self.step_trace(&obs[..], Some(&ctx.odom)).map_err(failed)?;
         Ok(command(&t.action, &self.arch))
     }
 }
@@ -219,7 +263,7 @@ mod tests {
             p.reset(0);
             scans
                 .iter()
-                .map(|s| p.step_trace(s).unwrap().action)
+                .map(|s| p.step_trace(s, None).unwrap().action)
                 .collect()
         };
         let a = run(&mut p);
@@ -228,9 +272,9 @@ mod tests {
         assert!(a.iter().flatten().all(|x| x.is_finite() && x.abs() <= 1.0));
         // The recurrent state matters: the same scan after different histories differs.
         p.reset(0);
-        let first = p.step_trace(&scans[4]).unwrap().action;
+        let first = p.step_trace(&scans[4], None).unwrap().action;
         assert_ne!(first, a[4]);
-        assert!(p.step_trace(&[1.0; 10]).is_err());
+        assert!(p.step_trace(&[1.0; 10], None).is_err());
         let _ = std::fs::remove_dir_all(&dir);
 
         // A world-model-only checkpoint is refused with a clear message.

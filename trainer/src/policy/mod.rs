@@ -4,24 +4,29 @@
 pub mod baseline;
 pub mod frontier;
 pub mod learned;
+pub mod map_follower;
 pub mod random_walk;
 pub mod runtime;
 pub mod wall_follower;
 
 pub use frontier::FrontierExplorer;
 pub use learned::LearnedPolicy;
+pub use map_follower::MapFollower;
 pub use random_walk::RandomWalk;
 pub use runtime::RuntimePolicy;
 pub use wall_follower::WallFollower;
 
 use crate::sim::{Circle, Env, ExploredGrid, Pose, RobotConfig, Scan, World};
 
-/// What a policy may look at besides the scan. Learned policies use only the scan; the
-/// classical planners use the privileged pose, explored grid and map.
+/// What a policy may look at besides the scan. Learned policies use only the scan and the
+/// odometry pose; the classical planners use the privileged pose, explored grid and map.
 #[derive(Debug, Clone, Copy)]
 pub struct PolicyContext<'a> {
     /// True robot pose.
     pub pose: Pose,
+    /// The odometry pose (odom frame, with the env's drift): what a robot knows of its
+    /// motion, and what learned policies that read the map use.
+    pub odom: Pose,
     /// Explored cells so far.
     pub explored: &'a ExploredGrid,
     /// The map and its precomputed clearance field.
@@ -39,6 +44,7 @@ impl<'a> PolicyContext<'a> {
     pub fn from_env(env: &'a Env) -> Self {
         Self {
             pose: env.pose(),
+            odom: env.info().odom,
             explored: env.explored(),
             world: env.world(),
             obstacles: env.obstacles(),
@@ -53,7 +59,7 @@ impl<'a> PolicyContext<'a> {
 pub enum PolicyError {
     /// `--policy` names nothing we know.
     #[error(
-        "unknown policy '{0}' (expected random, wall, frontier, checkpoint:DIR or runtime:FILE)"
+        "unknown policy '{0}' (expected random, wall, frontier, map-follower, checkpoint:DIR or runtime:FILE)"
     )]
     Unknown(String),
     /// The policy failed (e.g. a model error in a learned policy).
@@ -71,7 +77,8 @@ pub trait Policy: Send {
     fn act(&mut self, obs: &Scan, ctx: &PolicyContext<'_>) -> Result<[f32; 2], PolicyError>;
 }
 
-/// Parses `--policy`: `random`, `wall`, `frontier`, `checkpoint:DIR` (a trained actor, run
+/// Parses `--policy`: `random`, `wall`, `frontier`, `map-follower` (scripted, steers by
+/// the robot map's frontier feature), `checkpoint:DIR` (a trained actor, run
 /// deterministically in candle), `runtime:FILE` (an exported model file run by vxs-runtime).
 pub fn policy_from_spec(spec: &str) -> Result<Box<dyn Policy>, PolicyError> {
     let (kind, arg) = spec.split_once(':').unwrap_or((spec, ""));
@@ -79,6 +86,7 @@ pub fn policy_from_spec(spec: &str) -> Result<Box<dyn Policy>, PolicyError> {
         "random" => Ok(Box::new(RandomWalk::default())),
         "wall" => Ok(Box::new(WallFollower::default())),
         "frontier" => Ok(Box::new(FrontierExplorer::default())),
+        "map-follower" => Ok(Box::new(MapFollower::default())),
         "checkpoint" if !arg.is_empty() => {
             let dir = std::path::Path::new(arg);
             if crate::baselines::detect(dir).is_some() {

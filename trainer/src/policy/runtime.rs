@@ -9,11 +9,13 @@
 //! wrapper owns both so the CLI can hold it as a `Box<dyn Policy>`.
 
 use super::{Policy, PolicyContext, PolicyError};
-use crate::sim::{Scan, MAX_RANGE};
+use crate::sim::{Pose, Scan, MAX_RANGE};
 use std::mem::ManuallyDrop;
 use std::path::Path;
 use std::ptr::NonNull;
-use vxs_runtime::{AlignedBytes, Arch, Heads, Imagined, LaserScan, Model, Precision, StepReport};
+use vxs_runtime::{
+    AlignedBytes, Arch, Heads, Imagined, LaserScan, Model, Pose2, Precision, StepReport,
+};
 
 /// An exported model run by vxs-runtime.
 pub struct RuntimePolicy {
@@ -139,9 +141,14 @@ impl RuntimePolicy {
     // wrapped one by one instead.
 
     /// `Policy::step_report` on 360 one-degree beams (surprise, reward, continue per head).
-    pub fn step_report(&mut self, obs: &[f32]) -> Result<StepReport, PolicyError> {
+    pub fn step_report(
+        &mut self,
+        obs: &[f32],
+        odom: Option<&Pose>,
+    ) -> Result<StepReport, PolicyError> {
+        let pose = odom.map(pose2);
         self.policy
-            .step_report(obs)
+            .step_report(obs, pose.as_ref())
             .map_err(|e| failed(&self.name, e))
     }
 
@@ -160,19 +167,33 @@ impl RuntimePolicy {
         self.policy.latent()
     }
 
-    /// One step on a LaserScan (any beam count and angular layout).
-    pub fn step_laser(&mut self, scan: &LaserScan<'_>) -> Result<vxs_runtime::Action, PolicyError> {
+    /// One step on a LaserScan (any beam count and angular layout) seen from the odometry
+    /// pose `odom` (needed by models that read the map).
+    pub fn step_laser(
+        &mut self,
+        scan: &LaserScan<'_>,
+        odom: Option<&Pose>,
+    ) -> Result<vxs_runtime::Action, PolicyError> {
+        let pose = odom.map(pose2);
         self.policy
-            .step_laser(scan)
+            .step_laser(scan, pose.as_ref())
             .map_err(|e| failed(&self.name, e))
     }
 
     /// One step on a simulator scan: `Policy::step` when the model takes the simulator's
     /// 360 one-degree beams, otherwise the scan as a LaserScan (REP 117: the simulator's
     /// 5 m "no return" is a valid maximum range).
-    pub fn step_scan(&mut self, obs: &[f32]) -> Result<vxs_runtime::Action, PolicyError> {
+    pub fn step_scan(
+        &mut self,
+        obs: &[f32],
+        odom: Option<&Pose>,
+    ) -> Result<vxs_runtime::Action, PolicyError> {
         if !self.laser && obs.len() == self.arch.beams as usize {
-            return self.policy.step(obs).map_err(|e| failed(&self.name, e));
+            let pose = odom.map(pose2);
+            return self
+                .policy
+                .step(obs, pose.as_ref())
+                .map_err(|e| failed(&self.name, e));
         }
         let scan = LaserScan {
             angle_min: 0.0,
@@ -181,7 +202,16 @@ impl RuntimePolicy {
             range_min: 0.0,
             range_max: MAX_RANGE,
         };
-        self.step_laser(&scan)
+        self.step_laser(&scan, odom)
+    }
+}
+
+/// The simulator's odometry pose as the runtime's.
+pub fn pose2(p: &Pose) -> Pose2 {
+    Pose2 {
+        x: p.x as f32,
+        y: p.y as f32,
+        yaw: p.theta as f32,
     }
 }
 
@@ -208,8 +238,8 @@ impl Policy for RuntimePolicy {
         self.policy.reset();
     }
 
-    fn act(&mut self, obs: &Scan, _ctx: &PolicyContext<'_>) -> Result<[f32; 2], PolicyError> {
-        let a = self.step_scan(&obs[..])?;
+    fn act(&mut self, obs: &Scan, ctx: &PolicyContext<'_>) -> Result<[f32; 2], PolicyError> {
+        let a = self.step_scan(&obs[..], Some(&ctx.odom))?;
         Ok([a.v, a.w])
     }
 }
@@ -247,9 +277,9 @@ mod tests {
             .unwrap()
             .laser(true);
         for s in scans() {
-            let a = direct.step(&s).unwrap();
-            let b = ours.step_scan(&s).unwrap();
-            let c = laser.step_scan(&s).unwrap();
+            let a = direct.step(&s, None).unwrap();
+            let b = ours.step_scan(&s, None).unwrap();
+            let c = laser.step_scan(&s, None).unwrap();
             assert_eq!(a, b);
             // 360 one-degree beams land one per bin: the resampler changes nothing.
             assert_eq!(a, c);
@@ -259,14 +289,21 @@ mod tests {
         // This file has no optional heads: the look-ahead is refused with an error.
         let mut ahead = [Imagined::default(); 3];
         assert!(ours.imagine(&mut ahead).is_err());
-        assert!(ours.step_report(&scans()[0]).unwrap().surprise.is_none());
+        assert!(ours
+            .step_report(&scans()[0], None)
+            .unwrap()
+            .surprise
+            .is_none());
         // Reset starts the episode again; a moved policy keeps working (no dangling borrow).
         ours.reset(0);
         let moved = Box::new(ours);
         let mut moved = *moved;
         direct.reset();
         let s = &scans()[0];
-        assert_eq!(direct.step(s).unwrap(), moved.step_scan(s).unwrap());
+        assert_eq!(
+            direct.step(s, None).unwrap(),
+            moved.step_scan(s, None).unwrap()
+        );
     }
 
     #[test]
@@ -278,14 +315,20 @@ mod tests {
             // 720 half-degree beams whose odd beams saw no return (+inf, ignored by the
             // resampler): every one-degree bin gets exactly the 360-beam value.
             let half: Vec<f32> = s.iter().flat_map(|&r| [r, f32::INFINITY]).collect();
-            assert_eq!(a.step_scan(&s).unwrap(), b.step_scan(&half).unwrap());
+            assert_eq!(
+                a.step_scan(&s, None).unwrap(),
+                b.step_scan(&half, None).unwrap()
+            );
         }
         // A 720-beam scan with real returns in between differs (min per bin).
         let s = &scans()[1];
         let half: Vec<f32> = s.iter().flat_map(|&r| [r, 0.4]).collect();
         a.reset(0);
         b.reset(0);
-        assert_ne!(a.step_scan(s).unwrap(), b.step_scan(&half).unwrap());
+        assert_ne!(
+            a.step_scan(s, None).unwrap(),
+            b.step_scan(&half, None).unwrap()
+        );
     }
 
     #[test]

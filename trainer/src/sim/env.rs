@@ -19,6 +19,7 @@ use super::map::OccupancyMap;
 use super::obstacles::{step_obstacles, MovingObstacle, ObstacleConfig};
 use super::reward::RewardTerms;
 use super::robot::{Pose, RobotConfig};
+use super::robot_map::RobotMap;
 use super::world::World;
 
 /// Settings of an environment. `Default` is SPEC section 2 without perturbations.
@@ -36,6 +37,13 @@ pub struct EnvConfig {
     pub robot: RobotConfig,
     /// Moving obstacles.
     pub obstacles: ObstacleConfig,
+    /// Odometry drift: the relative error (std) of the odometry's distance and turn, drawn
+    /// once per episode (a miscalibrated wheel), plus half as much white noise every step.
+    /// 0 gives odometry that is the true pose in the start frame.
+    pub odom_drift: f64,
+    /// Run the robot's own mapper (the runtime's, `docs/mapper.md`) on every scan and
+    /// odometry pose, for policies that read the map channels ([`Env::features`]).
+    pub map_features: bool,
 }
 
 impl Default for EnvConfig {
@@ -47,6 +55,8 @@ impl Default for EnvConfig {
             occlusion: 0.0,
             robot: RobotConfig::default(),
             obstacles: ObstacleConfig::default(),
+            odom_drift: 0.0,
+            map_features: false,
         }
     }
 }
@@ -103,6 +113,9 @@ pub struct Info {
     pub step: usize,
     /// The `[v, w]` actually applied (clamped, with actuator noise).
     pub applied: [f64; 2],
+    /// The odometry pose: the robot's own estimate in the odom frame (REP 105: the start
+    /// pose is the origin, heading +x), with the configured drift.
+    pub odom: Pose,
 }
 
 /// Result of one step.
@@ -131,6 +144,10 @@ pub struct Env {
     circles: Vec<Circle>,
     world_rng: ChaCha8Rng,
     noise_rng: ChaCha8Rng,
+    odom_rng: ChaCha8Rng,
+    /// Per-episode odometry scale errors (distance, turn).
+    odom_bias: [f64; 2],
+    robot_map: Option<Box<RobotMap>>,
     steps: usize,
     state: State,
     ranges: [f64; NUM_BEAMS],
@@ -164,6 +181,12 @@ impl Env {
         if cfg.max_steps == 0 {
             return Err(EnvError::BadConfig("max_steps must be >= 1".into()));
         }
+        if !(0.0..=0.5).contains(&cfg.odom_drift) {
+            return Err(EnvError::BadConfig(format!(
+                "odom_drift must be in [0, 0.5], got {}",
+                cfg.odom_drift
+            )));
+        }
         let explored = world.new_explored();
         Ok(Self {
             world,
@@ -174,6 +197,9 @@ impl Env {
             circles: Vec::new(),
             world_rng: ChaCha8Rng::seed_from_u64(0),
             noise_rng: ChaCha8Rng::seed_from_u64(0),
+            odom_rng: ChaCha8Rng::seed_from_u64(0),
+            odom_bias: [0.0; 2],
+            robot_map: cfg.map_features.then(|| Box::new(RobotMap::new())),
             steps: 0,
             state: State::Fresh,
             ranges: [0.0; NUM_BEAMS],
@@ -197,6 +223,17 @@ impl Env {
         self.world_rng.set_stream(1);
         self.noise_rng = ChaCha8Rng::seed_from_u64(seed);
         self.noise_rng.set_stream(2);
+        // Odometry has a stream of its own so that drift leaves every other draw unchanged.
+        self.odom_rng = ChaCha8Rng::seed_from_u64(seed);
+        self.odom_rng.set_stream(3);
+        let d = self.cfg.odom_drift;
+        self.odom_bias = if d > 0.0 {
+            let a: f64 = self.odom_rng.sample(StandardNormal);
+            let b: f64 = self.odom_rng.sample(StandardNormal);
+            [d * a, d * b]
+        } else {
+            [0.0; 2]
+        };
         self.explored.clear();
         self.steps = 0;
         self.obstacles.clear();
@@ -230,6 +267,11 @@ impl Env {
             self.circles.push(c);
         }
         self.scan();
+        let odom = Pose::default();
+        if let Some(m) = self.robot_map.as_mut() {
+            m.reset();
+            m.observe(&self.obs, &odom);
+        }
         let d_min = self.d_min();
         self.info = Info {
             pose: self.pose,
@@ -241,6 +283,7 @@ impl Env {
             coverage: self.explored.coverage(),
             step: 0,
             applied: [0.0, 0.0],
+            odom,
         };
         self.state = State::Running;
         Ok(self.obs)
@@ -281,6 +324,10 @@ impl Env {
         self.steps += 1;
         let collision = self.collides(self.pose.x, self.pose.y, rc.radius);
         let d_area = self.scan();
+        let odom = self.odometry(v, w);
+        if let Some(m) = self.robot_map.as_mut() {
+            m.observe(&self.obs, &odom);
+        }
         let d_min = self.d_min();
         let terms = RewardTerms::new(d_area, collision, d_min);
         let terminated = collision;
@@ -298,6 +345,7 @@ impl Env {
             coverage: self.explored.coverage(),
             step: self.steps,
             applied: [v, w],
+            odom,
         };
         Ok(Step {
             obs: self.obs,
@@ -325,6 +373,17 @@ impl Env {
         self.info.d_min = self.d_min();
         self.info.explored_m2 = self.explored.explored_m2();
         self.info.coverage = self.explored.coverage();
+    }
+
+    /// The robot map's per-beam features of the latest observation (`[unknown; frontier]`,
+    /// `2 * NUM_BEAMS` values, `docs/mapper.md`); empty unless `map_features` is set.
+    pub fn features(&self) -> &[f32] {
+        self.robot_map.as_ref().map_or(&[], |m| m.features())
+    }
+
+    /// The robot's own map, when `map_features` is set.
+    pub fn robot_map(&self) -> Option<&RobotMap> {
+        self.robot_map.as_deref()
     }
 
     /// Current pose.
@@ -362,6 +421,21 @@ impl Env {
     /// Has the episode ended (a reset is needed)?
     pub fn is_done(&self) -> bool {
         self.state != State::Running
+    }
+
+    /// The odometry pose after applying `(v, w)` for one step: the last odometry pose moved
+    /// by the commanded arc with this episode's scale errors and per-step noise.
+    fn odometry(&mut self, v: f64, w: f64) -> Pose {
+        let d = self.cfg.odom_drift;
+        let last = self.info.odom;
+        if d == 0.0 {
+            return last.integrate(v, w, self.cfg.robot.dt);
+        }
+        let nv: f64 = self.odom_rng.sample(StandardNormal);
+        let nw: f64 = self.odom_rng.sample(StandardNormal);
+        let v = v * (1.0 + self.odom_bias[0] + 0.5 * d * nv);
+        let w = w * (1.0 + self.odom_bias[1] + 0.5 * d * nw);
+        last.integrate(v, w, self.cfg.robot.dt)
     }
 
     fn d_min(&self) -> f64 {

@@ -13,6 +13,7 @@ pub mod mapgen;
 pub mod obstacles;
 pub mod reward;
 pub mod robot;
+pub mod robot_map;
 pub mod vec_env;
 pub mod world;
 
@@ -24,5 +25,6 @@ pub use map::{MapError, OccupancyMap};
 pub use obstacles::ObstacleConfig;
 pub use reward::RewardTerms;
 pub use robot::{Pose, RobotConfig};
+pub use robot_map::RobotMap;
 pub use vec_env::{episode_seed, VecEnv, VecStep};
 pub use world::{World, WorldError};

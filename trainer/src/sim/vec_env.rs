@@ -40,6 +40,11 @@ pub struct VecStep {
     pub info: Vec<Info>,
     /// Last observation of the episode that ended (meaningful where done).
     pub final_obs: Vec<Scan>,
+    /// The robot map's features of `obs[i]` (`Env::features`; empty unless the envs run
+    /// the mapper).
+    pub features: Vec<Vec<f32>>,
+    /// The robot map's features of `final_obs[i]`.
+    pub final_features: Vec<Vec<f32>>,
     /// Metrics of the episode that ended in this step.
     pub finished: Vec<Option<EpisodeMetrics>>,
 }
@@ -73,6 +78,8 @@ impl VecEnv {
                 truncated: vec![false; n],
                 info: vec![Info::default(); n],
                 final_obs: vec![blank; n],
+                features: vec![Vec::new(); n],
+                final_features: vec![Vec::new(); n],
                 finished: vec![None; n],
             },
         })
@@ -131,10 +138,21 @@ impl VecEnv {
             .zip(out.truncated.par_iter_mut())
             .zip(out.info.par_iter_mut())
             .zip(out.final_obs.par_iter_mut())
+            .zip(out.features.par_iter_mut())
+            .zip(out.final_features.par_iter_mut())
             .zip(out.finished.par_iter_mut())
             .enumerate()
             .try_for_each(
-                |(i, (((((((((env, rec), ep), obs), rew), term), trunc), info), fin), done))| {
+                |(
+                    i,
+                    (
+                        (
+                            (((((((((env, rec), ep), obs), rew), term), trunc), info), fin), feat),
+                            fin_f,
+                        ),
+                        done,
+                    ),
+                )| {
                     let s = env.step(actions[i])?;
                     rec.record(&s);
                     *rew = s.reward;
@@ -144,6 +162,8 @@ impl VecEnv {
                     *done = None;
                     if s.terminated || s.truncated {
                         *fin = s.obs;
+                        fin_f.clear();
+                        fin_f.extend_from_slice(env.features());
                         *done = Some(rec.metrics());
                         *ep += 1;
                         *obs = env.reset(episode_seed(seed, i, *ep))?;
@@ -151,6 +171,8 @@ impl VecEnv {
                     } else {
                         *obs = s.obs;
                     }
+                    feat.clear();
+                    feat.extend_from_slice(env.features());
                     Ok::<(), EnvError>(())
                 },
             )?;

@@ -3,14 +3,29 @@
 use candle_core::Tensor;
 use vxs_runtime::Arch;
 
-/// Observation preprocessing (SPEC section 3, REP 117): `clamp(r, 0, max) / max`; NaN and
-/// -inf read 0 (too close / invalid), +inf reads 1 (no return).
+/// Observation preprocessing (`docs/design.md`, REP 117): `clamp(r, 0, max) / max`; NaN
+/// and -inf read 0 (too close / invalid), +inf reads 1 (no return). The runtime's
+/// [`vxs_runtime::observe`], so trainer and robot cannot disagree.
 pub fn preprocess_range(r: f32, max_range: f32) -> f32 {
-    if r.is_nan() {
-        0.0
-    } else {
-        r.clamp(0.0, max_range) / max_range
+    vxs_runtime::observe(r, max_range)
+}
+
+/// The network's input for one observation, appended to `out`: the preprocessed scan, then
+/// the map features when `arch` reads them (`arch.obs_len()` values in all).
+pub fn push_observation(out: &mut Vec<f32>, arch: &Arch, scan: &[f32], features: &[f32]) {
+    out.extend(scan.iter().map(|&r| preprocess_range(r, arch.max_range)));
+    if arch.inputs.needs_pose() {
+        out.extend_from_slice(features);
     }
+}
+
+/// The current observation of every env, rows of `arch.obs_len()` values.
+pub fn env_observations(envs: &[crate::sim::Env], arch: &Arch) -> Vec<f32> {
+    let mut out = Vec::with_capacity(envs.len() * arch.obs_len());
+    for e in envs {
+        push_observation(&mut out, arch, e.obs(), e.features());
+    }
+    out
 }
 
 /// A robot command `[v, w]` mapped to the network's `[-1, 1]^2` (inverse of
@@ -26,7 +41,8 @@ pub fn normalise_action(cmd: [f32; 2], arch: &Arch) -> [f32; 2] {
 /// included), and whether `o_t` is the first of its episode.
 #[derive(Clone, Debug)]
 pub struct Batch {
-    /// Normalised scans `[B, T, beams]` in [0, 1].
+    /// Observations `[B, T, arch.obs_len()]` in [0, 1]: the normalised scan, then the map
+    /// features when the architecture reads them (channel-major).
     pub obs: Tensor,
     /// Normalised previous actions `[B, T, action]`.
     pub prev_action: Tensor,

@@ -35,8 +35,8 @@ impl SimSource {
                 venv.len()
             ));
         }
-        let obs = venv.reset(seed).map_err(|e| e.to_string())?.to_vec();
-        let open = obs.iter().map(|o| Episode::new(o)).collect();
+        venv.reset(seed).map_err(|e| e.to_string())?;
+        let open = venv.envs().iter().map(Episode::from_env).collect();
         for (i, p) in policies.iter_mut().enumerate() {
             p.reset(episode_seed(seed ^ 0x5eed, i, 0));
         }
@@ -75,16 +75,19 @@ pub fn record_step(
     chunk: usize,
 ) -> Result<Option<Episode>, ReplayError> {
     let ended = step.terminated[i] || step.truncated[i];
-    let scan = if ended {
-        &step.final_obs[i]
+    let (scan, arrived) = if ended {
+        (&step.final_obs[i], &step.final_features[i][..])
     } else {
-        &step.obs[i]
+        (&step.obs[i], &step.features[i][..])
     };
-    open.push(action, step.reward[i], scan)?;
+    open.push_with(action, step.reward[i], scan, arrived)?;
     if !ended && open.transitions() < chunk {
         return Ok(None);
     }
-    let mut piece = std::mem::replace(open, Episode::new(&step.obs[i]));
+    let mut piece = std::mem::replace(
+        open,
+        Episode::with_features(&step.obs[i], &step.features[i]),
+    );
     piece.set_terminated(step.terminated[i]);
     Ok(Some(piece))
 }

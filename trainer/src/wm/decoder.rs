@@ -10,7 +10,7 @@ use candle_core::{Result, Tensor};
 use candle_nn::{ops::sigmoid, VarBuilder};
 use vxs_runtime::{arch::ENC_LAYERS, Arch};
 
-/// `s [N, deter + stoch]` -> `o_hat [N, beams]` in (0, 1); parameters `dec.fc`,
+/// `s [N, deter + stoch]` -> `o_hat [N, channels * beams]` in (0, 1); parameters `dec.fc`,
 /// `dec.conv{0,1,2}` (`dec.conv0` mirrors `enc.conv2`).
 #[derive(Clone, Debug)]
 pub struct Decoder {
@@ -52,7 +52,7 @@ impl Decoder {
             ops,
             c_last,
             l_last,
-            beams: arch.beams as usize,
+            beams: arch.obs_len(),
         })
     }
 
@@ -65,7 +65,7 @@ impl Decoder {
         }
     }
 
-    /// Decodes `s [N, state]` into `[N, beams]`.
+    /// Decodes `s [N, state]` into `[N, channels * beams]` (channel-major).
     pub fn forward(&self, s: &Tensor) -> Result<Tensor> {
         let n = s.dim(0)?;
         let mut x = self

@@ -5,12 +5,14 @@ use candle_core::{Result, Tensor};
 use candle_nn::VarBuilder;
 use vxs_runtime::{arch::ENC_LAYERS, Arch};
 
-/// `o [N, beams]` in [0, 1] -> `e [N, embed]`; parameters `enc.conv{0,1,2}`, `enc.fc`.
+/// `o [N, channels * beams]` (channel-major) in [0, 1] -> `e [N, embed]`; parameters
+/// `enc.conv{0,1,2}`, `enc.fc`.
 #[derive(Clone, Debug)]
 pub struct Encoder {
     convs: Vec<Conv1d>,
     ops: ConvOps,
     fc: Linear,
+    channels: usize,
     beams: usize,
 }
 
@@ -33,6 +35,7 @@ impl Encoder {
             convs,
             ops,
             fc,
+            channels: arch.inputs.channels(),
             beams: arch.beams as usize,
         })
     }
@@ -46,10 +49,10 @@ impl Encoder {
         }
     }
 
-    /// Encodes `o [N, beams]`.
+    /// Encodes `o [N, channels * beams]`.
     pub fn forward(&self, obs: &Tensor) -> Result<Tensor> {
         let n = obs.dim(0)?;
-        let mut x = obs.reshape((n, 1, self.beams))?;
+        let mut x = obs.reshape((n, self.channels, self.beams))?;
         for c in &self.convs {
             x = (self.ops.elu)(&c.forward(&x)?)?;
         }

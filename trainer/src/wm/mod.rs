@@ -13,7 +13,7 @@ pub mod synthetic;
 pub mod train;
 pub mod world_model;
 
-pub use batch::{normalise_action, preprocess_range, Batch};
+pub use batch::{env_observations, normalise_action, preprocess_range, push_observation, Batch};
 pub use decoder::Decoder;
 pub use encoder::Encoder;
 pub use rssm::{Latent, Observed, Rssm, RssmState};

@@ -95,7 +95,7 @@ impl WmTrainer {
         let (varmap, model) =
             WorldModel::build(&config.arch, &config.world_model, device, &mut rng)?;
         let adam = Adam::new_filtered(&varmap, config.world_model.adam, is_wm)?;
-        let replay = Replay::new(config.arch.beams as usize, config.replay.capacity);
+        let replay = Replay::for_arch(&config.arch, config.replay.capacity);
         Ok(Self {
             config,
             varmap,
@@ -143,7 +143,7 @@ impl WmTrainer {
         ck.apply_optim(&mut adam)?;
         let replay = match ck.replay {
             Some(ref r) => r.clone(),
-            None => Replay::new(config.arch.beams as usize, config.replay.capacity),
+            None => Replay::for_arch(&config.arch, config.replay.capacity),
         };
         let rng = ck.rng()?;
         Ok(Self {

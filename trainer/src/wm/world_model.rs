@@ -126,13 +126,13 @@ impl WorldModel {
         self.rssm.initial(batch, &self.device)
     }
 
-    /// Embeddings of normalised scans `[.., beams]` -> `[.., embed]`.
+    /// Embeddings of observations `[.., arch.obs_len()]` -> `[.., embed]`.
     pub fn encode(&self, obs: &Tensor) -> Result<Tensor> {
         let dims = obs.dims().to_vec();
-        let beams = self.arch.beams as usize;
+        let width = self.arch.obs_len();
         let e = self
             .enc
-            .forward(&obs.reshape((obs.elem_count() / beams, beams))?)?;
+            .forward(&obs.reshape((obs.elem_count() / width, width))?)?;
         let mut out = dims;
         if let Some(l) = out.last_mut() {
             *l = self.arch.embed as usize;

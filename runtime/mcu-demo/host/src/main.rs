@@ -138,7 +138,7 @@ fn run() -> Result<(), String> {
     for t in 0..a.steps {
         let s = scan(t, beams);
         let act = policy
-            .step(&s)
+            .step(&s, None)
             .map_err(|e| format!("host step {t}: {e:?}"))?;
         scans.extend(s.iter().flat_map(|v| v.to_le_bytes()));
         actions.extend(act.normalized.iter().flat_map(|v| v.to_le_bytes()));
