@@ -239,7 +239,7 @@ fn eval(a: &EvalArgs) -> Result<(), CliError> {
 
     let mut src = source(&a.env, &a.policy, 1, a.seed, &cfg)?;
     let mut rng = seeded(a.seed);
-    let mut held = Replay::new(cfg.arch.beams as usize, a.steps + 10_000);
+    let mut held = Replay::for_arch(&cfg.arch, a.steps + 10_000);
     while held.transitions() < a.steps {
         let (eps, _) = src.collect(100, &mut rng).map_err(WmCliError::Other)?;
         for e in eps {

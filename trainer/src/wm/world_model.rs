@@ -140,7 +140,7 @@ impl WorldModel {
         e.reshape(out)
     }
 
-    /// Reconstructed scans `[.., beams]` from model states `[.., state]`.
+    /// Reconstructed observations `[.., arch.obs_len()]` from model states `[.., state]`.
     pub fn decode(&self, feat: &Tensor) -> Result<Tensor> {
         let dims = feat.dims().to_vec();
         let s = self.arch.state();
@@ -149,7 +149,7 @@ impl WorldModel {
             .forward(&feat.reshape((feat.elem_count() / s, s))?)?;
         let mut out = dims;
         if let Some(l) = out.last_mut() {
-            *l = self.arch.beams as usize;
+            *l = self.arch.obs_len();
         }
         o.reshape(out)
     }
