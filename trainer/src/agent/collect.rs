@@ -9,12 +9,11 @@ use crate::metrics::EpisodeMetrics;
 use crate::policy::learned::command;
 use crate::replay::Episode;
 use crate::rng::{normal, Rng};
-use crate::sim::{EnvConfig, Scan, VecEnv, World};
+use crate::sim::{EnvConfig, MapPool, Scan, VecEnv};
 use crate::wm::collect::record_step;
 use crate::wm::{normalise_action, preprocess_range, RssmState, WorldModel};
 use candle_core::{Result, Tensor};
 use rand::Rng as _;
-use std::sync::Arc;
 use vxs_runtime::Arch;
 
 /// How the collector chooses actions.
@@ -130,15 +129,16 @@ pub struct Collector {
 }
 
 impl Collector {
-    /// `n` environments on `world`, reset from `seed`.
+    /// `n` environments on the maps of `pool` (a world converts into a one-map pool), reset
+    /// from `seed`.
     pub fn new(
-        world: Arc<World>,
+        pool: impl Into<MapPool>,
         cfg: EnvConfig,
         n: usize,
         wm: &WorldModel,
         seed: u64,
     ) -> std::result::Result<Self, String> {
-        let mut venv = VecEnv::new(world, cfg, n).map_err(|e| e.to_string())?;
+        let mut venv = VecEnv::from_pool(pool.into(), cfg, n).map_err(|e| e.to_string())?;
         let obs = venv.reset(seed).map_err(|e| e.to_string())?;
         let open = obs.iter().map(|o| Episode::new(o)).collect();
         Ok(Self {
@@ -204,16 +204,17 @@ impl Collector {
 }
 
 /// Runs the deterministic actor (`tanh(mean)`, posterior means: what the robot runs) for one
-/// episode in each of `episodes` environments reset from `seed`; the metrics in env order.
+/// episode in each of `episodes` environments reset from `seed` (each on the map of `pool`
+/// its episode seed picks); the metrics in env order.
 pub fn evaluate(
-    world: Arc<World>,
+    pool: impl Into<MapPool>,
     cfg: EnvConfig,
     wm: &WorldModel,
     actor: &Actor,
     episodes: usize,
     seed: u64,
 ) -> std::result::Result<Vec<EpisodeMetrics>, String> {
-    let mut c = Collector::new(world, cfg, episodes.max(1), wm, seed)?;
+    let mut c = Collector::new(pool, cfg, episodes.max(1), wm, seed)?;
     let mut rng = crate::rng::seeded(seed);
     let mut got: Vec<Option<EpisodeMetrics>> = vec![None; episodes.max(1)];
     while got.iter().any(|g| g.is_none()) {

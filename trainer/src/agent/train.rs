@@ -16,7 +16,7 @@ use crate::metrics::{mean_ci95, EpisodeMetrics};
 use crate::nn::{he_init, Adam};
 use crate::replay::Replay;
 use crate::rng::{seeded, Rng};
-use crate::sim::{episode_seed, EnvConfig, World};
+use crate::sim::{episode_seed, EnvConfig, MapPool};
 use crate::wm::train::is_wm;
 use crate::wm::{RssmState, TrainError, UpdateReport, WmTrainer, WorldModel};
 use candle_core::{DType, Device};
@@ -24,7 +24,6 @@ use candle_nn::{VarBuilder, VarMap};
 use std::collections::{BTreeMap, VecDeque};
 use std::io::Write;
 use std::path::Path;
-use std::sync::Arc;
 
 /// Seed of the evaluation episodes of a run with master seed `seed` (never a training seed:
 /// training episodes come from [`collection_seed`]).
@@ -272,15 +271,16 @@ impl AgentTrainer {
         Ok(out)
     }
 
-    /// Evaluates the deterministic actor on `episodes` episodes from [`eval_seed`].
+    /// Evaluates the deterministic actor on `episodes` episodes from [`eval_seed`], on
+    /// `pool` (a world, or a pool: each episode on the map its seed picks).
     pub fn evaluate(
         &self,
-        world: &Arc<World>,
+        pool: impl Into<MapPool>,
         env: EnvConfig,
         episodes: usize,
     ) -> Result<Vec<EpisodeMetrics>, TrainError> {
         evaluate(
-            world.clone(),
+            pool,
             env,
             &self.wm.model,
             &self.behaviour.actor,
@@ -290,18 +290,21 @@ impl AgentTrainer {
         .map_err(TrainError::Source)
     }
 
-    /// Runs Algorithm 1 until `config.train.total_steps` environment steps on `world`.
+    /// Runs Algorithm 1 until `config.train.total_steps` environment steps on `pool` (one
+    /// world, or a [`MapPool`]: training episodes and the periodic evaluations draw their
+    /// maps from it by their seeds).
     /// Writes `out/log.jsonl` (one record per finished episode, training round and
     /// evaluation, and a `resume` record first when it continues a checkpoint; see
     /// [`crate::run_log`]) and checkpoints into `out/checkpoint/`; `on_progress` sees every round.
     /// Stops early, after a checkpoint, once [`crate::interrupt::requested`].
     pub fn run(
         &mut self,
-        world: &Arc<World>,
+        pool: impl Into<MapPool>,
         env: EnvConfig,
         out: &Path,
         mut on_progress: impl FnMut(&Progress),
     ) -> Result<(), TrainError> {
+        let pool: MapPool = pool.into();
         std::fs::create_dir_all(out).map_err(TrainError::Log)?;
         let ckdir = out.join("checkpoint");
         let mut log = std::fs::OpenOptions::new()
@@ -318,7 +321,7 @@ impl AgentTrainer {
         let cfg = self.wm.config.clone();
         let (t, a) = (&cfg.train, &cfg.agent);
         let mut collector = Collector::new(
-            world.clone(),
+            &pool,
             env,
             t.envs,
             &self.wm.model,
@@ -393,7 +396,7 @@ impl AgentTrainer {
                 progress.terms = terms;
             }
             if crossed(a.eval_every, prev, steps) {
-                let ms = self.evaluate(world, env, a.eval_episodes)?;
+                let ms = self.evaluate(&pool, env, a.eval_episodes)?;
                 let r: Vec<f64> = ms.iter().map(|m| m.ret).collect();
                 let c: Vec<f64> = ms.iter().map(|m| m.coverage).collect();
                 let col = ms.iter().filter(|m| m.collision).count() as f64 / ms.len().max(1) as f64;

@@ -4,6 +4,7 @@
 use super::{preset_overlay, Algo, OffPolicyTrainer};
 use crate::cli::{CliError, EnvArgs};
 use crate::config::{Config, ConfigError};
+use crate::sim::{EnvConfig, MapPool};
 use crate::wm::TrainError;
 use indicatif::{ProgressBar, ProgressStyle};
 use std::path::Path;
@@ -67,6 +68,35 @@ pub fn train_cli(
     steps: Option<usize>,
     resume: bool,
 ) -> Result<(), BaselineError> {
+    let one = env.build()?;
+    let pool = MapPool::single(one.world().clone());
+    train_cli_pool(
+        algo,
+        pool,
+        *one.config(),
+        preset,
+        config,
+        seed,
+        out,
+        steps,
+        resume,
+    )
+}
+
+/// [`train_cli`] on a pool of maps: every episode (training and evaluation) draws its map
+/// from `pool`; `env` is the episode setting.
+#[allow(clippy::too_many_arguments)]
+pub fn train_cli_pool(
+    algo: Algo,
+    pool: MapPool,
+    env: EnvConfig,
+    preset: &str,
+    config: Option<&Path>,
+    seed: u64,
+    out: &Path,
+    steps: Option<usize>,
+    resume: bool,
+) -> Result<(), BaselineError> {
     let mut t = if resume {
         let t = OffPolicyTrainer::resume(out)?;
         if t.algo != algo {
@@ -85,7 +115,6 @@ pub fn train_cli(
     if let Some(s) = steps {
         t.config.off_policy.total_steps = s;
     }
-    let one = env.build()?;
     let total = t.config.off_policy.total_steps as u64;
     let pb = ProgressBar::new(total);
     pb.set_style(
@@ -94,7 +123,7 @@ pub fn train_cli(
     );
     pb.set_position(t.counters.env_steps);
     let name = algo.name();
-    let res = t.run(one.world().clone(), *one.config(), out, |p| {
+    let res = t.run(pool, env, out, |p| {
         pb.set_position(p.counters.env_steps);
         let g = |k: &str| p.terms.get(k).copied().unwrap_or(f64::NAN);
         let ev = p

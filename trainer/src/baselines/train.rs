@@ -16,7 +16,7 @@ use crate::metrics::{EpisodeMetrics, EpisodeRecorder, Summary};
 use crate::policy::learned::command;
 use crate::replay::{Episode, Replay};
 use crate::rng::{seeded, Rng};
-use crate::sim::{episode_seed, Env, EnvConfig, Scan, VecEnv, World};
+use crate::sim::{episode_seed, Env, EnvConfig, MapPool, Scan, VecEnv};
 use crate::wm::collect::record_step;
 use crate::wm::{conv_op, preprocess_range, TrainError};
 use candle_core::{Device, Tensor};
@@ -24,7 +24,6 @@ use candle_nn::VarMap;
 use rand::Rng as _;
 use std::io::Write;
 use std::path::Path;
-use std::sync::Arc;
 
 /// Seed of the first evaluation episode; evaluation `k` of every round uses `EVAL_SEED + k`.
 pub const EVAL_SEED: u64 = 1_000_003;
@@ -219,17 +218,20 @@ impl OffPolicyTrainer {
         }
     }
 
-    /// Runs the deterministic actor for `episodes` episodes, from [`eval_episode_seeds`].
+    /// Runs the deterministic actor for `episodes` episodes, from [`eval_episode_seeds`], on
+    /// `pool` (a world, or a pool: each episode on the map its seed picks).
     pub fn evaluate(
         &self,
-        world: Arc<World>,
+        pool: impl Into<MapPool>,
         env_cfg: EnvConfig,
         episodes: usize,
     ) -> Result<Summary, TrainError> {
-        let mut env = Env::new(world, env_cfg).map_err(src)?;
+        let pool: MapPool = pool.into();
+        let mut env = Env::new(pool.world(0).clone(), env_cfg).map_err(src)?;
         let arch = self.config.arch;
         let mut out: Vec<EpisodeMetrics> = Vec::with_capacity(episodes);
         for seed in eval_episode_seeds(episodes) {
+            pool.prepare(&mut env, &env_cfg, seed);
             let mut obs = env.reset(seed).map_err(src)?;
             let mut rec = EpisodeRecorder::default();
             rec.start(&env);
@@ -247,14 +249,16 @@ impl OffPolicyTrainer {
         Ok(Summary::new(out))
     }
 
-    /// Trains until `off_policy.total_steps` env steps on `world`; see the module docs.
+    /// Trains until `off_policy.total_steps` env steps on `pool` (one world, or a
+    /// [`MapPool`] training and evaluation episodes draw their maps from); see the module docs.
     pub fn run(
         &mut self,
-        world: Arc<World>,
+        pool: impl Into<MapPool>,
         env_cfg: EnvConfig,
         out: &Path,
         mut on_step: impl FnMut(&Progress),
     ) -> Result<(), TrainError> {
+        let pool: MapPool = pool.into();
         std::fs::create_dir_all(out).map_err(TrainError::Log)?;
         let mut log = std::fs::OpenOptions::new()
             .create(true)
@@ -265,7 +269,7 @@ impl OffPolicyTrainer {
         let o = self.config.off_policy.clone();
         let arch = self.config.arch;
         let n = o.envs;
-        let mut venv = VecEnv::new(world.clone(), env_cfg, n).map_err(src)?;
+        let mut venv = VecEnv::from_pool(pool.clone(), env_cfg, n).map_err(src)?;
         let seed = self.config.seed;
         let segment = |steps: u64| episode_seed(seed ^ 0x0ff_b01c, 0, steps);
         let mut open: Vec<Episode> = venv
@@ -343,7 +347,7 @@ impl OffPolicyTrainer {
             if o.eval_every > 0
                 && before / o.eval_every as u64 != self.counters.env_steps / o.eval_every as u64
             {
-                let s = self.evaluate(world.clone(), env_cfg, o.eval_episodes)?;
+                let s = self.evaluate(&pool, env_cfg, o.eval_episodes)?;
                 prog.eval = Some((s.mean.ret, s.mean.coverage));
                 line(serde_json::json!({
                     "kind": "eval",

@@ -6,7 +6,7 @@ use std::path::PathBuf;
 use clap::Args;
 use indicatif::{ProgressBar, ProgressStyle};
 
-use super::{CliError, EnvArgs};
+use super::{CliError, EnvArgs, PoolArgs};
 use crate::metrics::{EpisodeMetrics, EpisodeRecorder, Summary};
 use crate::policy::{policy_from_spec, Policy, PolicyContext};
 use crate::render::{render_png, EpisodeTrace};
@@ -18,6 +18,11 @@ pub struct EvalArgs {
     /// The world and its perturbations.
     #[command(flatten)]
     pub env: EnvArgs,
+    /// Evaluate over a pool of maps (each episode on the map its seed picks): prints the
+    /// overall table and one row per map, writes metrics.json and per_map.json (no
+    /// trajectories.png).
+    #[command(flatten)]
+    pub pool: PoolArgs,
     /// Policy: random (random walk), wall (wall follower), frontier (frontier exploration),
     /// checkpoint:DIR (a trained actor in candle) or runtime:FILE (an exported model file run
     /// by vxs-runtime, as on the robot).
@@ -60,8 +65,74 @@ pub fn run_episode(
     }
 }
 
+/// `vxs eval` over a map pool.
+fn run_pool(a: &EvalArgs, spec: &crate::sim::PoolSpec) -> Result<(), CliError> {
+    let pool = spec.build()?;
+    let mut cfg = a.env.env_config();
+    cfg.obstacles.count = a.env.obstacles.unwrap_or(0);
+    let mut env = Env::new(pool.world(0).clone(), cfg)?;
+    let mut policy = policy_from_spec(&a.policy)?;
+    let n = a.episodes as usize;
+    let label = format!("{} maps", pool.len());
+    let bar = ProgressBar::new(n as u64).with_style(
+        ProgressStyle::with_template("{msg} [{bar:30}] {pos}/{len} episodes, eta {eta}")
+            .expect("static template")
+            .progress_chars("=> "),
+    );
+    bar.set_message(format!("{} on {label}", policy.name()));
+    let mut episodes = Vec::with_capacity(n);
+    let mut per_map: std::collections::BTreeMap<String, Vec<EpisodeMetrics>> =
+        Default::default();
+    for i in 0..n {
+        let seed = a.seed.wrapping_add(i as u64);
+        pool.prepare(&mut env, &cfg, seed);
+        let (m, _) = run_episode(&mut env, policy.as_mut(), seed)?;
+        per_map
+            .entry(pool.name_of(seed).to_string())
+            .or_default()
+            .push(m);
+        episodes.push(m);
+        bar.inc(1);
+    }
+    bar.finish_and_clear();
+    let summary = Summary::new(episodes);
+    println!(
+        "{}",
+        summary.markdown(&format!("{} on {label}", policy.name()))
+    );
+    println!("| map | episodes | return | coverage | collision rate |\n|---|---|---|---|---|");
+    let per: std::collections::BTreeMap<String, Summary> = per_map
+        .into_iter()
+        .map(|(k, v)| (k, Summary::new(v)))
+        .collect();
+    for (name, s) in &per {
+        println!(
+            "| {name} | {} | {:.1} | {:.3} | {:.2} |",
+            s.episodes.len(),
+            s.mean.ret,
+            s.mean.coverage,
+            s.mean.collision
+        );
+    }
+    if let Some(dir) = &a.out {
+        let io = |path: PathBuf| move |source| CliError::Io { path, source };
+        std::fs::create_dir_all(dir).map_err(io(dir.clone()))?;
+        let path = dir.join("metrics.json");
+        let json = serde_json::to_string_pretty(&summary).expect("metrics serialise");
+        std::fs::write(&path, json).map_err(io(path.clone()))?;
+        let pm = dir.join("per_map.json");
+        let json = serde_json::to_string_pretty(&per).expect("metrics serialise");
+        std::fs::write(&pm, json).map_err(io(pm.clone()))?;
+        println!("wrote {} and {}", path.display(), pm.display());
+    }
+    Ok(())
+}
+
 /// Runs `vxs eval`.
 pub fn run(a: &EvalArgs) -> Result<(), CliError> {
+    if let Some(spec) = a.pool.spec() {
+        return run_pool(a, &spec);
+    }
     let mut env = a.env.build()?;
     let mut policy = policy_from_spec(&a.policy)?;
     let n = a.episodes as usize;

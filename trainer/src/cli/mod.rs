@@ -67,12 +67,21 @@ pub enum Command {
     ///
     /// Example: vxs bench train --preset paper --reps 2
     Bench(bench::BenchArgs),
-    /// Regenerate the built-in map files (developers only).
-    #[command(hide = true)]
+    /// Write N procedurally generated floor plans as map_server files (DIR/gen-0000.yaml +
+    /// .pgm, ...), the same maps `vxs train --generated N --map-seed S` trains on. Without
+    /// --generated: regenerate the built-in map files (developers only).
+    ///
+    /// Example: vxs make-maps --generated 16 --seed 0 --out maps/gen
     MakeMaps {
-        /// Output directory.
-        #[arg(long, default_value = "trainer/maps")]
-        out: PathBuf,
+        /// Number of generated floor plans to write.
+        #[arg(long, value_name = "N")]
+        generated: Option<usize>,
+        /// Seed of the generated family (as `vxs train --map-seed`).
+        #[arg(long, default_value_t = 0, requires = "generated")]
+        seed: u64,
+        /// Output directory (required with --generated; else trainer/maps).
+        #[arg(long, value_name = "DIR")]
+        out: Option<PathBuf>,
     },
 }
 
@@ -130,12 +139,20 @@ impl EnvArgs {
             Some(p) => OccupancyMap::load(p)?,
             None => self.env.load_map()?,
         };
+        let cfg = self.env_config();
+        let world = World::new(Arc::new(map), START_CLEARANCE)?;
+        Ok(Env::new(Arc::new(world), cfg)?)
+    }
+
+    /// The episode settings these flags give (obstacles: `--obstacles`, else the built-in
+    /// env's, else none).
+    pub fn env_config(&self) -> EnvConfig {
         let count = self.obstacles.unwrap_or(if self.map.is_some() {
             0
         } else {
             self.env.obstacles()
         });
-        let cfg = EnvConfig {
+        EnvConfig {
             max_steps: self.max_steps,
             sensor_noise: self.sensor_noise,
             actuator_noise: self.actuator_noise,
@@ -145,9 +162,54 @@ impl EnvArgs {
                 ..ObstacleConfig::default()
             },
             ..EnvConfig::default()
-        };
-        let world = World::new(Arc::new(map), START_CLEARANCE)?;
-        Ok(Env::new(Arc::new(world), cfg)?)
+        }
+    }
+}
+
+/// Training or evaluating on a pool of maps instead of one (`vxs train`, `vxs eval`).
+#[derive(Debug, Clone, Default, Args)]
+pub struct PoolArgs {
+    /// Use a pool holding N procedurally generated floor plans (built in memory; `vxs
+    /// make-maps --generated N --seed S` writes the same maps). Each episode draws its map
+    /// from its seed. Replaces --env / --map.
+    #[arg(long, value_name = "N", conflicts_with_all = ["env", "map"])]
+    pub generated: Option<usize>,
+    /// Seed of the generated floor plans.
+    #[arg(long, value_name = "S", default_value_t = 0)]
+    pub map_seed: u64,
+    /// Add map_server maps to the pool: a directory (every *.yaml in it) or a YAML file;
+    /// repeatable, mixes with --generated. Replaces --env / --map.
+    #[arg(long, value_name = "DIR|FILE.yaml", conflicts_with_all = ["env", "map"])]
+    pub maps: Vec<PathBuf>,
+    /// Fraction of pool episodes (drawn from their seeds) with 6 moving obstacles, as on
+    /// dynamic; the others have --obstacles (default 0).
+    #[arg(long, value_name = "F", default_value_t = 0.25)]
+    pub dynamic_fraction: f64,
+    /// Keep maps with the same cells as a built-in map (simple, complex, maze, dynamic) in
+    /// the pool; by default they are dropped with a warning so those maps stay unseen.
+    #[arg(long)]
+    pub include_builtin: bool,
+}
+
+impl PoolArgs {
+    /// The pool these flags ask for, or None when none was given (a single map). Map paths
+    /// are made absolute so a resumed run finds them from anywhere.
+    pub fn spec(&self) -> Option<crate::sim::PoolSpec> {
+        if self.generated.unwrap_or(0) == 0 && self.maps.is_empty() {
+            return None;
+        }
+        Some(crate::sim::PoolSpec {
+            generated: self.generated.unwrap_or(0),
+            map_seed: self.map_seed,
+            maps: self
+                .maps
+                .iter()
+                .map(|p| std::fs::canonicalize(p).unwrap_or_else(|_| p.clone()))
+                .collect(),
+            dynamic_fraction: self.dynamic_fraction,
+            dynamic_obstacles: crate::sim::builtin::DYNAMIC_OBSTACLES,
+            hold_out_builtin: !self.include_builtin,
+        })
     }
 }
 
@@ -160,6 +222,9 @@ pub enum CliError {
     /// Map unusable for the robot.
     #[error(transparent)]
     World(#[from] WorldError),
+    /// A map pool.
+    #[error(transparent)]
+    Pool(#[from] crate::sim::PoolError),
     /// Environment.
     #[error(transparent)]
     Env(#[from] EnvError),
@@ -223,7 +288,21 @@ pub fn run(cli: Cli) -> Result<(), CliError> {
         Command::WorldModel(a) => world_model::run(&a),
         Command::Imagination(a) => imagination::run(&a),
         Command::Bench(a) => bench::run(&a),
-        Command::MakeMaps { out } => make_maps(&out),
+        Command::MakeMaps {
+            generated: Some(n),
+            seed,
+            out,
+        } => {
+            let out = out.ok_or_else(|| {
+                CliError::Experiment("make-maps --generated needs --out DIR".into())
+            })?;
+            make_generated(n, seed, &out)
+        }
+        Command::MakeMaps {
+            generated: None,
+            out,
+            ..
+        } => make_maps(&out.unwrap_or_else(|| PathBuf::from("trainer/maps"))),
     }
 }
 
@@ -254,5 +333,47 @@ fn make_maps(out: &std::path::Path) -> Result<(), CliError> {
             map.free_area()
         );
     }
+    Ok(())
+}
+
+/// `vxs make-maps --generated N --seed S --out DIR`: DIR/gen-IIII.yaml + .pgm, one line each.
+fn make_generated(n: usize, seed: u64, out: &std::path::Path) -> Result<(), CliError> {
+    use crate::sim::floorplan::FloorplanConfig;
+    use crate::sim::map::{encode_pgm, encode_yaml};
+    use rayon::prelude::*;
+    let io = |path: PathBuf| move |source| CliError::Io { path, source };
+    std::fs::create_dir_all(out).map_err(io(out.to_path_buf()))?;
+    let t0 = std::time::Instant::now();
+    let cfg = FloorplanConfig::default();
+    let plans: Vec<_> = (0..n)
+        .into_par_iter()
+        .map(|i| cfg.generate(seed, i))
+        .collect();
+    let secs = t0.elapsed().as_secs_f64();
+    for p in &plans {
+        let m = &p.map;
+        let name = m.name();
+        let pgm = out.join(format!("{name}.pgm"));
+        std::fs::write(&pgm, encode_pgm(m)).map_err(io(pgm.clone()))?;
+        let yaml = out.join(format!("{name}.yaml"));
+        std::fs::write(&yaml, encode_yaml(&format!("{name}.pgm"), m)).map_err(io(yaml.clone()))?;
+        let res = m.resolution();
+        println!(
+            "{}: {:<8} {:.1} x {:.1} m ({}x{} cells), {:.1} m^2 free, {} rooms, {} doors",
+            yaml.display(),
+            p.kind.name(),
+            m.width() as f64 * res,
+            m.height() as f64 * res,
+            m.width(),
+            m.height(),
+            m.free_area(),
+            p.rooms,
+            p.doors.len(),
+        );
+    }
+    println!(
+        "{n} maps (seed {seed}) generated in {secs:.2} s; train on them with --maps {} or --generated {n} --map-seed {seed}",
+        out.display()
+    );
     Ok(())
 }

@@ -8,13 +8,14 @@ use clap::Args;
 use indicatif::{ProgressBar, ProgressStyle};
 
 use super::world_model::WmCliError;
-use super::{CliError, EnvArgs};
+use super::{CliError, EnvArgs, PoolArgs};
 use crate::agent::curves::Curves;
 use crate::agent::train::eval_seed;
 use crate::agent::AgentTrainer;
 use crate::cli::eval::run_episode;
 use crate::config::Config;
 use crate::policy::policy_from_spec;
+use crate::sim::{Env, EnvConfig, MapPool, PoolSpec};
 
 /// Arguments of `vxs train`.
 #[derive(Debug, Clone, Args)]
@@ -26,6 +27,11 @@ pub struct TrainArgs {
     /// The world and its perturbations.
     #[command(flatten)]
     pub env: EnvArgs,
+    /// A pool of maps to train on instead of one (saved in DIR/pool.json: `--resume`
+    /// rebuilds the same pool without the flags). Every run records its maps (names and
+    /// cell hashes) in DIR/train_maps.json.
+    #[command(flatten)]
+    pub pool: PoolArgs,
     /// Config preset: paper, cpu, quick or debug.
     #[arg(long, default_value = "quick")]
     pub preset: String,
@@ -143,10 +149,12 @@ fn resolve(a: &TrainArgs) -> Result<Config, CliError> {
     Ok(cfg)
 }
 
-/// Mean return and coverage of random walk and frontier on the run's evaluation seeds,
-/// cached in `DIR/baselines.json`.
+/// Mean return and coverage of random walk and frontier on the run's evaluation seeds (on
+/// the run's maps), cached in `DIR/baselines.json`.
 fn baselines(
     a: &TrainArgs,
+    pool: &MapPool,
+    env_cfg: EnvConfig,
     episodes: usize,
     seed: u64,
 ) -> Result<Vec<(String, f64, f64)>, CliError> {
@@ -157,12 +165,14 @@ fn baselines(
         }
     }
     let mut out = vec![];
-    let mut env = a.env.build()?;
+    let mut env = Env::new(pool.world(0).clone(), env_cfg)?;
     for name in ["random", "frontier"] {
         let mut p = policy_from_spec(name)?;
         let (mut r, mut c) = (0.0, 0.0);
         for i in 0..episodes {
-            let (m, _) = run_episode(&mut env, p.as_mut(), seed.wrapping_add(i as u64))?;
+            let s = seed.wrapping_add(i as u64);
+            pool.prepare(&mut env, &env_cfg, s);
+            let (m, _) = run_episode(&mut env, p.as_mut(), s)?;
             r += m.ret / episodes as f64;
             c += m.coverage / episodes as f64;
         }
@@ -172,6 +182,114 @@ fn baselines(
     Ok(out)
 }
 
+fn read_json(path: &std::path::Path) -> Result<Option<serde_json::Value>, CliError> {
+    match std::fs::read_to_string(path) {
+        Ok(t) => serde_json::from_str(&t)
+            .map(Some)
+            .map_err(|e| other(format!("{}: {e}", path.display()))),
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => Ok(None),
+        Err(source) => Err(CliError::Io {
+            path: path.to_path_buf(),
+            source,
+        }),
+    }
+}
+
+/// The maps of the run in `a.out` and the episode settings. A pool's spec is saved in
+/// `DIR/pool.json` and read back by `--resume` (pool flags given again must match it);
+/// `DIR/train_maps.json` records every map (name, cell hash, size), and a resumed pool run
+/// refuses maps whose cells changed.
+pub fn run_maps(a: &TrainArgs) -> Result<(MapPool, EnvConfig), CliError> {
+    let io = |path: PathBuf| move |source| CliError::Io { path, source };
+    std::fs::create_dir_all(&a.out).map_err(io(a.out.clone()))?;
+    let spec_path = a.out.join("pool.json");
+    let maps_path = a.out.join("train_maps.json");
+    let given = a.pool.spec();
+    let saved: Option<PoolSpec> = if a.resume {
+        read_json(&spec_path)?
+            .map(|v| serde_json::from_value(v).map_err(|e| other(format!("{}: {e}", spec_path.display()))))
+            .transpose()?
+    } else {
+        None
+    };
+    let spec = match (a.resume, saved, given) {
+        (true, Some(s), None) => Some(s),
+        (true, Some(s), Some(g)) if s == g => Some(s),
+        (true, Some(s), Some(g)) => {
+            return Err(other(format!(
+                "{} trained on the map pool {s:?}, not {g:?}: resume without the pool flags \
+                 (the saved pool is rebuilt) or with the same ones",
+                a.out.display()
+            )))
+        }
+        (true, None, Some(_)) if a.out.join("checkpoint").exists() => {
+            return Err(other(format!(
+                "{} trained on a single map; it cannot continue on a map pool",
+                a.out.display()
+            )))
+        }
+        (_, _, g) => g,
+    };
+    let (pool, env_cfg) = match &spec {
+        Some(s) => {
+            let mut cfg = a.env.env_config();
+            cfg.obstacles.count = a.env.obstacles.unwrap_or(0);
+            (s.build()?, cfg)
+        }
+        None => {
+            let one = a.env.build()?;
+            (MapPool::single(one.world().clone()), *one.config())
+        }
+    };
+    let mut manifest = pool.manifest();
+    manifest["pool"] = serde_json::to_value(&spec).unwrap_or_default();
+    if a.resume {
+        if let Some(old) = read_json(&maps_path)? {
+            let key = |v: &serde_json::Value| -> Vec<(String, String)> {
+                v["maps"]
+                    .as_array()
+                    .map(|m| {
+                        m.iter()
+                            .map(|x| (x["name"].to_string(), x["hash"].to_string()))
+                            .collect()
+                    })
+                    .unwrap_or_default()
+            };
+            if key(&old) != key(&manifest) {
+                let msg = format!(
+                    "{} trained on other maps than it resumes on (compare {} with the maps given)",
+                    a.out.display(),
+                    maps_path.display()
+                );
+                if spec.is_some() {
+                    return Err(other(msg));
+                }
+                eprintln!("WARNING: {msg}");
+            }
+        }
+    }
+    if let Some(s) = &spec {
+        let text = serde_json::to_string_pretty(s).expect("spec serialises");
+        std::fs::write(&spec_path, text).map_err(io(spec_path.clone()))?;
+        eprintln!(
+            "map pool: {} maps (--generated {} --map-seed {}, {} map paths), {:.0} % of episodes with {} moving obstacles; list in {}",
+            pool.len(),
+            s.generated,
+            s.map_seed,
+            s.maps.len(),
+            100.0 * s.dynamic_fraction,
+            s.dynamic_obstacles,
+            maps_path.display()
+        );
+    } else if !a.resume && spec_path.exists() {
+        // A fresh single-map run must not resume onto an old run's pool.
+        std::fs::remove_file(&spec_path).map_err(io(spec_path.clone()))?;
+    }
+    let text = serde_json::to_string_pretty(&manifest).expect("manifest serialises");
+    std::fs::write(&maps_path, text).map_err(io(maps_path.clone()))?;
+    Ok((pool, env_cfg))
+}
+
 /// Runs `vxs train`.
 pub fn run(a: &TrainArgs) -> Result<(), CliError> {
     match a.agent.as_str() {
@@ -179,9 +297,11 @@ pub fn run(a: &TrainArgs) -> Result<(), CliError> {
         name => {
             let algo = parse_algo(name)?;
             check_baseline_flags(a)?;
-            return crate::baselines::train_cli(
+            let (pool, env_cfg) = run_maps(a)?;
+            return crate::baselines::cli::train_cli_pool(
                 algo,
-                &a.env,
+                pool,
+                env_cfg,
                 &a.preset,
                 a.config.as_deref(),
                 a.seed,
@@ -223,9 +343,7 @@ pub fn run(a: &TrainArgs) -> Result<(), CliError> {
         path: cfg_path.clone(),
         source,
     })?;
-    let one = a.env.build()?;
-    let world = one.world().clone();
-    let env_cfg = *one.config();
+    let (pool, env_cfg) = run_maps(a)?;
     let total = t.config().train.total_steps as u64;
     let pb = ProgressBar::new(total);
     pb.set_style(
@@ -237,7 +355,7 @@ pub fn run(a: &TrainArgs) -> Result<(), CliError> {
     pb.set_position(t.wm.counters.env_steps);
     let start = std::time::Instant::now();
     let steps0 = t.wm.counters.env_steps;
-    let res = t.run(&world, env_cfg, &a.out, |p| {
+    let res = t.run(&pool, env_cfg, &a.out, |p| {
         pb.set_position(p.counters.env_steps);
         let g = |k: &str| p.terms.get(k).copied().unwrap_or(f64::NAN);
         let eval = p
@@ -270,7 +388,13 @@ pub fn run(a: &TrainArgs) -> Result<(), CliError> {
     let secs = start.elapsed().as_secs_f64();
     let done = t.wm.counters.env_steps - steps0;
     let ag = &t.config().agent;
-    let base = baselines(a, ag.eval_episodes.max(5), eval_seed(t.config().seed))?;
+    let base = baselines(
+        a,
+        &pool,
+        env_cfg,
+        ag.eval_episodes.max(5),
+        eval_seed(t.config().seed),
+    )?;
     let log = a.out.join("log.jsonl");
     let text = std::fs::read_to_string(&log).map_err(|source| CliError::Io {
         path: log.clone(),

@@ -327,6 +327,25 @@ impl Env {
         self.info.coverage = self.explored.coverage();
     }
 
+    /// Moves the environment to another world (a map pool switching maps between
+    /// episodes). The explored grid is rebuilt for the new map and a [`Env::reset`] is
+    /// needed before stepping; the same world (same `Arc`) changes nothing.
+    pub fn set_world(&mut self, world: Arc<World>) {
+        if Arc::ptr_eq(&self.world, &world) {
+            return;
+        }
+        self.explored = world.new_explored();
+        self.world = world;
+        self.obstacles.clear();
+        self.circles.clear();
+        self.state = State::Fresh;
+    }
+
+    /// Moving-obstacle settings of the following episodes (from the next [`Env::reset`]).
+    pub fn set_obstacles(&mut self, obstacles: ObstacleConfig) {
+        self.cfg.obstacles = obstacles;
+    }
+
     /// Current pose.
     pub fn pose(&self) -> Pose {
         self.pose

@@ -9,14 +9,24 @@ use super::map::OccupancyMap;
 /// Cell size of the built-in maps.
 pub const RESOLUTION: f64 = 0.05;
 
-struct Canvas {
-    w: usize,
-    h: usize,
-    blocked: Vec<bool>,
+/// A carving canvas: starts fully blocked; rectangles and disks are cut free or put back.
+/// Shared with the floor-plan generator ([`super::floorplan`]).
+pub(crate) struct Canvas {
+    pub(crate) w: usize,
+    pub(crate) h: usize,
+    pub(crate) blocked: Vec<bool>,
+}
+
+/// Cell index range `lo..=hi` (clamped to `0..n`) that can hold a cell centre in [a, b],
+/// one cell wider on each side; callers still test the exact condition.
+fn span(a: f64, b: f64, n: usize) -> Option<(usize, usize)> {
+    let lo = ((a / RESOLUTION - 0.5).floor() - 1.0).max(0.0);
+    let hi = ((b / RESOLUTION - 0.5).ceil() + 1.0).min(n as f64 - 1.0);
+    (hi >= lo && n > 0).then_some((lo as usize, hi as usize))
 }
 
 impl Canvas {
-    fn new(wm: f64, hm: f64) -> Self {
+    pub(crate) fn new(wm: f64, hm: f64) -> Self {
         let w = (wm / RESOLUTION).round() as usize;
         let h = (hm / RESOLUTION).round() as usize;
         Self {
@@ -26,13 +36,17 @@ impl Canvas {
         }
     }
     /// Sets every cell whose centre lies in [x0, x1] x [y0, y1].
-    fn rect(&mut self, x0: f64, y0: f64, x1: f64, y1: f64, blocked: bool) {
-        for iy in 0..self.h {
+    pub(crate) fn rect(&mut self, x0: f64, y0: f64, x1: f64, y1: f64, blocked: bool) {
+        let (Some((ix0, ix1)), Some((iy0, iy1))) = (span(x0, x1, self.w), span(y0, y1, self.h))
+        else {
+            return;
+        };
+        for iy in iy0..=iy1 {
             let cy = (iy as f64 + 0.5) * RESOLUTION;
             if cy < y0 || cy > y1 {
                 continue;
             }
-            for ix in 0..self.w {
+            for ix in ix0..=ix1 {
                 let cx = (ix as f64 + 0.5) * RESOLUTION;
                 if cx >= x0 && cx <= x1 {
                     self.blocked[iy * self.w + ix] = blocked;
@@ -40,15 +54,20 @@ impl Canvas {
             }
         }
     }
-    fn free(&mut self, x0: f64, y0: f64, x1: f64, y1: f64) {
+    pub(crate) fn free(&mut self, x0: f64, y0: f64, x1: f64, y1: f64) {
         self.rect(x0, y0, x1, y1, false);
     }
-    fn wall(&mut self, x0: f64, y0: f64, x1: f64, y1: f64) {
+    pub(crate) fn wall(&mut self, x0: f64, y0: f64, x1: f64, y1: f64) {
         self.rect(x0, y0, x1, y1, true);
     }
-    fn disk(&mut self, x: f64, y: f64, r: f64) {
-        for iy in 0..self.h {
-            for ix in 0..self.w {
+    pub(crate) fn disk(&mut self, x: f64, y: f64, r: f64) {
+        let (Some((ix0, ix1)), Some((iy0, iy1))) =
+            (span(x - r, x + r, self.w), span(y - r, y + r, self.h))
+        else {
+            return;
+        };
+        for iy in iy0..=iy1 {
+            for ix in ix0..=ix1 {
                 let cx = (ix as f64 + 0.5) * RESOLUTION - x;
                 let cy = (iy as f64 + 0.5) * RESOLUTION - y;
                 if cx * cx + cy * cy <= r * r {
@@ -57,7 +76,7 @@ impl Canvas {
             }
         }
     }
-    fn finish(self, name: &str) -> OccupancyMap {
+    pub(crate) fn finish(self, name: &str) -> OccupancyMap {
         OccupancyMap::from_cells(name, self.w, self.h, RESOLUTION, [0.0, 0.0], self.blocked)
             .expect("generated maps are valid")
     }

@@ -5,6 +5,9 @@
 //! next seed, so `obs[i]` is already the first scan of the new episode (and `info[i]` is
 //! still the final step's info). `terminated[i]` / `truncated[i]` say the returned reward
 //! ended an episode. Env `i`'s `k`-th episode uses [`episode_seed`]`(seed, i, k)`.
+//!
+//! On a [`MapPool`] every episode (at `reset` and at auto-reset) first moves its env to the
+//! map its seed picks ([`MapPool::prepare`]); a one-map pool is exactly [`VecEnv::new`].
 
 use std::sync::Arc;
 
@@ -12,6 +15,7 @@ use rayon::prelude::*;
 
 use super::env::{Env, EnvConfig, EnvError, Info};
 use super::lidar::{Scan, MAX_RANGE, NUM_BEAMS};
+use super::pool::MapPool;
 use super::world::World;
 use crate::metrics::{EpisodeMetrics, EpisodeRecorder};
 
@@ -44,9 +48,11 @@ pub struct VecStep {
     pub finished: Vec<Option<EpisodeMetrics>>,
 }
 
-/// A vector of environments on one world.
+/// A vector of environments on one world or a pool of maps.
 #[derive(Debug)]
 pub struct VecEnv {
+    pool: MapPool,
+    cfg: EnvConfig,
     envs: Vec<Env>,
     recorders: Vec<EpisodeRecorder>,
     episodes: Vec<u64>,
@@ -55,13 +61,21 @@ pub struct VecEnv {
 }
 
 impl VecEnv {
-    /// `n` envs sharing `world`.
+    /// `n` envs sharing `world` (a one-map pool).
     pub fn new(world: Arc<World>, cfg: EnvConfig, n: usize) -> Result<Self, EnvError> {
+        Self::from_pool(MapPool::single(world), cfg, n)
+    }
+
+    /// `n` envs whose episodes draw their map (and moving obstacles) from `pool`; `cfg` is
+    /// every episode's setting except the obstacles of the pool's dynamic episodes.
+    pub fn from_pool(pool: MapPool, cfg: EnvConfig, n: usize) -> Result<Self, EnvError> {
         let envs = (0..n)
-            .map(|_| Env::new(Arc::clone(&world), cfg))
+            .map(|_| Env::new(Arc::clone(pool.world(0)), cfg))
             .collect::<Result<Vec<_>, _>>()?;
         let blank = [MAX_RANGE; NUM_BEAMS];
         Ok(Self {
+            pool,
+            cfg,
             recorders: (0..n).map(|_| EpisodeRecorder::default()).collect(),
             envs,
             episodes: vec![0; n],
@@ -86,6 +100,10 @@ impl VecEnv {
     pub fn is_empty(&self) -> bool {
         self.envs.is_empty()
     }
+    /// The maps episodes draw from.
+    pub fn pool(&self) -> &MapPool {
+        &self.pool
+    }
     /// The envs (e.g. to build policy contexts).
     pub fn envs(&self) -> &[Env] {
         &self.envs
@@ -95,13 +113,16 @@ impl VecEnv {
     pub fn reset(&mut self, seed: u64) -> Result<&[Scan], EnvError> {
         self.seed = seed;
         let out = &mut self.out;
+        let (pool, cfg) = (&self.pool, &self.cfg);
         self.envs
             .par_iter_mut()
             .zip(self.recorders.par_iter_mut())
             .zip(out.obs.par_iter_mut())
             .enumerate()
             .try_for_each(|(i, ((env, rec), obs))| {
-                *obs = env.reset(episode_seed(seed, i, 0))?;
+                let s = episode_seed(seed, i, 0);
+                pool.prepare(env, cfg, s);
+                *obs = env.reset(s)?;
                 rec.start(env);
                 Ok::<(), EnvError>(())
             })?;
@@ -121,6 +142,7 @@ impl VecEnv {
         }
         let seed = self.seed;
         let out = &mut self.out;
+        let (pool, cfg) = (&self.pool, &self.cfg);
         self.envs
             .par_iter_mut()
             .zip(self.recorders.par_iter_mut())
@@ -146,7 +168,9 @@ impl VecEnv {
                         *fin = s.obs;
                         *done = Some(rec.metrics());
                         *ep += 1;
-                        *obs = env.reset(episode_seed(seed, i, *ep))?;
+                        let s = episode_seed(seed, i, *ep);
+                        pool.prepare(env, cfg, s);
+                        *obs = env.reset(s)?;
                         rec.start(env);
                     } else {
                         *obs = s.obs;
