@@ -417,13 +417,22 @@ impl Maze {
             for x in 0..nx {
                 let i = y * nx + x;
                 let (x0, x1, y0, y1) = (self.gx(x), self.gx(x + 1), self.gy(y), self.gy(y + 1));
+                // A passage runs between posts, or up to the maze's edge where there is none.
+                let (py0, py1) = (
+                    if y == 0 { y0 } else { y0 + hw },
+                    if y + 1 == ny { y1 } else { y1 - hw },
+                );
+                let (px0, px1) = (
+                    if x == 0 { x0 } else { x0 + hw },
+                    if x + 1 == nx { x1 } else { x1 - hw },
+                );
                 if x + 1 < nx && !(merged(x, y) && merged(x + 1, y)) {
                     if east[i] {
                         plan.doors.push(Door {
                             x: x1,
-                            y: snap((y0 + hw + y1 - hw) / 2.0),
+                            y: snap((py0 + py1) / 2.0),
                             along_x: false,
-                            width: (y1 - hw) - (y0 + hw),
+                            width: py1 - py0,
                         });
                     } else {
                         plan.wall(Rect::new(x1 - hw, y0 - e, x1 + hw, y1 + e));
@@ -432,10 +441,10 @@ impl Maze {
                 if y + 1 < ny && !(merged(x, y) && merged(x, y + 1)) {
                     if north[i] {
                         plan.doors.push(Door {
-                            x: snap((x0 + hw + x1 - hw) / 2.0),
+                            x: snap((px0 + px1) / 2.0),
                             y: y1,
                             along_x: true,
-                            width: (x1 - hw) - (x0 + hw),
+                            width: px1 - px0,
                         });
                     } else {
                         plan.wall(Rect::new(x0 - e, y1 - hw, x1 + e, y1 + hw));
