@@ -84,7 +84,10 @@ fn fifty_generated_maps_are_connected_have_doors_in_range_and_run() {
                 "map {i} ({:?}): door {d:?} is {got} m wide",
                 p.kind
             );
-            assert!((got - d.width).abs() < 1e-6, "map {i}: door {d:?} measures {got}");
+            assert!(
+                (got - d.width).abs() < 1e-6,
+                "map {i}: door {d:?} measures {got}"
+            );
         }
         free.push(m.free_area());
         let world = world(m.clone());
@@ -146,7 +149,16 @@ fn robot_regions_sees_sealed_rooms_and_doors_too_narrow() {
 fn make_maps_generated_files_reload_with_the_same_cells() {
     let d = tmpdir("make");
     let out = d.display().to_string();
-    cli(&["make-maps", "--generated", "3", "--seed", "5", "--out", &out]).unwrap();
+    cli(&[
+        "make-maps",
+        "--generated",
+        "3",
+        "--seed",
+        "5",
+        "--out",
+        &out,
+    ])
+    .unwrap();
     for i in 0..3 {
         let yaml = d.join(format!("gen-{i:04}.yaml"));
         let loaded = OccupancyMap::load(&yaml).unwrap();
@@ -411,8 +423,7 @@ fn vxs_train_runs_on_a_generated_pool_and_resumes_on_it() {
     };
     train(&["--generated", "4", "--map-seed", "3", "--steps", "128"]).unwrap();
     let maps: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(d.join("train_maps.json")).unwrap())
-            .unwrap();
+        serde_json::from_str(&std::fs::read_to_string(d.join("train_maps.json")).unwrap()).unwrap();
     let list = maps["maps"].as_array().unwrap();
     assert_eq!(list.len(), 4, "{maps}");
     for (i, m) in list.iter().enumerate() {
@@ -423,17 +434,18 @@ fn vxs_train_runs_on_a_generated_pool_and_resumes_on_it() {
     assert_eq!(maps["pool"]["generated"], 4);
     assert!(d.join("pool.json").exists());
     let log = std::fs::read_to_string(d.join("log.jsonl")).unwrap();
-    assert!(log.contains("\"kind\":\"eval\""), "evaluations ran on the pool");
+    assert!(
+        log.contains("\"kind\":\"eval\""),
+        "evaluations ran on the pool"
+    );
 
     // Resume without the flags: the saved pool; with other flags: refused.
     let err = train(&["--resume", "--generated", "5", "--map-seed", "3"]).unwrap_err();
     assert!(err.contains("map pool"), "{err}");
     train(&["--resume", "--steps", "192"]).unwrap();
-    let ck = vxs_trainer::agent::AgentTrainer::resume(
-        &d.join("checkpoint"),
-        &candle_core::Device::Cpu,
-    )
-    .unwrap();
+    let ck =
+        vxs_trainer::agent::AgentTrainer::resume(&d.join("checkpoint"), &candle_core::Device::Cpu)
+            .unwrap();
     assert!(ck.wm.counters.env_steps >= 192, "{:?}", ck.wm.counters);
     train(&[
         "--resume",
@@ -448,8 +460,7 @@ fn vxs_train_runs_on_a_generated_pool_and_resumes_on_it() {
     let log = std::fs::read_to_string(d.join("log.jsonl")).unwrap();
     assert_eq!(log.matches("\"kind\":\"resume\"").count(), 2);
     let again: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(d.join("train_maps.json")).unwrap())
-            .unwrap();
+        serde_json::from_str(&std::fs::read_to_string(d.join("train_maps.json")).unwrap()).unwrap();
     assert_eq!(again["maps"], maps["maps"]);
     let _ = std::fs::remove_dir_all(&d);
 }

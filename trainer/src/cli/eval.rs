@@ -81,8 +81,7 @@ fn run_pool(a: &EvalArgs, spec: &crate::sim::PoolSpec) -> Result<(), CliError> {
     );
     bar.set_message(format!("{} on {label}", policy.name()));
     let mut episodes = Vec::with_capacity(n);
-    let mut per_map: std::collections::BTreeMap<String, Vec<EpisodeMetrics>> =
-        Default::default();
+    let mut per_map: std::collections::BTreeMap<String, Vec<EpisodeMetrics>> = Default::default();
     for i in 0..n {
         let seed = a.seed.wrapping_add(i as u64);
         pool.prepare(&mut env, &cfg, seed);

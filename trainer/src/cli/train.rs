@@ -207,7 +207,10 @@ pub fn run_maps(a: &TrainArgs) -> Result<(MapPool, EnvConfig), CliError> {
     let given = a.pool.spec();
     let saved: Option<PoolSpec> = if a.resume {
         read_json(&spec_path)?
-            .map(|v| serde_json::from_value(v).map_err(|e| other(format!("{}: {e}", spec_path.display()))))
+            .map(|v| {
+                serde_json::from_value(v)
+                    .map_err(|e| other(format!("{}: {e}", spec_path.display())))
+            })
             .transpose()?
     } else {
         None

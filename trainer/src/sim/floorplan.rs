@@ -136,7 +136,13 @@ pub fn generate(seed: u64, index: usize) -> OccupancyMap {
 /// blocked; touching is no overlap), largest first. A map the robot can drive all of has
 /// exactly one.
 pub fn robot_regions(map: &OccupancyMap, radius: f64) -> Vec<usize> {
-    let ok = robot_space(map.width(), map.height(), map.resolution(), map.cells(), radius);
+    let ok = robot_space(
+        map.width(),
+        map.height(),
+        map.resolution(),
+        map.cells(),
+        radius,
+    );
     let (_, mut sizes) = label(map.width(), map.height(), &ok);
     sizes.sort_unstable_by(|a, b| b.cmp(a));
     sizes
@@ -270,7 +276,10 @@ impl Plan {
     fn door(&mut self, along_x: bool, at: f64, c: f64, w: f64, t: f64) {
         let w = snap(w);
         let a = snap(c - w / 2.0);
-        let (lo, hi) = (snap(at - t / 2.0) - RESOLUTION, snap(at + t / 2.0) + RESOLUTION);
+        let (lo, hi) = (
+            snap(at - t / 2.0) - RESOLUTION,
+            snap(at + t / 2.0) + RESOLUTION,
+        );
         let (r, keep) = if along_x {
             (
                 Rect::new(a, lo, a + w, hi),
@@ -349,13 +358,9 @@ impl Maze {
     /// Centres of the cells along the bottom (`along_x`) or left edge.
     fn centres(&self, along_x: bool) -> Vec<(f64, f64)> {
         if along_x {
-            (0..self.nx)
-                .map(|i| (self.gx(i), self.gx(i + 1)))
-                .collect()
+            (0..self.nx).map(|i| (self.gx(i), self.gx(i + 1))).collect()
         } else {
-            (0..self.ny)
-                .map(|j| (self.gy(j), self.gy(j + 1)))
-                .collect()
+            (0..self.ny).map(|j| (self.gy(j), self.gy(j + 1))).collect()
         }
     }
     fn carve(
@@ -544,7 +549,8 @@ fn corridor_plan(cfg: &FloorplanConfig, rng: &mut ChaCha8Rng) -> Plan {
     let mut plan = Plan::new(w, h);
     let (w, h) = (plan.w, plan.h);
     // Stretch the rows to fill the height.
-    let slack = h - (2.0 * b + rows.iter().sum::<f64>() + corr.iter().sum::<f64>())
+    let slack = h
+        - (2.0 * b + rows.iter().sum::<f64>() + corr.iter().sum::<f64>())
         - 2.0 * t * corr.len() as f64;
     let per = slack / rows.len() as f64;
     let mut y = b;
@@ -773,7 +779,11 @@ fn hall_plan(cfg: &FloorplanConfig, rng: &mut ChaCha8Rng) -> Plan {
         let r = Rect::new(x0, y0, x0 + rw, y0 + rh);
         // Vertical wall on the hall side, horizontal wall on the hall side.
         let vx = if left { r.x1 + t / 2.0 } else { r.x0 - t / 2.0 };
-        let hy = if bottom { r.y1 + t / 2.0 } else { r.y0 - t / 2.0 };
+        let hy = if bottom {
+            r.y1 + t / 2.0
+        } else {
+            r.y0 - t / 2.0
+        };
         let (wy0, wy1) = if bottom {
             (r.y0, r.y1 + t)
         } else {
