@@ -74,7 +74,7 @@ pub enum Command {
     /// Example: vxs make-maps --generated 16 --seed 0 --out maps/gen
     MakeMaps {
         /// Number of generated floor plans to write.
-        #[arg(long, value_name = "N")]
+        #[arg(long, value_name = "N", requires = "out")]
         generated: Option<usize>,
         /// Seed of the generated family (as `vxs train --map-seed`).
         #[arg(long, default_value_t = 0, requires = "generated")]
@@ -359,7 +359,7 @@ fn make_generated(n: usize, seed: u64, out: &std::path::Path) -> Result<(), CliE
         std::fs::write(&yaml, encode_yaml(&format!("{name}.pgm"), m)).map_err(io(yaml.clone()))?;
         let res = m.resolution();
         println!(
-            "{}: {:<8} {:.1} x {:.1} m ({}x{} cells), {:.1} m^2 free, {} rooms, {} doors",
+            "{}: {:<8} {:.1} x {:.1} m ({}x{} cells), {:.1} m^2 free, {} rooms, {} doors, {} maze passages",
             yaml.display(),
             p.kind.name(),
             m.width() as f64 * res,
@@ -368,7 +368,8 @@ fn make_generated(n: usize, seed: u64, out: &std::path::Path) -> Result<(), CliE
             m.height(),
             m.free_area(),
             p.rooms,
-            p.doors.len(),
+            p.doors.iter().filter(|d| !d.passage).count(),
+            p.doors.iter().filter(|d| d.passage).count(),
         );
     }
     println!(

@@ -107,6 +107,8 @@ pub struct Door {
     pub along_x: bool,
     /// Width of the opening (m), a whole number of cells.
     pub width: f64,
+    /// A passage between two maze cells (not a door).
+    pub passage: bool,
 }
 
 /// A generated map and what it was built from.
@@ -300,6 +302,7 @@ impl Plan {
             y,
             along_x,
             width: w,
+            passage: false,
         });
     }
     fn render(&self, clutter: usize) -> Canvas {
@@ -438,6 +441,7 @@ impl Maze {
                             y: snap((py0 + py1) / 2.0),
                             along_x: false,
                             width: py1 - py0,
+                            passage: true,
                         });
                     } else {
                         plan.wall(Rect::new(x1 - hw, y0 - e, x1 + hw, y1 + e));
@@ -450,6 +454,7 @@ impl Maze {
                             y: y1,
                             along_x: true,
                             width: px1 - px0,
+                            passage: true,
                         });
                     } else {
                         plan.wall(Rect::new(x0 - e, y1 - hw, x1 + e, y1 + hw));
