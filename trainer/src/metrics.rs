@@ -1,6 +1,6 @@
 //! Episode metrics of SPEC section 2 and their aggregation (mean, 95% CI, Student t).
 
-use std::collections::HashMap;
+use std::collections::BTreeMap;
 
 use serde::Serialize;
 
@@ -132,7 +132,7 @@ pub struct EpisodeRecorder {
     pow: f64,
     path: f64,
     last: [f64; 2],
-    visits: HashMap<(i64, i64), u32>,
+    visits: BTreeMap<(i64, i64), u32>,
     origin: [f64; 2],
     steps: usize,
     collision: bool,
