@@ -66,6 +66,7 @@ pub fn preset_overlay(name: &str) -> Option<&'static str> {
         "paper" => include_str!("../../presets/off_policy/paper.toml"),
         "cpu" => include_str!("../../presets/off_policy/cpu.toml"),
         "quick" => include_str!("../../presets/off_policy/quick.toml"),
+        "explorer" => include_str!("../../presets/off_policy/explorer.toml"),
         "debug" => include_str!("../../presets/off_policy/debug.toml"),
         _ => return None,
     })
