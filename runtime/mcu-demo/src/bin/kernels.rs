@@ -116,7 +116,12 @@ fn main() -> ! {
     // input), 256 x 288 (a head layer's size) and 16 rows of the 11520-wide encoder fc.
     for &(rows, cols, label_plain, label_fast) in &[
         (ROWS, COLS, "i8_plain_256x288", "i8_runtime_256x288"),
-        (BIG_ROWS, BIG_COLS, "i8_plain_16x11520", "i8_runtime_16x11520"),
+        (
+            BIG_ROWS,
+            BIG_COLS,
+            "i8_plain_16x11520",
+            "i8_runtime_16x11520",
+        ),
     ] {
         let w = &w8[..rows * cols];
         let mut x8 = [0i8; BIG_COLS];
@@ -133,7 +138,12 @@ fn main() -> ! {
             dsp::matvec_packed(w, cols, &xp[..cols / 2], &mut y2[..rows])
         });
         report(label_fast, n, rows * cols);
-        if !ok || y1[..rows].iter().zip(&y2[..rows]).any(|(a, b)| *a as f32 != *b) {
+        if !ok
+            || y1[..rows]
+                .iter()
+                .zip(&y2[..rows])
+                .any(|(a, b)| *a as f32 != *b)
+        {
             fail("dsp::matvec_packed differs from i8_plain");
         }
     }
