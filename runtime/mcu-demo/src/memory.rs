@@ -50,6 +50,7 @@ fn stack_top() -> usize {
 static PAINTED: [AtomicUsize; 2] = [AtomicUsize::new(0), AtomicUsize::new(0)];
 
 /// Fills the free RAM below the current stack pointer with a pattern; call once at boot.
+/// Calling it again (from a shallower frame than the measured code) restarts the peak.
 pub fn paint_stack() {
     let sp = cortex_m::register::msp::read() as usize;
     let heap = addr(addr_of!(__sheap));
