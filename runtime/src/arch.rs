@@ -57,6 +57,11 @@ pub struct Arch {
     /// (`docs/mapper.md`). Files older than format version 3 are scan only.
     #[serde(default)]
     pub inputs: Inputs,
+    /// Whether every step caps the forward speed with the collision shield
+    /// ([`crate::shield`]) before the action is used. Files older than format version 3
+    /// have no shield.
+    #[serde(default)]
+    pub shield: bool,
 }
 
 /// The encoder's input channels, one value per beam each.
@@ -123,6 +128,7 @@ impl Arch {
         v_max: 0.5,
         w_max: 1.0,
         inputs: Inputs::Scan,
+        shield: false,
     };
 
     /// A tiny network with the same structure, for tests that must run in seconds.
@@ -144,6 +150,7 @@ impl Arch {
         v_max: 0.5,
         w_max: 1.0,
         inputs: Inputs::Scan,
+        shield: false,
     };
 
     /// Output length of encoder layer `i` (0-based); `beams` for `i == usize::MAX` is not

@@ -176,14 +176,16 @@ impl From<ArchV1> for Arch {
             v_max: a.v_max,
             w_max: a.w_max,
             inputs: Inputs::Scan,
+            shield: false,
         }
     }
 }
 
 impl ArchV1 {
-    /// The old encoding of `a`, or `None` when `a` reads more than the scan.
+    /// The old encoding of `a`, or `None` when `a` reads more than the scan or has the
+    /// shield.
     pub fn of(a: &Arch) -> Option<ArchV1> {
-        (a.inputs == Inputs::Scan).then_some(ArchV1 {
+        (a.inputs == Inputs::Scan && !a.shield).then_some(ArchV1 {
             beams: a.beams,
             enc_channels: a.enc_channels,
             enc_kernels: a.enc_kernels,

@@ -32,6 +32,8 @@ pub(crate) struct Layout {
     pub map_obs: usize,
     /// Map models only: f32 slots holding the mapper's [`crate::mapper::MEM_BYTES`] bytes.
     pub map_slots: usize,
+    /// Shielded models only: the scan channel gathered for the shield (`beams`).
+    pub shield: usize,
     pub total: usize,
 }
 
@@ -59,6 +61,7 @@ impl Layout {
         let q_slots = qmax.div_ceil(4);
         // Pairs (int8): 2 words per 4 values; quads (int4): 4 words per 8, the last 8 padded.
         let p_slots = 4 * qmax.div_ceil(8);
+        let shield = if a.shield { a.beams as usize } else { 0 };
         let (map_obs, map_slots) = if a.inputs.needs_pose() {
             (3 * a.beams as usize, crate::mapper::MEM_BYTES.div_ceil(4))
         } else {
@@ -80,7 +83,8 @@ impl Layout {
             + q_slots
             + p_slots
             + map_obs
-            + map_slots;
+            + map_slots
+            + shield;
         Layout {
             deter,
             stoch,
@@ -96,6 +100,7 @@ impl Layout {
             p_slots,
             map_obs,
             map_slots,
+            shield,
             total,
         }
     }

@@ -43,6 +43,7 @@ mod model;
 mod policy;
 mod quant;
 mod scan;
+pub mod shield;
 #[cfg(all(feature = "std", target_arch = "x86_64"))]
 mod vnni;
 #[cfg(feature = "std")]

@@ -73,6 +73,8 @@ pub struct Policy<'a> {
     map: Option<Mapper<&'a mut [u8]>>,
     feat: &'a mut [f32],
     scan: &'a mut [f32],
+    /// Shielded models: the scan channel the shield reads.
+    shield: &'a mut [f32],
     macs: u64,
 }
 
@@ -137,6 +139,7 @@ impl<'a> Policy<'a> {
         } else {
             None
         };
+        let shield = take(r, l.shield)?;
         let mut p = Policy {
             model,
             h,
@@ -160,6 +163,7 @@ impl<'a> Policy<'a> {
             map,
             feat,
             scan,
+            shield,
             macs: 0,
         };
         p.reset();
@@ -393,7 +397,10 @@ impl<'a> Policy<'a> {
         macs += m
             .actor
             .forward(s, self.hid_a, self.hid_b, self.out, &mut self.qs);
-        let a = [tanh(get(self.out, 0)), tanh(get(self.out, 1))];
+        let mut a = [tanh(get(self.out, 0)), tanh(get(self.out, 1))];
+        if arch.shield {
+            a = shielded(arch, self.pad0, self.shield, a);
+        }
 
         let mut rep = StepReport {
             action: Action {
@@ -444,6 +451,22 @@ impl<'a> Policy<'a> {
             return Err(Error::NonFiniteOutput);
         }
         Ok(rep)
+    }
+}
+
+/// `a` with the shield's speed cap, from the scan channel of `pad0` (the first conv's
+/// channels-last input) gathered into `buf` (`beams` values).
+fn shielded(arch: &crate::Arch, pad0: &[f32], buf: &mut [f32], a: [f32; 2]) -> [f32; 2] {
+    let c = arch.inputs.channels();
+    let beams = arch.beams as usize;
+    let pad = Conv::pad(arch.enc_kernels[0] as usize);
+    for (o, row) in buf.iter_mut().zip(pad0.chunks_exact(c).skip(pad)) {
+        *o = row.first().copied().unwrap_or(0.0);
+    }
+    match buf.get(..beams) {
+        Some(scan) => crate::shield::apply(scan, a, arch),
+        // `Policy::new` carved `beams` values for a shielded model.
+        None => [-1.0, a[1]],
     }
 }
 

@@ -141,3 +141,44 @@ fn map_models_are_version_3_need_a_pose_and_refuse_an_older_label() {
         "{msg}"
     );
 }
+
+#[test]
+fn shielded_models_are_version_3_and_stop_before_a_wall() {
+    let arch = vxs_runtime::Arch {
+        shield: true,
+        ..common::MICRO
+    };
+    let bytes = ModelWriter::random(arch, Heads::NONE, 5)
+        .unwrap()
+        .to_bytes()
+        .unwrap();
+    assert_eq!(version(&bytes), 3);
+    let a = AlignedBytes::from(bytes);
+    let m = Model::from_bytes(&a).unwrap();
+    assert!(m.arch().shield);
+    let mut ws = vec![0.0; m.workspace_len()];
+    let mut p = Policy::new(&m, &mut ws).unwrap();
+    // A wall 0.35 m ahead: whatever the random network wants, the robot does not advance.
+    let mut wall = [5.0f32; 360];
+    for d in 0..30 {
+        wall[d] = 0.35;
+        wall[359 - d] = 0.35;
+    }
+    for _ in 0..5 {
+        let act = p.step(&wall, None).unwrap();
+        assert_eq!(act.v, 0.0);
+        assert_eq!(act.normalized[0], -1.0);
+    }
+    // In the open the cap is off: the same weights without the shield act the same.
+    p.reset();
+    let open = p.step(&[5.0; 360], None).unwrap();
+    let b = ModelWriter::random(common::MICRO, Heads::NONE, 5)
+        .unwrap()
+        .to_bytes()
+        .unwrap();
+    let b = AlignedBytes::from(b);
+    let m2 = Model::from_bytes(&b).unwrap();
+    let mut ws2 = vec![0.0; m2.workspace_len()];
+    let mut q = Policy::new(&m2, &mut ws2).unwrap();
+    assert_eq!(q.step(&[5.0; 360], None).unwrap(), open);
+}

@@ -270,4 +270,5 @@ pub const MICRO: Arch = Arch {
     v_max: 0.5,
     w_max: 1.0,
     inputs: vxs_runtime::Inputs::Scan,
+    shield: false,
 };

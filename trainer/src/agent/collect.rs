@@ -63,6 +63,7 @@ impl Runner {
     ) -> Result<Vec<[f32; 2]>> {
         let n = first.len();
         let dev = wm.device().clone();
+        let rows = obs;
         let obs = Tensor::from_vec(obs.to_vec(), (n, self.arch.obs_len()), &dev)?;
         let keep: Vec<f32> = first.iter().map(|&f| if f { 0.0 } else { 1.0 }).collect();
         let keep = Tensor::from_vec(keep, (n, 1), &dev)?;
@@ -95,10 +96,17 @@ impl Runner {
                 a.detach().to_vec2()?
             }
         };
-        let out: Vec<[f32; 2]> = raw
+        let mut out: Vec<[f32; 2]> = raw
             .iter()
             .map(|a| normalise_action(command(a, &self.arch), &self.arch))
             .collect();
+        if self.arch.shield {
+            // The robot's step caps the speed before the GRU reads the action; so does this.
+            let (w, beams) = (self.arch.obs_len(), self.arch.beams as usize);
+            for (a, row) in out.iter_mut().zip(rows.chunks_exact(w)) {
+                *a = vxs_runtime::shield::apply(&row[..beams], *a, &self.arch);
+            }
+        }
         let flat: Vec<f32> = out.iter().flatten().copied().collect();
         self.action = Tensor::from_vec(flat, (n, 2), &dev)?;
         self.state = state;

@@ -92,6 +92,11 @@ pub fn obs_tensor(envs: &[Env], arch: &Arch) -> candle_core::Result<Tensor> {
 impl OffPolicyTrainer {
     /// A fresh run of `algo` (sets `config.off_policy.algo`), weights from `config.seed`.
     pub fn new(mut config: Config, algo: Algo) -> Result<Self, TrainError> {
+        if config.arch.shield {
+            return Err(TrainError::Source(
+                "arch.shield: the collision shield is implemented for DREAMer-VXS only".into(),
+            ));
+        }
         config.off_policy.algo = algo.name().into();
         let mut rng = seeded(config.seed);
         let (varmap, agent) = build(&config, algo, &mut rng)?;
