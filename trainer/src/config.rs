@@ -334,6 +334,13 @@ pub struct AgentConfig {
     /// Keep the weights of the best evaluation so far in `DIR/best/` (fewest collisions,
     /// then highest mean return; the evaluation seeds are never the test seeds).
     pub keep_best: bool,
+    /// Weight `k` (per metre) of the frontier progress term added to the rewards the agent
+    /// learns from (never to the reported returns): `k clamp(D - D', -0.06, 0.06)` with `D`
+    /// the robot map's path length (m) to its nearest reachable frontier before the step and
+    /// `D'` after it (0 where either has no frontier or the episode ended). One step moves at
+    /// most 0.05 m, so the clamp only cuts the jumps when the nearest frontier changes.
+    /// Needs `arch.inputs = "scan_map"`. 0: off.
+    pub frontier_shaping: f64,
 }
 
 impl Default for AgentConfig {
@@ -363,6 +370,7 @@ impl Default for AgentConfig {
             eval_every: 50_000,
             eval_episodes: 5,
             keep_best: true,
+            frontier_shaping: 0.0,
         }
     }
 }
@@ -468,6 +476,15 @@ impl Config {
         if self.arch.validate().is_err() {
             return bad("arch: invalid architecture");
         }
+        let k = self.agent.frontier_shaping;
+        if !k.is_finite() || k < 0.0 {
+            return bad("agent.frontier_shaping must be finite and >= 0");
+        }
+        if k > 0.0 && !self.arch.inputs.needs_pose() {
+            return bad(
+                "agent.frontier_shaping needs arch.inputs = \"scan_map\" (the robot's map)",
+            );
+        }
         let w = &self.world_model;
         let finite_nonneg = [
             w.beta,
@@ -562,6 +579,32 @@ mod tests {
         }
         assert_eq!(Config::preset("paper").unwrap().arch, Arch::PAPER);
         assert_eq!(Config::preset("debug").unwrap().arch, Arch::TINY);
+    }
+
+    #[test]
+    fn explorer_reads_the_map_and_frontier_shaping_needs_it() {
+        let e = Config::preset("explorer").unwrap();
+        assert_eq!(e.arch.inputs, vxs_runtime::Inputs::ScanMap);
+        assert_eq!(
+            Config::preset("quick").unwrap().arch.inputs,
+            vxs_runtime::Inputs::Scan
+        );
+        let shaped = "[agent]\nfrontier_shaping = 10.0\n";
+        assert!(Config::resolve("explorer", &[("t", shaped)]).is_ok());
+        let err = Config::resolve("quick", &[("t", shaped)])
+            .unwrap_err()
+            .to_string();
+        assert!(err.contains("scan_map"), "{err}");
+        let bad = "[agent]\nfrontier_shaping = -1.0\n";
+        assert!(Config::resolve("explorer", &[("t", bad)]).is_err());
+        let typo = "[arch]\ninputs = \"scan_mapp\"\n";
+        let err = Config::resolve("explorer", &[("t", typo)])
+            .unwrap_err()
+            .to_string();
+        assert!(
+            err.contains("scan_map"),
+            "unknown inputs list the valid ones: {err}"
+        );
     }
 
     #[test]

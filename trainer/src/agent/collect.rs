@@ -10,7 +10,7 @@ use crate::policy::learned::command;
 use crate::replay::Episode;
 use crate::rng::{normal, Rng};
 use crate::sim::{EnvConfig, MapPool, VecEnv};
-use crate::wm::collect::record_step;
+use crate::wm::collect::record_step_rewarded;
 use crate::wm::{env_observations, normalise_action, RssmState, WorldModel};
 use candle_core::{Result, Tensor};
 use rand::Rng as _;
@@ -114,6 +114,14 @@ impl Runner {
     }
 }
 
+/// The robot map's path length (m) to its nearest reachable frontier in an env's current
+/// state (`None` without a frontier or without a map).
+fn frontier_path(env: &crate::sim::Env) -> Option<f32> {
+    env.robot_map()
+        .and_then(|m| m.frontier())
+        .map(|f| f.path_length)
+}
+
 /// Extrinsic metrics of a finished training episode.
 #[derive(Clone, Copy, Debug)]
 pub struct Finished {
@@ -125,6 +133,8 @@ pub struct Finished {
 
 /// A vector of environments driven by the agent, cutting episodes for the replay buffer.
 pub struct Collector {
+    /// Frontier progress weight (`AgentConfig::frontier_shaping`).
+    shaping: f32,
     venv: VecEnv,
     open: Vec<Episode>,
     first: Vec<bool>,
@@ -151,12 +161,21 @@ impl Collector {
         venv.reset(seed).map_err(|e| e.to_string())?;
         let open = venv.envs().iter().map(Episode::from_env).collect();
         Ok(Self {
+            shaping: 0.0,
             venv,
             open,
             first: vec![true; n],
             runner: Runner::new(wm, n).map_err(|e| e.to_string())?,
             arch: *wm.arch(),
         })
+    }
+
+    /// Adds the frontier progress term `k clamp(D - D', -0.06, 0.06)` to the rewards handed
+    /// to the replay buffer (`AgentConfig::frontier_shaping`; the episode metrics keep the
+    /// env's reward). `k = 0` is off.
+    pub fn with_shaping(mut self, k: f32) -> Self {
+        self.shaping = k;
+        self
     }
 
     /// Steps every environment `ceil(steps / n)` times. Returns the finished episodes for
@@ -179,11 +198,23 @@ impl Collector {
                 .act(wm, actor, &obs, &self.first, mode, rng)
                 .map_err(|e| e.to_string())?;
             let cmds: Vec<[f32; 2]> = acts.iter().map(|a| command(a, &self.arch)).collect();
-            let out = self.venv.step(&cmds).map_err(|e| e.to_string())?;
+            let k = self.shaping;
+            let before: Vec<Option<f32>> = self.venv.envs().iter().map(frontier_path).collect();
+            self.venv.step(&cmds).map_err(|e| e.to_string())?;
+            let after: Vec<Option<f32>> = self.venv.envs().iter().map(frontier_path).collect();
+            let out = self.venv.last_step();
             for (i, &act) in acts.iter().enumerate() {
+                let ended = out.terminated[i] || out.truncated[i];
+                // At an episode's end `after` is the next episode's start: no progress term.
+                let progress = match (before[i], after[i]) {
+                    (Some(d0), Some(d1)) if !ended => (d0 - d1).clamp(-0.06, 0.06),
+                    _ => 0.0,
+                };
+                let reward = out.reward[i] + k * progress;
                 // Episodes are handed over whole here; `restart` cuts the running ones.
-                let piece = record_step(&mut self.open[i], act, out, i, usize::MAX)
-                    .map_err(|e| e.to_string())?;
+                let piece =
+                    record_step_rewarded(&mut self.open[i], act, out, i, usize::MAX, reward)
+                        .map_err(|e| e.to_string())?;
                 self.first[i] = piece.is_some();
                 if let Some(ep) = piece {
                     done.push(ep);
@@ -233,4 +264,59 @@ pub fn evaluate(
         }
     }
     Ok(got.into_iter().flatten().collect())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::config::Config;
+    use crate::sim::{BuiltinEnv, World, START_CLEARANCE};
+    use candle_core::{DType, Device};
+    use candle_nn::{VarBuilder, VarMap};
+
+    #[test]
+    fn frontier_shaping_changes_only_the_stored_rewards_and_is_bounded() {
+        let mut config = Config::preset("debug").unwrap();
+        config.arch.inputs = vxs_runtime::Inputs::ScanMap;
+        let varmap = VarMap::new();
+        let vb = VarBuilder::from_varmap(&varmap, DType::F32, &Device::Cpu);
+        let wm = WorldModel::new(&config.arch, &config.world_model, vb.clone()).unwrap();
+        let actor = Actor::new(&config.arch, vb.pp("actor")).unwrap();
+        let map = std::sync::Arc::new(BuiltinEnv::Complex.load_map().unwrap());
+        let world = std::sync::Arc::new(World::new(map, START_CLEARANCE).unwrap());
+        let cfg = EnvConfig {
+            max_steps: 60,
+            ..EnvConfig::default()
+        };
+        let run = |k: f32| {
+            let mut c = Collector::new(&world, cfg, 2, &wm, 5)
+                .unwrap()
+                .with_shaping(k);
+            let mut rng = crate::rng::seeded(9);
+            let (eps, _, fin) = c
+                .collect(240, &wm, &actor, ActMode::Random, &mut rng)
+                .unwrap();
+            let stored: Vec<f64> = eps.iter().map(|e| e.total_reward()).collect();
+            let env: Vec<f64> = fin.iter().map(|f| f.metrics.ret).collect();
+            (
+                stored,
+                env,
+                eps.iter().map(|e| e.transitions()).collect::<Vec<_>>(),
+            )
+        };
+        let (plain, env_plain, len) = run(0.0);
+        let (shaped, env_shaped, len2) = run(10.0);
+        assert_eq!(len, len2, "shaping does not change what the robot does");
+        assert_eq!(env_plain, env_shaped, "nor the reported returns");
+        assert!(!plain.is_empty());
+        let mut differs = false;
+        for ((p, s), n) in plain.iter().zip(&shaped).zip(&len) {
+            assert!(
+                (s - p).abs() <= 10.0 * 0.06 * *n as f64 + 1e-3,
+                "{s} vs {p}"
+            );
+            differs |= (s - p).abs() > 1e-6;
+        }
+        assert!(differs, "the progress term was never non-zero");
+    }
 }

@@ -327,7 +327,8 @@ impl AgentTrainer {
             &self.wm.model,
             collection_seed(cfg.seed, self.wm.counters.env_steps),
         )
-        .map_err(TrainError::Source)?;
+        .map_err(TrainError::Source)?
+        .with_shaping(a.frontier_shaping as f32);
         let mut recent: VecDeque<EpisodeMetrics> = VecDeque::new();
         let mut progress = Progress {
             counters: self.wm.counters,

@@ -11,6 +11,7 @@ use vxs_runtime::mapper::{self, Frontier, Mapper, Pose2};
 pub struct RobotMap {
     mapper: Mapper<Vec<u8>>,
     features: Vec<f32>,
+    frontier: Option<Frontier>,
 }
 
 impl std::fmt::Debug for RobotMap {
@@ -35,6 +36,7 @@ impl RobotMap {
         Self {
             mapper,
             features: vec![0.0; 2 * NUM_BEAMS],
+            frontier: None,
         }
     }
 
@@ -42,6 +44,7 @@ impl RobotMap {
     pub fn reset(&mut self) {
         self.mapper.reset();
         self.features.fill(0.0);
+        self.frontier = None;
     }
 
     /// Adds `scan` (metres) seen from `odom`, recomputes the features and returns the
@@ -52,7 +55,14 @@ impl RobotMap {
             y: odom.y as f32,
             yaw: odom.theta as f32,
         };
-        mapper::observe(&mut self.mapper, scan, pose, MAX_RANGE, &mut self.features)
+        self.frontier =
+            mapper::observe(&mut self.mapper, scan, pose, MAX_RANGE, &mut self.features);
+        self.frontier
+    }
+
+    /// The nearest reachable frontier the latest observation found.
+    pub fn frontier(&self) -> Option<Frontier> {
+        self.frontier
     }
 
     /// `[unknown; frontier]` of the latest observation, `2 * NUM_BEAMS` values.

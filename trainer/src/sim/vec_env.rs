@@ -111,6 +111,11 @@ impl VecEnv {
     pub fn pool(&self) -> &MapPool {
         &self.pool
     }
+    /// The outputs of the latest [`VecEnv::step`].
+    pub fn last_step(&self) -> &VecStep {
+        &self.out
+    }
+
     /// The envs (e.g. to build policy contexts).
     pub fn envs(&self) -> &[Env] {
         &self.envs

@@ -74,13 +74,26 @@ pub fn record_step(
     i: usize,
     chunk: usize,
 ) -> Result<Option<Episode>, ReplayError> {
+    record_step_rewarded(open, action, step, i, chunk, step.reward[i])
+}
+
+/// [`record_step`] storing `reward` (e.g. the env's reward plus a shaping term) instead of
+/// the env's.
+pub fn record_step_rewarded(
+    open: &mut Episode,
+    action: [f32; 2],
+    step: &VecStep,
+    i: usize,
+    chunk: usize,
+    reward: f32,
+) -> Result<Option<Episode>, ReplayError> {
     let ended = step.terminated[i] || step.truncated[i];
     let (scan, arrived) = if ended {
         (&step.final_obs[i], &step.final_features[i][..])
     } else {
         (&step.obs[i], &step.features[i][..])
     };
-    open.push_with(action, step.reward[i], scan, arrived)?;
+    open.push_with(action, reward, scan, arrived)?;
     if !ended && open.transitions() < chunk {
         return Ok(None);
     }
