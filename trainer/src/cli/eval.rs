@@ -114,17 +114,25 @@ fn run_pool(a: &EvalArgs, spec: &crate::sim::PoolSpec) -> Result<(), CliError> {
         );
     }
     if let Some(dir) = &a.out {
-        let io = |path: PathBuf| move |source| CliError::Io { path, source };
-        std::fs::create_dir_all(dir).map_err(io(dir.clone()))?;
-        let path = dir.join("metrics.json");
-        let json = serde_json::to_string_pretty(&summary).expect("metrics serialise");
-        std::fs::write(&path, json).map_err(io(path.clone()))?;
-        let pm = dir.join("per_map.json");
-        let json = serde_json::to_string_pretty(&per).expect("metrics serialise");
-        std::fs::write(&pm, json).map_err(io(pm.clone()))?;
+        let path = write_json(dir, "metrics.json", &summary)?;
+        let pm = write_json(dir, "per_map.json", &per)?;
         println!("wrote {} and {}", path.display(), pm.display());
     }
     Ok(())
+}
+
+/// Writes `value` as pretty JSON to `dir/name` (creating `dir`); returns the path.
+fn write_json(
+    dir: &std::path::Path,
+    name: &str,
+    value: &impl serde::Serialize,
+) -> Result<PathBuf, CliError> {
+    let io = |path: PathBuf| move |source| CliError::Io { path, source };
+    std::fs::create_dir_all(dir).map_err(io(dir.to_path_buf()))?;
+    let path = dir.join(name);
+    let json = serde_json::to_string_pretty(value).expect("metrics serialise");
+    std::fs::write(&path, json).map_err(io(path.clone()))?;
+    Ok(path)
 }
 
 /// Runs `vxs eval`.
@@ -161,11 +169,7 @@ pub fn run(a: &EvalArgs) -> Result<(), CliError> {
         summary.markdown(&format!("{} on {}", policy.name(), a.env.label()))
     );
     if let Some(dir) = &a.out {
-        let io = |path: PathBuf| move |source| CliError::Io { path, source };
-        std::fs::create_dir_all(dir).map_err(io(dir.clone()))?;
-        let path = dir.join("metrics.json");
-        let json = serde_json::to_string_pretty(&summary).expect("metrics serialise");
-        std::fs::write(&path, json).map_err(io(path.clone()))?;
+        let path = write_json(dir, "metrics.json", &summary)?;
         let png = dir.join("trajectories.png");
         render_png(&png, env.map(), env.explored(), &counts, n, &traces)?;
         println!("wrote {} and {}", path.display(), png.display());
