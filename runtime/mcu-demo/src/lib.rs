@@ -14,6 +14,18 @@ pub mod memory;
 use cortex_m_semihosting::debug;
 pub use cortex_m_semihosting::hprintln;
 
+/// The 4 bytes of little-endian word `i` of `bytes` (the `gen/*.bin` files the host tool
+/// writes).
+pub fn word_at(bytes: &[u8], i: usize) -> [u8; 4] {
+    let b = &bytes[4 * i..4 * i + 4];
+    [b[0], b[1], b[2], b[3]]
+}
+
+/// Little-endian f32 number `i` of `bytes`.
+pub fn f32_at(bytes: &[u8], i: usize) -> f32 {
+    f32::from_le_bytes(word_at(bytes, i))
+}
+
 /// Ends the QEMU run: status 0 when `ok`, non-zero otherwise (semihosting `SYS_EXIT`).
 pub fn exit(ok: bool) -> ! {
     debug::exit(if ok {

@@ -9,7 +9,7 @@
 #![no_main]
 
 use cortex_m_rt::entry;
-use vxs_mcu_demo::{counter, fail, hprintln, memory};
+use vxs_mcu_demo::{counter, f32_at, fail, hprintln, memory};
 use vxs_runtime::{workspace_len, Arch, Model, Policy};
 
 /// Built by `scripts/mcu-run` (host tool `host/`) into the git-ignored `gen/` folder.
@@ -22,11 +22,6 @@ const BEAMS: usize = Arch::PAPER.beams as usize;
 const WS_LEN: usize = workspace_len(&Arch::PAPER);
 /// The step's whole working memory, a static so `ram_bytes` counts it exactly.
 static mut WORKSPACE: [f32; WS_LEN] = [0.0; WS_LEN];
-
-fn f32_at(bytes: &[u8], i: usize) -> f32 {
-    let b = &bytes[4 * i..4 * i + 4];
-    f32::from_le_bytes([b[0], b[1], b[2], b[3]])
-}
 
 #[entry]
 fn main() -> ! {

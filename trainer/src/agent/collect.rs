@@ -199,9 +199,16 @@ impl Collector {
                 .map_err(|e| e.to_string())?;
             let cmds: Vec<[f32; 2]> = acts.iter().map(|a| command(a, &self.arch)).collect();
             let k = self.shaping;
-            let before: Vec<Option<f32>> = self.venv.envs().iter().map(frontier_path).collect();
+            let paths = |v: &VecEnv| -> Vec<Option<f32>> {
+                if k > 0.0 {
+                    v.envs().iter().map(frontier_path).collect()
+                } else {
+                    vec![None; n]
+                }
+            };
+            let before = paths(&self.venv);
             self.venv.step(&cmds).map_err(|e| e.to_string())?;
-            let after: Vec<Option<f32>> = self.venv.envs().iter().map(frontier_path).collect();
+            let after = paths(&self.venv);
             let out = self.venv.last_step();
             for (i, &act) in acts.iter().enumerate() {
                 let ended = out.terminated[i] || out.truncated[i];

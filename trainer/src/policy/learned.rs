@@ -128,7 +128,10 @@ impl LearnedPolicy {
         odom: Option<&Pose>,
     ) -> candle_core::Result<StepTrace> {
         let o = observation(&self.arch, &mut self.map, scan, odom)?;
-        let scan_obs = o[..self.arch.beams as usize].to_vec();
+        let scan_obs = self
+            .arch
+            .shield
+            .then(|| o[..self.arch.beams as usize].to_vec());
         let dev = self.wm.device().clone();
         let o = Tensor::from_vec(o, (1, self.arch.obs_len()), &dev)?;
         let e = self.wm.encode(&o)?;
@@ -140,7 +143,7 @@ impl LearnedPolicy {
         let z = rssm.posterior(&h, &e)?.mean;
         let state = RssmState { h, z };
         let mut a = self.actor.mode(&state.feat()?)?;
-        if self.arch.shield {
+        if let Some(scan_obs) = scan_obs {
             let v = a.flatten_all()?.to_vec1::<f32>()?;
             let capped = vxs_runtime::shield::apply(&scan_obs, [v[0], v[1]], &self.arch);
             a = Tensor::from_vec(capped.to_vec(), (1, 2), &dev)?;

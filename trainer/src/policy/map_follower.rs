@@ -13,9 +13,9 @@ pub struct MapFollower {
     map: RobotMap,
 }
 
-/// Half-width (m) of the lane the robot sweeps when driving straight: its radius (0.3 m)
-/// plus a margin.
-const LANE: f32 = 0.34;
+/// Half-width (m) of the lane the robot sweeps when driving straight: the collision
+/// shield's (the robot's radius plus a margin).
+const LANE: f32 = vxs_runtime::shield::LANE;
 /// Free length (m) of the lane ahead below which the follower does not drive forward.
 const STOP: f32 = 0.45;
 /// Free length (m) of the lane at which it drives at full speed.

@@ -442,8 +442,9 @@ impl Env {
         self.state != State::Running
     }
 
-    /// The odometry pose after applying `(v, w)` for one step: the last odometry pose moved
-    /// by the commanded arc with this episode's scale errors and per-step noise.
+    /// The odometry pose after the robot applied `(v, w)` (actuator noise included) for one
+    /// step: the last odometry pose moved by that arc with this episode's scale errors and
+    /// per-step noise.
     fn odometry(&mut self, v: f64, w: f64) -> Pose {
         let d = self.cfg.odom_drift;
         let last = self.info.odom;

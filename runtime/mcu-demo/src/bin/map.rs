@@ -17,7 +17,7 @@
 #![no_main]
 
 use cortex_m_rt::entry;
-use vxs_mcu_demo::{counter, fail, hprintln, memory};
+use vxs_mcu_demo::{counter, f32_at, fail, hprintln, memory, word_at};
 use vxs_runtime::mapper::{Mapper, Pose2, MEM_BYTES};
 use vxs_runtime::{workspace_len, Arch, Inputs, Model, Policy};
 
@@ -40,15 +40,6 @@ const WS_LEN: usize = workspace_len(&ARCH);
 static mut WORKSPACE: [f32; WS_LEN] = [0.0; WS_LEN];
 /// Per-step mapper instructions of loop 1, subtracted from loop 2's steps.
 const MAX_STEPS: usize = 256;
-
-fn word_at(bytes: &[u8], i: usize) -> [u8; 4] {
-    let b = &bytes[4 * i..4 * i + 4];
-    [b[0], b[1], b[2], b[3]]
-}
-
-fn f32_at(bytes: &[u8], i: usize) -> f32 {
-    f32::from_le_bytes(word_at(bytes, i))
-}
 
 fn load(t: usize, scan: &mut [f32; BEAMS]) -> Pose2 {
     for (i, v) in scan.iter_mut().enumerate() {
