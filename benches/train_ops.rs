@@ -1,4 +1,4 @@
-//! Training-op speed: the conv-VAE forward+backward (SPEC encoder + mirrored decoder) with
+//! Training-op speed: the conv-VAE forward+backward (the design's encoder + mirrored decoder, docs/design.md §5) with
 //! plain candle ops vs `vxs_trainer::ops`, plus a per-layer profile, and whole world-model
 //! updates (group `wm_update_quick_16x32`, fast vs plain ops).
 //!

@@ -109,7 +109,7 @@ pub enum ArchError {
 }
 
 impl Arch {
-    /// The paper's network (SPEC section 3).
+    /// The paper's network (docs/design.md §5).
     pub const PAPER: Arch = Arch {
         beams: 360,
         enc_channels: [32, 64, 128],

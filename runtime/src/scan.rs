@@ -59,7 +59,7 @@ impl LaserScan<'_> {
 }
 
 /// Observation of one beam: `clamp(r, 0, max_range) / max_range`, NaN and `-inf` -> 0,
-/// `+inf` -> 1 (SPEC section 3, REP 117).
+/// `+inf` -> 1 (docs/design.md §4, REP 117).
 #[inline]
 pub fn observe(r: f32, max_range: f32) -> f32 {
     if r.is_nan() {

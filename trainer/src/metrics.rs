@@ -1,4 +1,4 @@
-//! Episode metrics of SPEC section 2 and their aggregation (mean, 95% CI, Student t).
+//! Episode metrics of docs/design.md §3 and their aggregation (mean, 95% CI, Student t).
 
 use std::collections::BTreeMap;
 
@@ -11,7 +11,7 @@ pub const GAMMA: f64 = 0.99;
 /// Cell edge (m) of the visit-count grid behind `eqs`.
 pub const VISIT_CELL: f64 = 1.0;
 
-/// Metrics of one episode (names as in SPEC section 2 and `metrics.json`).
+/// Metrics of one episode (names as in docs/design.md §3 and `metrics.json`).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
 pub struct EpisodeMetrics {
     /// Undiscounted sum of rewards.
@@ -121,7 +121,7 @@ impl From<&EpisodeMetrics> for MetricValues {
 /// Floor on the path length in EES (m). Without it a policy that turns on the spot divides
 /// the area of its first scan by a path near 0 (a TD3 run scored 3.4e7). One metre is 20
 /// steps (2 s) at the top speed of 0.5 m/s; for any episode that drives farther, EES is
-/// SPEC's `explored_m2 / path_length_m` unchanged.
+/// the design's `explored_m2 / path_length_m` unchanged.
 pub const EES_MIN_PATH_M: f64 = 1.0;
 
 /// Accumulates one episode from the steps of an env.

@@ -1,6 +1,6 @@
 //! The trainer's one source of randomness.
 //!
-//! candle's CPU RNG cannot be seeded (SPEC section 6), so every random number the trainer
+//! candle's CPU RNG cannot be seeded (docs/design.md §9), so every random number the trainer
 //! uses (weight init, latent noise, replay sampling) comes from a seeded ChaCha8 generator and
 //! reaches candle through `Tensor::from_vec`. Its exact position can be saved and restored,
 //! which is what makes `--resume` continue bit for bit.

@@ -2,7 +2,7 @@
 //!
 //! With `-icount shift=0` QEMU advances virtual time by 1 ns per guest instruction, and the
 //! mps2 boards clock SysTick's core source at 25 MHz, so the counter moves one tick per 40
-//! instructions (`instructions = ticks * 40`, resolution 40 instructions; SPEC section 6).
+//! instructions (`instructions = ticks * 40`, resolution 40 instructions; docs/design.md §9).
 //! SysTick is a 24-bit down-counter: it runs with the largest reload and an exception
 //! counts the wraps, so long runs (> 2^24 ticks = 671 M instructions) stay correct.
 

@@ -1,5 +1,5 @@
 //! Off-policy baselines on the same observations and network sizes as DREAMer-VXS
-//! (SPEC section 4, `docs/baselines.md`): SAC (Haarnoja et al. 2018) and TD3 (Fujimoto et
+//! (docs/design.md §7, `docs/baselines.md`): SAC (Haarnoja et al. 2018) and TD3 (Fujimoto et
 //! al. 2018), each one readable file, sharing the conv [`Encoder`](crate::wm::Encoder), the
 //! critic [`QNet`], the replay buffer and the [`OffPolicyTrainer`] loop.
 //!

@@ -14,7 +14,7 @@ pub struct QNet {
 
 impl QNet {
     /// Registers an MLP `embed + action -> head_hidden x head_layers (ELU) -> 1` under `vb`
-    /// (the sizes of the DREAMer-VXS heads, SPEC section 3).
+    /// (the sizes of the DREAMer-VXS heads, docs/design.md §5).
     pub fn new(arch: &Arch, vb: VarBuilder) -> Result<Self> {
         let net = mlp(
             arch.embed as usize + arch.action as usize,

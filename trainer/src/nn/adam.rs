@@ -1,7 +1,7 @@
 //! Adam without weight decay, with global-norm gradient clipping.
 //!
 //! candle's `AdamW` defaults to weight decay 0.01 and candle has no gradient clipping
-//! (SPEC section 6), so the optimiser is written here. Parameters are visited in sorted name
+//! (docs/design.md §9), so the optimiser is written here. Parameters are visited in sorted name
 //! order so its state can be saved by name and updates are deterministic.
 
 use candle_core::{backprop::GradStore, CpuStorage, InplaceOp2, Layout, Result, Tensor, Var};

@@ -1,4 +1,4 @@
-//! The SPEC's conv encoder + mirrored decoder as a stand-alone VAE-shaped autoencoder, used
+//! The design's conv encoder (docs/design.md §5) + mirrored decoder as a stand-alone VAE-shaped autoencoder, used
 //! only to benchmark the fast ops against plain candle and PyTorch
 //! (`benches/train_ops.rs`, `benches/reference/torch_conv_vae.py`); the world model proper
 //! lives in `crate::wm`.

@@ -22,7 +22,7 @@ use super::robot::{Pose, RobotConfig};
 use super::robot_map::RobotMap;
 use super::world::World;
 
-/// Settings of an environment. `Default` is SPEC section 2 without perturbations.
+/// Settings of an environment. `Default` is docs/design.md §1 without perturbations.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct EnvConfig {
     /// Steps after which the episode is truncated.

@@ -4,7 +4,7 @@
 
 use super::map::OccupancyMap;
 
-/// Target edge of an explored cell in metres (SPEC section 2).
+/// Target edge of an explored cell in metres (docs/design.md §1).
 pub const EXPLORED_CELL: f64 = 0.1;
 
 /// Explored cells over a map. Each cell is `k x k` map cells, `k = max(1, round(0.1 / res))`,

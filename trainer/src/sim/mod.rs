@@ -1,4 +1,4 @@
-//! The LiDAR exploration simulator of SPEC section 2.
+//! The LiDAR exploration simulator of docs/design.md §1.
 //!
 //! [`World`] holds what is shared per map (grid, ray caster, start cells); [`Env`] is one
 //! robot with Gymnasium-style `reset(seed)` / `step(action)`; [`VecEnv`] steps many in

@@ -1,4 +1,4 @@
-//! The per-step reward (SPEC section 2, the paper's r_ext):
+//! The per-step reward (docs/design.md §2, the paper's r_ext):
 //! `r = 10 dA - 50 [collision] - 5 (1 - d_min / 0.5) [d_min < 0.5] - 0.01`.
 
 /// Weight on newly explored area (per m^2).

@@ -1,4 +1,4 @@
-//! The robot: a disk with unicycle kinematics (SPEC section 2).
+//! The robot: a disk with unicycle kinematics (docs/design.md §1).
 
 /// Position (m) and heading (rad, CCW from +x) in the map frame.
 #[derive(Debug, Clone, Copy, PartialEq, Default, serde::Serialize)]

@@ -3,7 +3,7 @@
 //! stride-1 convolution back to its input channels; sigmoid output.
 //!
 //! Upsample + conv instead of a transposed convolution because candle 0.11's
-//! `conv_transpose1d` has no backward pass (SPEC section 6).
+//! `conv_transpose1d` has no backward pass (docs/design.md §9).
 
 use crate::nn::{conv1d, linear, Conv1d, ConvOps, Linear};
 use candle_core::{Result, Tensor};

@@ -1,4 +1,4 @@
-//! The DREAMer-VXS world model (SPEC section 3): conv encoder, RSSM, decoder, reward and
+//! The DREAMer-VXS world model (docs/design.md §5): conv encoder, RSSM, decoder, reward and
 //! continue heads, with dreamerv3-like verbs (`initial`, `observe`, `imagine`, `loss`) and
 //! recurrent state passed in and out explicitly.
 

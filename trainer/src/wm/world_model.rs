@@ -39,7 +39,7 @@ pub struct Imagined {
     pub actions: Tensor,
 }
 
-/// The DREAMer-VXS world model (SPEC section 3).
+/// The DREAMer-VXS world model (docs/design.md §5).
 #[derive(Clone, Debug)]
 pub struct WorldModel {
     arch: Arch,

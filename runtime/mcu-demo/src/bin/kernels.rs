@@ -90,7 +90,7 @@ fn main() -> ! {
     let mut yf = [0.0f32; ROWS];
     let mut yf2 = [0.0f32; ROWS];
 
-    // faer's matrix-vector product (scalar fallback on the M7), 256 x 290 as in SPEC 6.
+    // faer's matrix-vector product (scalar fallback on the M7), 256 x 290 as in docs/design.md §9.
     {
         use faer::{linalg::matmul::matmul, Accum, ColMut, ColRef, MatRef, Par};
         let a = MatRef::from_row_major_slice(&wf[..], ROWS, COLS_F);
