@@ -4,7 +4,7 @@
 
 use candle_core::{DType, Device, Tensor};
 use candle_nn::{VarBuilder, VarMap};
-use vxs_trainer::agent::{lambda_return, Behaviour};
+use vxs_trainer::agent::{lambda_return, Behaviour, Imitation};
 use vxs_trainer::config::Config;
 use vxs_trainer::nn::he_init;
 use vxs_trainer::rng::{normal, seeded};
@@ -55,17 +55,26 @@ fn setup(slow_critic: bool) -> Setup {
 }
 
 fn setup_with(slow_critic: bool, conv_op: &str) -> Setup {
+    setup_full(slow_critic, conv_op, 0.0)
+}
+
+fn setup_full(slow_critic: bool, conv_op: &str, imitation: f64) -> Setup {
     let dev = Device::Cpu;
     let mut cfg = Config::preset("debug").unwrap();
+    cfg.agent.imitation = imitation;
+    if imitation > 0.0 {
+        // A step size at which a few dozen updates show the pull.
+        cfg.agent.actor_adam.lr = 3e-3;
+    }
     cfg.agent.slow_critic = slow_critic;
-    cfg.world_model.conv_op = conv_op.into();
+    cfg.world_model.conv_op = conv_op.parse().unwrap();
     cfg.agent.horizon = 4;
     let varmap = VarMap::new();
     let vb = VarBuilder::from_varmap(&varmap, DType::F32, &dev);
     let wm = WorldModel::new(&cfg.arch, &cfg.world_model, vb.clone()).unwrap();
     let beh = Behaviour::new(&cfg.arch, &cfg.agent, &varmap, vb)
         .unwrap()
-        .with_ops(vxs_trainer::wm::conv_op(conv_op).unwrap());
+        .with_ops(vxs_trainer::wm::conv_op(cfg.world_model.conv_op));
     let mut rng = seeded(11);
     he_init(&varmap, &mut rng).unwrap();
     beh.after_init().unwrap();
@@ -107,7 +116,7 @@ fn with_grad(varmap: &VarMap, grads: &candle_core::backprop::GradStore) -> Vec<S
 fn gradients_reach_only_where_they_should() {
     for slow in [true, false] {
         let s = setup(slow);
-        let l = s.beh.losses(&s.wm, &s.start, &mut seeded(2)).unwrap();
+        let l = s.beh.losses(&s.wm, &s.start, None, &mut seeded(2)).unwrap();
         assert!(l.terms.values().all(|v| v.is_finite()), "{:?}", l.terms);
 
         // Critic loss: states and targets are stop-gradient, so only critic.* moves.
@@ -190,7 +199,7 @@ fn an_update_changes_only_the_actor_and_the_critics() {
     let before = snapshot(&s.varmap);
     let terms = s
         .beh
-        .update(&s.wm, &s.start, &mut seeded(3))
+        .update(&s.wm, &s.start, None, &mut seeded(3))
         .unwrap()
         .expect("finite update");
     assert!(terms["grad/actor"] > 0.0 && terms["grad/critic"] > 0.0);
@@ -217,7 +226,7 @@ fn an_update_changes_only_the_actor_and_the_critics() {
 fn fast_ops_give_the_plain_behaviour_losses() {
     let run = |op: &str| {
         let s = setup_with(true, op);
-        let l = s.beh.losses(&s.wm, &s.start, &mut seeded(2)).unwrap();
+        let l = s.beh.losses(&s.wm, &s.start, None, &mut seeded(2)).unwrap();
         let grads = l.actor.backward().unwrap();
         let data = s.varmap.data().lock().unwrap();
         let mut g: Vec<(String, Vec<f32>)> = data
@@ -253,4 +262,52 @@ fn fast_ops_give_the_plain_behaviour_losses() {
             "{name}: max gradient difference {max} (scale {scale})"
         );
     }
+}
+
+#[test]
+fn the_imitation_term_pulls_the_actor_toward_its_targets() {
+    let target = Tensor::new(&[[0.6f32, -0.4]; 6], &Device::Cpu).unwrap();
+    let imitation = |s: &Setup| Imitation {
+        states: s.start.clone(),
+        target: target.clone(),
+    };
+    let mse = |s: &Setup| -> f32 {
+        let mode = s.beh.actor.mode(&s.start.feat().unwrap()).unwrap();
+        (mode - &target)
+            .unwrap()
+            .sqr()
+            .unwrap()
+            .mean_all()
+            .unwrap()
+            .to_scalar()
+            .unwrap()
+    };
+    // Off: no term, and the target changes nothing.
+    let s = setup_full(true, "fast", 0.0);
+    let im = imitation(&s);
+    let l = s
+        .beh
+        .losses(&s.wm, &s.start, Some(&im), &mut seeded(2))
+        .unwrap();
+    assert!(!l.terms.contains_key("loss/imitation"));
+    // On: the term is the mean squared distance of the mode, and updates shrink it.
+    let mut s = setup_full(true, "fast", 10.0);
+    let im = imitation(&s);
+    let before = mse(&s);
+    let l = s
+        .beh
+        .losses(&s.wm, &s.start, Some(&im), &mut seeded(2))
+        .unwrap();
+    let term = l.terms["loss/imitation"] as f32;
+    assert!((term - before).abs() < 1e-5, "{term} vs {before}");
+    for k in 0..40 {
+        s.beh
+            .update(&s.wm, &s.start, Some(&im), &mut seeded(100 + k))
+            .unwrap();
+    }
+    let after = mse(&s);
+    assert!(
+        after < 0.25 * before,
+        "imitation did not pull the actor: {before} -> {after}"
+    );
 }

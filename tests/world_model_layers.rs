@@ -189,7 +189,7 @@ fn encoder_decoder_shapes_and_gradients() -> Result<()> {
     let arch = Arch::TINY;
     let vm = VarMap::new();
     let vb = VarBuilder::from_varmap(&vm, DType::F64, &Device::Cpu);
-    let op = vxs_trainer::wm::conv_op("plain")?;
+    let op = vxs_trainer::wm::conv_op(vxs_trainer::config::ConvOp::Plain);
     let enc = Encoder::new(&arch, op, vb.pp("enc"))?;
     let dec = Decoder::new(&arch, op, vb.pp("dec"))?;
     he_init(&vm, &mut seeded(2))?;

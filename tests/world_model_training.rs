@@ -273,7 +273,7 @@ fn observe_imagine_and_curiosity_shapes() {
 fn fast_conv_op_trains_like_plain() {
     let run = |op: &str| {
         let mut c = debug_config(5);
-        c.world_model.conv_op = op.into();
+        c.world_model.conv_op = op.parse().unwrap();
         let mut t = WmTrainer::new(c, &Device::Cpu).unwrap();
         let mut room = SyntheticRoom::new(t.config.arch, 6.0, 4.0);
         room.max_steps = 30;

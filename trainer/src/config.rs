@@ -45,7 +45,7 @@ pub enum ConfigError {
     Value(String),
 }
 
-/// World-model loss and ablation settings (SPEC section 3).
+/// World-model loss and ablation settings (docs/design.md §5).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct WorldModelConfig {
@@ -63,14 +63,14 @@ pub struct WorldModelConfig {
     /// paper-size model starts with KLs of 1e3 nats, and with `linear` the reward head chases
     /// targets of hundreds per step until the world model diverges (docs/agent.md); `log1p`
     /// keeps the bonus within a few units of the extrinsic reward while keeping its order.
-    pub curiosity_scale: String,
+    pub curiosity_scale: CuriosityScale,
     /// Ablation "deterministic model (no z)": z is the mean, std fixed at 1.
     pub deterministic: bool,
     /// Ablation "no recurrent state (no h)": h_t = MLP(z_{t-1}, a_{t-1}) instead of the GRU.
     pub no_recurrent: bool,
     /// Implementation of the circular convolution: `fast` (faer-backed CustomOp, the
     /// default) or `plain` (candle ops, the reference; about 2x slower).
-    pub conv_op: String,
+    pub conv_op: ConvOp,
     /// Optimiser of the world model (paper: lr 3e-4, clip 100).
     pub adam: AdamConfig,
 }
@@ -83,11 +83,44 @@ impl Default for WorldModelConfig {
             lambda_r: 1.0,
             lambda_d: 1.0,
             curiosity_alpha: 0.5,
-            curiosity_scale: "linear".into(),
+            curiosity_scale: CuriosityScale::Linear,
             deterministic: false,
             no_recurrent: false,
-            conv_op: "fast".into(),
+            conv_op: ConvOp::Fast,
             adam: AdamConfig::default(),
+        }
+    }
+}
+
+/// The curiosity bonus's `f` (`world_model.curiosity_scale`).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum CuriosityScale {
+    /// `f(k) = k` (the paper).
+    #[default]
+    Linear,
+    /// `f(k) = ln(1 + k)`.
+    Log1p,
+}
+
+/// Implementation of the world model's hot ops (`world_model.conv_op`).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum ConvOp {
+    /// candle ops: the reference.
+    Plain,
+    /// faer-backed custom ops with hand-written backward passes (docs/training-speed.md).
+    #[default]
+    Fast,
+}
+
+impl std::str::FromStr for ConvOp {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, String> {
+        match s {
+            "plain" => Ok(Self::Plain),
+            "fast" => Ok(Self::Fast),
+            other => Err(format!("unknown conv_op `{other}` (known: plain, fast)")),
         }
     }
 }
@@ -285,7 +318,7 @@ impl Default for Td3Config {
 }
 
 /// Behaviour learning (actor-critic in imagination) and the agent's training loop
-/// (paper Algorithm 1, SPEC section 3). docs/agent.md explains every switch.
+/// (paper Algorithm 1, docs/design.md §6). docs/agent.md explains every switch.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct AgentConfig {
@@ -341,6 +374,14 @@ pub struct AgentConfig {
     /// most 0.05 m, so the clamp only cuts the jumps when the nearest frontier changes.
     /// Needs `arch.inputs = "scan_map"`. 0: off.
     pub frontier_shaping: f64,
+    /// Weight `beta` of the imitation term added to the actor loss: `beta * mean((tanh(mean)
+    /// - a*)^2)` over the posterior states of replayed steps, with `a*` the scripted map
+    /// follower's command for that step's observation (normalised; the follower sees only
+    /// the network's input, so the target is what the follower would do in the learner's own
+    /// states, as in DAgger). The imagined-return objective still shapes the actor; this
+    /// term gives it the follower's way out of a room from the first updates on.
+    /// Needs `arch.inputs = "scan_map"`. 0: off.
+    pub imitation: f64,
 }
 
 impl Default for AgentConfig {
@@ -371,6 +412,7 @@ impl Default for AgentConfig {
             eval_episodes: 5,
             keep_best: true,
             frontier_shaping: 0.0,
+            imitation: 0.0,
         }
     }
 }
@@ -485,6 +527,13 @@ impl Config {
                 "agent.frontier_shaping needs arch.inputs = \"scan_map\" (the robot's map)",
             );
         }
+        let b = self.agent.imitation;
+        if !b.is_finite() || b < 0.0 {
+            return bad("agent.imitation must be finite and >= 0");
+        }
+        if b > 0.0 && !self.arch.inputs.needs_pose() {
+            return bad("agent.imitation needs arch.inputs = \"scan_map\" (the robot's map)");
+        }
         let w = &self.world_model;
         let finite_nonneg = [
             w.beta,
@@ -499,9 +548,6 @@ impl Config {
         }
         if !(w.adam.lr.is_finite() && w.adam.lr > 0.0) {
             return bad("world_model.adam.lr must be > 0");
-        }
-        if !matches!(w.curiosity_scale.as_str(), "linear" | "log1p") {
-            return bad("world_model.curiosity_scale must be \"linear\" or \"log1p\"");
         }
         let t = &self.train;
         if t.batch == 0 || t.seq_len == 0 || t.envs == 0 || t.train_every == 0 {
@@ -582,6 +628,30 @@ mod tests {
     }
 
     #[test]
+    fn closed_choices_are_enums_and_a_typo_lists_the_valid_values() {
+        let c = Config::resolve("quick", &[]).unwrap();
+        assert_eq!(c.world_model.curiosity_scale, CuriosityScale::Log1p);
+        assert_eq!(c.world_model.conv_op, ConvOp::Fast);
+        for (text, valid) in [
+            (
+                "[world_model]\ncuriosity_scale = \"log2\"\n",
+                ["linear", "log1p"],
+            ),
+            ("[world_model]\nconv_op = \"fastest\"\n", ["plain", "fast"]),
+        ] {
+            let err = Config::resolve("quick", &[("t", text)])
+                .unwrap_err()
+                .to_string();
+            assert!(valid.iter().all(|v| err.contains(v)), "{err}");
+        }
+        assert_eq!("plain".parse::<ConvOp>(), Ok(ConvOp::Plain));
+        assert!("Fast"
+            .parse::<ConvOp>()
+            .unwrap_err()
+            .contains("plain, fast"));
+    }
+
+    #[test]
     fn explorer_reads_the_map_and_frontier_shaping_needs_it() {
         let e = Config::preset("explorer").unwrap();
         assert_eq!(e.arch.inputs, vxs_runtime::Inputs::ScanMap);
@@ -596,6 +666,17 @@ mod tests {
             .to_string();
         assert!(err.contains("scan_map"), "{err}");
         let bad = "[agent]\nfrontier_shaping = -1.0\n";
+        assert!(Config::resolve("explorer", &[("t", bad)]).is_err());
+        let imitate = "[agent]\nimitation = 1.0\n";
+        assert!(Config::resolve("explorer", &[("t", imitate)]).is_ok());
+        let err = Config::resolve("quick", &[("t", imitate)])
+            .unwrap_err()
+            .to_string();
+        assert!(
+            err.contains("imitation") && err.contains("scan_map"),
+            "{err}"
+        );
+        let bad = "[agent]\nimitation = -0.5\n";
         assert!(Config::resolve("explorer", &[("t", bad)]).is_err());
         let typo = "[arch]\ninputs = \"scan_mapp\"\n";
         let err = Config::resolve("explorer", &[("t", typo)])

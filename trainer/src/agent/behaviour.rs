@@ -1,4 +1,4 @@
-//! Behaviour learning in imagination (SPEC section 3, Dreamer v1 with the stability switches
+//! Behaviour learning in imagination (docs/design.md §6, Dreamer v1 with the stability switches
 //! of docs/agent.md): roll the prior forward H steps from posterior start states with actions
 //! from the actor, score the rollout with the predicted rewards, continue probabilities and
 //! values, and fit the critic to the lambda-returns while the actor climbs them by
@@ -66,6 +66,15 @@ pub struct BehaviourLosses {
     pub terms: BTreeMap<String, f64>,
     /// The return range (95th - 5th percentile) of this batch, for the scale EMA.
     pub return_range: f64,
+}
+
+/// States and targets of the imitation term (`agent.imitation`).
+#[derive(Clone, Debug)]
+pub struct Imitation {
+    /// Model states `[N]` the actor's mode is evaluated at.
+    pub states: RssmState,
+    /// The normalised commands `[N, action]` it is pulled toward.
+    pub target: Tensor,
 }
 
 /// Actor, critic, the slow critic and their optimisers.
@@ -162,11 +171,14 @@ impl Behaviour {
     }
 
     /// Imagines `horizon` steps from `start [N]` (gradients cut at the start) and builds both
-    /// losses; nothing is updated.
+    /// losses; nothing is updated. `imitation`, when given, adds the term that pulls the
+    /// actor's mode at its states toward its commands with weight `agent.imitation` (the map
+    /// follower's, see [`AgentConfig::imitation`]).
     pub fn losses(
         &self,
         wm: &WorldModel,
         start: &RssmState,
+        imitation: Option<&Imitation>,
         rng: &mut Rng,
     ) -> Result<BehaviourLosses> {
         let cfg = &self.cfg;
@@ -225,7 +237,16 @@ impl Behaviour {
         let entropy = log_prob.neg()?;
         let objective = ((&weight * &ret)?.mean_all()? / scale)?;
         let ent_term = (&weight * &entropy)?.mean_all()?;
-        let actor = ((objective.neg()? - (&ent_term * cfg.entropy)?)?).clone();
+        let mut actor = (objective.neg()? - (&ent_term * cfg.entropy)?)?;
+        let imitation = match imitation {
+            Some(im) if cfg.imitation > 0.0 => {
+                let mode = self.actor.mode(&im.states.feat()?.detach())?;
+                let mse = (mode - &im.target)?.sqr()?.mean_all()?;
+                actor = (actor + (&mse * cfg.imitation)?)?;
+                Some(mse)
+            }
+            _ => None,
+        };
 
         let v = self.critic.forward(&feat.narrow(0, 0, hor)?.detach())?;
         let err = (v - ret.detach())?;
@@ -235,6 +256,9 @@ impl Behaviour {
         let s = |t: &Tensor| -> Result<f64> { Ok(t.to_scalar::<f32>()? as f64) };
         terms.insert("loss/actor".into(), s(&actor)?);
         terms.insert("loss/critic".into(), s(&critic)?);
+        if let Some(m) = &imitation {
+            terms.insert("loss/imitation".into(), s(m)?);
+        }
         terms.insert("behaviour/return".into(), s(&ret.mean_all()?)?);
         terms.insert("behaviour/return_range".into(), return_range);
         terms.insert("behaviour/imag_reward".into(), s(&reward.mean_all()?)?);
@@ -259,9 +283,10 @@ impl Behaviour {
         &mut self,
         wm: &WorldModel,
         start: &RssmState,
+        imitation: Option<&Imitation>,
         rng: &mut Rng,
     ) -> Result<Option<BTreeMap<String, f64>>> {
-        let l = self.losses(wm, start, rng)?;
+        let l = self.losses(wm, start, imitation, rng)?;
         let (ta, tc) = (l.terms["loss/actor"], l.terms["loss/critic"]);
         if !ta.is_finite() || !tc.is_finite() || !l.return_range.is_finite() {
             return Ok(None);

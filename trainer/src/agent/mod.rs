@@ -1,4 +1,4 @@
-//! The DREAMer-VXS agent (SPEC section 3): the tanh-Gaussian actor and the critic, both MLPs
+//! The DREAMer-VXS agent (docs/design.md §6): the tanh-Gaussian actor and the critic, both MLPs
 //! on the model state `s = [h; z]`, behaviour learning in imagination, acting in the
 //! simulator, and the paper's Algorithm-1 training loop.
 
@@ -11,7 +11,7 @@ pub mod imagination_quality;
 pub mod train;
 
 pub use actor::{Actor, ActorSample};
-pub use behaviour::{lambda_return, Behaviour, BehaviourLosses};
+pub use behaviour::{lambda_return, Behaviour, BehaviourLosses, Imitation};
 pub use collect::{evaluate, ActMode, Collector, Runner};
 pub use critic::Critic;
 pub use train::{AgentTrainer, Progress};

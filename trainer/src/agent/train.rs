@@ -8,7 +8,7 @@
 //! environment restarts from a seed derived from the step count, in the uninterrupted run
 //! and in the resumed one alike.
 
-use super::behaviour::Behaviour;
+use super::behaviour::{Behaviour, Imitation};
 use super::collect::{evaluate, ActMode, Collector};
 use crate::checkpoint::{Checkpoint, CheckpointMeta, Counters, SaveRequest};
 use crate::config::Config;
@@ -19,11 +19,12 @@ use crate::rng::{seeded, Rng};
 use crate::sim::{episode_seed, EnvConfig, MapPool};
 use crate::wm::train::is_wm;
 use crate::wm::{RssmState, TrainError, UpdateReport, WmTrainer, WorldModel};
-use candle_core::{DType, Device};
+use candle_core::{DType, Device, Tensor};
 use candle_nn::{VarBuilder, VarMap};
 use std::collections::{BTreeMap, VecDeque};
 use std::io::Write;
 use std::path::Path;
+use vxs_runtime::Arch;
 
 /// Seed of the evaluation episodes of a run with master seed `seed` (never a training seed:
 /// training episodes come from [`collection_seed`]).
@@ -86,11 +87,21 @@ pub fn posterior_starts(
     batch: crate::wm::Batch,
     rng: &mut Rng,
 ) -> candle_core::Result<RssmState> {
+    posterior_states(model, &batch, Some(rng))
+}
+
+/// The posterior states of every step of `batch`, `[B * T]`, gradients cut: z sampled with
+/// `rng`, or the posterior means (what the robot's step computes) without one.
+pub fn posterior_states(
+    model: &WorldModel,
+    batch: &crate::wm::Batch,
+    rng: Option<&mut Rng>,
+) -> candle_core::Result<RssmState> {
     let b = crate::wm::Batch {
-        is_first: model.reset_mask(&batch)?,
-        ..batch
+        is_first: model.reset_mask(batch)?,
+        ..batch.clone()
     };
-    let obs = model.observe(&model.initial(b.batch())?, &b, Some(rng))?;
+    let obs = model.observe(&model.initial(b.batch())?, &b, rng)?;
     Ok(RssmState {
         h: obs.h.flatten(0, 1)?,
         z: obs.z.flatten(0, 1)?,
@@ -98,12 +109,25 @@ pub fn posterior_starts(
     .detach())
 }
 
+/// The map follower's normalised command for every observation of `obs [B, T, obs_len]`,
+/// `[B * T, action]` in the order of [`posterior_starts`] (`AgentConfig::imitation`).
+pub fn follower_targets(obs: &Tensor, arch: &Arch) -> candle_core::Result<Tensor> {
+    let (b, t, len) = obs.dims3()?;
+    let flat: Vec<f32> = obs.flatten_all()?.to_vec1()?;
+    let mut out = Vec::with_capacity(b * t * 2);
+    for row in flat.chunks_exact(len.max(1)) {
+        let cmd = crate::policy::map_follower::command_from_observation(row, arch.max_range);
+        out.extend(crate::wm::normalise_action(cmd, arch));
+    }
+    Tensor::from_vec(out, (b * t, 2), obs.device())
+}
+
 fn build(config: &Config, device: &Device) -> Result<(VarMap, WorldModel, Behaviour), TrainError> {
     let varmap = VarMap::new();
     let vb = VarBuilder::from_varmap(&varmap, DType::F32, device);
     let model = WorldModel::new(&config.arch, &config.world_model, vb.clone())?;
     let behaviour = Behaviour::new(&config.arch, &config.agent, &varmap, vb)?
-        .with_ops(crate::wm::conv_op(&config.world_model.conv_op)?);
+        .with_ops(crate::wm::conv_op(config.world_model.conv_op));
     Ok((varmap, model, behaviour))
 }
 
@@ -196,8 +220,10 @@ impl AgentTrainer {
         a.expl_noise + (a.expl_noise_min - a.expl_noise) * t
     }
 
-    /// Imagination start states: posterior samples over a replayed batch, `[B * T]`.
-    fn starts(&mut self) -> Result<RssmState, TrainError> {
+    /// Imagination start states: posterior samples over a replayed batch, `[B * T]`, and,
+    /// when `agent.imitation` is on, the same steps' posterior-mean states (as the robot
+    /// computes them) with the map follower's normalised command for each step's observation.
+    fn starts(&mut self) -> Result<(RssmState, Option<Imitation>), TrainError> {
         let c = &self.wm.config;
         let b = match c.agent.imag_batch {
             0 => c.train.batch,
@@ -210,7 +236,16 @@ impl AgentTrainer {
             &mut self.wm.rng,
             self.wm.model.device(),
         )?;
-        Ok(posterior_starts(&self.wm.model, batch, &mut self.wm.rng)?)
+        let imitation = if c.agent.imitation > 0.0 {
+            Some(Imitation {
+                states: posterior_states(&self.wm.model, &batch, None)?,
+                target: follower_targets(&batch.obs, &c.arch)?,
+            })
+        } else {
+            None
+        };
+        let start = posterior_starts(&self.wm.model, batch, &mut self.wm.rng)?;
+        Ok((start, imitation))
     }
 
     /// One training round: `updates_per_train` world-model updates, then
@@ -249,11 +284,13 @@ impl AgentTrainer {
         let t1 = std::time::Instant::now();
         let mut skipped = 0u64;
         for _ in 0..self.wm.config.agent.behaviour_updates {
-            let start = self.starts()?;
-            match self
-                .behaviour
-                .update(&self.wm.model, &start, &mut self.wm.rng)?
-            {
+            let (start, imitation) = self.starts()?;
+            match self.behaviour.update(
+                &self.wm.model,
+                &start,
+                imitation.as_ref(),
+                &mut self.wm.rng,
+            )? {
                 Some(t) => add(&t),
                 None => skipped += 1,
             }

@@ -75,7 +75,7 @@ fn build(
     rng: &mut Rng,
 ) -> Result<(VarMap, Box<dyn Agent>), TrainError> {
     let varmap = VarMap::new();
-    let ops = conv_op(&config.world_model.conv_op)?;
+    let ops = conv_op(config.world_model.conv_op);
     let agent: Box<dyn Agent> = match algo {
         Algo::Sac => Box::new(Sac::new(&config.arch, &config.sac, ops, &varmap, rng)?),
         Algo::Td3 => Box::new(Td3::new(&config.arch, &config.td3, ops, &varmap, rng)?),

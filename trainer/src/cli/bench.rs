@@ -103,7 +103,7 @@ impl WmBench {
     /// The `preset`'s model with `world_model.conv_op = conv_op`, batches of `batch x len`.
     pub fn new(preset: &str, conv_op: &str, batch: usize, len: usize) -> Result<Self, String> {
         let mut cfg = bench_config(preset, batch, len)?;
-        cfg.world_model.conv_op = conv_op.into();
+        cfg.world_model.conv_op = conv_op.parse()?;
         let mut trainer = WmTrainer::new(cfg, &Device::Cpu).map_err(|e| e.to_string())?;
         add_synthetic(&mut trainer, len)?;
         Ok(Self {
@@ -209,7 +209,7 @@ pub fn time_behaviour_updates(
     for k in 0..=reps {
         let t0 = Instant::now();
         t.behaviour
-            .update(&t.wm.model, &start, &mut rng)
+            .update(&t.wm.model, &start, None, &mut rng)
             .map_err(s)?
             .ok_or("behaviour update was not finite")?;
         if k > 0 {
@@ -235,7 +235,7 @@ pub fn time_behaviour_phases(
         let t0 = Instant::now();
         let l = t
             .behaviour
-            .losses(&t.wm.model, &start, &mut rng)
+            .losses(&t.wm.model, &start, None, &mut rng)
             .map_err(s)?;
         let t1 = Instant::now();
         l.actor.backward().map_err(s)?;

@@ -43,7 +43,7 @@ impl BaselinePolicy {
         let arch = ck.meta.arch;
         let varmap = VarMap::new();
         let vb = VarBuilder::from_varmap(&varmap, DType::F32, &Device::Cpu).pp(algo.name());
-        let ops = conv_op(&ck.config.world_model.conv_op).map_err(failed)?;
+        let ops = conv_op(ck.config.world_model.conv_op);
         let enc = Encoder::new(&arch, ops, vb.pp("enc")).map_err(failed)?;
         let head = match algo {
             Algo::Sac => {

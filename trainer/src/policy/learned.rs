@@ -71,7 +71,7 @@ impl LearnedPolicy {
         let vb = VarBuilder::from_varmap(&varmap, DType::F32, &dev);
         let arch = ck.meta.arch;
         let wm = WorldModel::new(&arch, &ck.config.world_model, vb.clone()).map_err(failed)?;
-        let ops = crate::wm::conv_op(&ck.config.world_model.conv_op).map_err(failed)?;
+        let ops = crate::wm::conv_op(ck.config.world_model.conv_op);
         let actor = Actor::new(&arch, vb.pp("actor"))
             .map_err(failed)?
             .with_ops(ops);

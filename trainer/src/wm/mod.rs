@@ -20,6 +20,7 @@ pub use rssm::{Latent, Observed, Rssm, RssmState};
 pub use train::{TrainError, TransitionSource, UpdateReport, WmTrainer};
 pub use world_model::{Imagined, LossOutput, WorldModel, WM_PREFIXES};
 
+use crate::config::ConvOp;
 use crate::nn::ConvOps;
 use candle_core::{Result, Tensor};
 
@@ -27,19 +28,18 @@ fn elu_fast(x: &Tensor) -> Result<Tensor> {
     crate::ops::elu::elu(x, 1.0)
 }
 
-/// The world model's hot ops named by `WorldModelConfig::conv_op`.
-pub fn conv_op(name: &str) -> Result<ConvOps> {
-    match name {
-        "plain" => Ok(ConvOps::PLAIN),
+/// The world model's hot ops chosen by `WorldModelConfig::conv_op`.
+pub fn conv_op(op: ConvOp) -> ConvOps {
+    match op {
+        ConvOp::Plain => ConvOps::PLAIN,
         // faer-backed CustomOps with hand-written backward (docs/training-speed.md).
-        "fast" => Ok(ConvOps {
+        ConvOp::Fast => ConvOps {
             conv: crate::ops::conv1d::conv1d_circular,
             upsample_conv: crate::ops::conv1d::upsample_conv1d_circular,
             elu: elu_fast,
             gru_gates: crate::ops::gru::gru_gates,
             linear: crate::ops::linear::linear,
             linear_elu: crate::ops::linear::linear_elu,
-        }),
-        other => candle_core::bail!("unknown conv_op `{other}` (known: plain, fast)"),
+        },
     }
 }

@@ -5,7 +5,7 @@ use super::decoder::Decoder;
 use super::dist::{bce_with_logits, gaussian_kl};
 use super::encoder::Encoder;
 use super::rssm::{Observed, Rssm, RssmState};
-use crate::config::WorldModelConfig;
+use crate::config::{CuriosityScale, WorldModelConfig};
 use crate::nn::{he_init, mlp, Mlp};
 use crate::rng::Rng;
 use candle_core::{DType, Device, Result, Tensor, D};
@@ -58,7 +58,7 @@ impl WorldModel {
     pub fn new(arch: &Arch, cfg: &WorldModelConfig, vb: VarBuilder) -> Result<Self> {
         arch.validate()
             .map_err(|e| candle_core::Error::msg(format!("invalid arch: {e:?}")))?;
-        let ops = super::conv_op(&cfg.conv_op)?;
+        let ops = super::conv_op(cfg.conv_op);
         let (hh, hl) = (arch.head_hidden as usize, arch.head_layers as usize);
         Ok(Self {
             arch: *arch,
@@ -239,9 +239,9 @@ impl WorldModel {
     /// The curiosity bonus `alpha * f(KL)` for per-step KLs (`f` from `curiosity_scale`).
     pub fn intrinsic_reward(&self, kl: &Tensor) -> Result<Tensor> {
         let alpha = self.cfg.curiosity_alpha;
-        match self.cfg.curiosity_scale.as_str() {
-            "log1p" => kl.affine(1.0, 1.0)?.log()? * alpha,
-            _ => kl * alpha,
+        match self.cfg.curiosity_scale {
+            CuriosityScale::Log1p => kl.affine(1.0, 1.0)?.log()? * alpha,
+            CuriosityScale::Linear => kl * alpha,
         }
     }
 
