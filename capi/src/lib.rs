@@ -192,7 +192,7 @@ const MAGIC: usize = 0x5658_5331; // "VXS1"
 const HEADER: usize = size_of::<vxs_policy>().next_multiple_of(16);
 
 const _: () = assert!(align_of::<vxs_policy>() <= VXS_WORKSPACE_ALIGN);
-const _: () = assert!(HEADER % align_of::<f32>() == 0);
+const _: () = assert!(HEADER.is_multiple_of(align_of::<f32>()));
 const _: () = assert!(size_of::<vxs_status>() == 4);
 
 const STATUS_STR: [(vxs_status, &CStr); 25] = [
@@ -301,7 +301,7 @@ fn status_of(e: Error) -> vxs_status {
 }
 
 fn aligned<T>(p: *const T) -> bool {
-    (p as usize) % align_of::<T>() == 0
+    (p as usize).is_multiple_of(align_of::<T>())
 }
 
 /// Do `[a, a + a_len)` and `[b, b + b_len)` share a byte?
@@ -318,7 +318,7 @@ unsafe fn model_slice<'a>(model: *const u8, len: usize) -> Result<&'a [u8], vxs_
     if model.is_null() {
         return Err(VXS_ERR_NULL);
     }
-    if (model as usize) % VXS_MODEL_ALIGN != 0 {
+    if !(model as usize).is_multiple_of(VXS_MODEL_ALIGN) {
         return Err(VXS_ERR_MODEL_MISALIGNED);
     }
     if len > isize::MAX as usize {
@@ -449,7 +449,7 @@ unsafe fn init(
         return Err(VXS_ERR_NULL);
     }
     let base = workspace.cast::<u8>();
-    if (base as usize) % VXS_WORKSPACE_ALIGN != 0 {
+    if !(base as usize).is_multiple_of(VXS_WORKSPACE_ALIGN) {
         return Err(VXS_ERR_WORKSPACE_MISALIGNED);
     }
     if workspace_bytes < need {

@@ -28,8 +28,8 @@ fn workspace_bytes(model: &[u8]) -> Result<usize, vxs_status> {
 }
 
 fn init(model: &[u8], ws: *mut u8, ws_bytes: usize) -> Result<*mut vxs_policy, vxs_status> {
-    let mut p = 1usize as *mut vxs_policy; // must be overwritten
-                                           // SAFETY: valid pointers; `ws` points at `ws_bytes` writable bytes.
+    let mut p = std::ptr::dangling_mut::<vxs_policy>(); // must be overwritten
+                                                        // SAFETY: valid pointers; `ws` points at `ws_bytes` writable bytes.
     let s = unsafe { vxs_policy_init(model.as_ptr(), model.len(), ws.cast(), ws_bytes, &mut p) };
     if s == VXS_OK {
         assert!(!p.is_null());
@@ -402,7 +402,7 @@ fn arguments_inside_the_workspace_and_foreign_policies() {
     // SAFETY: `need / 2` rounded down to 16 is inside the workspace (the runtime's f32 region); these
     // pointers are only compared, never dereferenced, by the library.
     unsafe {
-        let inside = base.add(need / 2 & !15);
+        let inside = base.add((need / 2) & !15);
         let mut a = vxs_action { v: 1.0, w: 1.0 };
         assert_eq!(
             vxs_policy_step(p, &scan, &POSE, inside.cast()),

@@ -64,7 +64,8 @@ pub struct Scan {
 }
 
 pub fn make_scan(t: u32, rng: &mut Rng) -> Scan {
-    let n = if t % 2 == 0 { 720 } else { 500 };
+    let even = t.is_multiple_of(2);
+    let n = if even { 720 } else { 500 };
     let ranges = (0..n)
         .map(|i| {
             let mut r = 0.2f32 + 6.0f32 * rng.next_unit();
@@ -80,15 +81,14 @@ pub fn make_scan(t: u32, rng: &mut Rng) -> Scan {
             r
         })
         .collect();
-    let even = t % 2 == 0;
     Scan {
         ranges,
-        #[allow(clippy::approx_constant)]
-        angle_min: if even { -3.141_592_65_f32 } else { 3.0 },
+        // step.c's -3.14159265f is the float nearest pi.
+        angle_min: if even { -std::f32::consts::PI } else { 3.0 },
         angle_increment: if even {
-            0.008_726_646_26_f32
+            0.008_726_646_f32
         } else {
-            -0.012_566_370_6_f32
+            -0.012_566_371_f32
         },
         range_min: 0.1,
         range_max: 6.0,
