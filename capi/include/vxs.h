@@ -141,7 +141,7 @@ typedef enum vxs_status {
   VXS_ERR_NON_FINITE_OUTPUT = 22,
   /**
    * The policy pointer does not point at a policy made by `vxs_policy_init` (for example a
-   * workspace that was never initialised, or was overwritten).
+   * workspace that was never initialised, was overwritten, or was copied elsewhere).
    */
   VXS_ERR_BAD_POLICY = 23,
   /**

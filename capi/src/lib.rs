@@ -111,7 +111,7 @@ pub enum vxs_status {
     /// the recurrent state was reset, the next step starts a new episode.
     VXS_ERR_NON_FINITE_OUTPUT = 22,
     /// The policy pointer does not point at a policy made by `vxs_policy_init` (for example a
-    /// workspace that was never initialised, or was overwritten).
+    /// workspace that was never initialised, was overwritten, or was copied elsewhere).
     VXS_ERR_BAD_POLICY = 23,
     /// An error this version of the library has no specific status for (a bug: please
     /// report it).
@@ -498,8 +498,16 @@ unsafe fn policy_mut<'a>(p: *mut vxs_policy) -> Result<&'a mut vxs_policy, vxs_s
     if !aligned(p) {
         return Err(VXS_ERR_MISALIGNED_POINTER);
     }
-    // SAFETY: non-NULL, aligned, readable per the contract; `magic` is a plain integer.
-    if unsafe { ptr::addr_of!((*p).magic).read() } != MAGIC {
+    // SAFETY: non-NULL, aligned, readable per the contract; `magic` and `ws_start` are
+    // plain integers.
+    let (magic, start) = unsafe {
+        (
+            ptr::addr_of!((*p).magic).read(),
+            ptr::addr_of!((*p).ws_start).read(),
+        )
+    };
+    // A policy copied or moved to another address still points into its old workspace.
+    if magic != MAGIC || start != p as usize {
         return Err(VXS_ERR_BAD_POLICY);
     }
     // SAFETY: the magic is only written after both fields are initialised.

@@ -447,6 +447,14 @@ fn arguments_inside_the_workspace_and_foreign_policies() {
         );
         assert_eq!((a.v, a.w), (0.0, 0.0));
         vxs_policy_reset(fake);
+        // A copy of a live policy's workspace is not a policy (its pointers lead back).
+        let mut copy = buffer(need);
+        std::ptr::copy_nonoverlapping(base, copy.as_mut_ptr().cast::<u8>(), need);
+        let moved = copy.as_mut_ptr().cast::<vxs_policy>();
+        assert_eq!(
+            vxs_policy_step(moved, &scan, &POSE, &mut a),
+            VXS_ERR_BAD_POLICY
+        );
         let odd_policy = zeros.as_mut_ptr().cast::<u8>().add(4).cast::<vxs_policy>();
         assert_eq!(
             vxs_policy_step(odd_policy, &scan, &POSE, &mut a),

@@ -28,3 +28,27 @@ fn header_is_up_to_date() {
          VXS_BLESS=1 cargo test -p vxs-capi --test header\nand commit the result"
     );
 }
+
+#[test]
+fn python_binding_knows_every_status() {
+    let dir = Path::new(env!("CARGO_MANIFEST_DIR"));
+    let header = std::fs::read_to_string(dir.join("include/vxs.h")).unwrap();
+    let python = std::fs::read_to_string(dir.join("python/vxs.py")).unwrap();
+    let mut n = 0;
+    for line in header.lines() {
+        let line = line.trim();
+        let Some((name, value)) = line.trim_end_matches(',').split_once(" = ") else {
+            continue;
+        };
+        if !name.starts_with("VXS_") || name == "VXS_STATUS_MAX" {
+            continue;
+        }
+        let entry = format!("\"{name}\": {value},");
+        assert!(
+            python.contains(&entry),
+            "python/vxs.py's STATUS lacks {entry}"
+        );
+        n += 1;
+    }
+    assert!(n >= 20, "found only {n} statuses in vxs.h");
+}
