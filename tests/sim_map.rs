@@ -88,8 +88,11 @@ fn bad_files_give_errors_naming_the_file_and_the_problem() {
     let e = err_of(&d, YAML, Some(b"P5\n4 4\n255\n\xfe\xfe"));
     assert!(e.contains("m.pgm") && e.contains("truncated"), "{e}");
 
-    let e = err_of(&d, YAML, Some(b"P6\n1 1\n255\n\xfe\xfe\xfe"));
-    assert!(e.contains("m.pgm") && e.contains("not a PGM"), "{e}");
+    let e = err_of(&d, YAML, Some(b"P7\n1 1\n255\n\xfe"));
+    assert!(
+        e.contains("m.pgm") && e.contains("expected PGM P2/P5, PPM P3/P6 or PNG"),
+        "{e}"
+    );
 
     let e = err_of(
         &d,

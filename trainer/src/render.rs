@@ -27,6 +27,8 @@ pub struct EpisodeTrace {
     pub collision: bool,
     /// Moving obstacles at the end of the episode.
     pub obstacles: Vec<Circle>,
+    /// The step from which the policy had nothing left to do ([`crate::policy::Policy::finished_at`]).
+    pub finished_at: Option<usize>,
 }
 
 use crate::figure::{Canvas, PALETTE};

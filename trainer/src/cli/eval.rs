@@ -6,7 +6,7 @@ use std::path::PathBuf;
 use clap::Args;
 use indicatif::{ProgressBar, ProgressStyle};
 
-use super::{CliError, EnvArgs, PoolArgs};
+use super::{CliError, EnvArgs, HygieneArgs, PoolArgs};
 use crate::metrics::{EpisodeMetrics, EpisodeRecorder, Summary};
 use crate::policy::{policy_from_spec, Policy, PolicyContext};
 use crate::render::{render_png, EpisodeTrace};
@@ -37,6 +37,44 @@ pub struct EvalArgs {
     /// Directory for metrics.json and trajectories.png (nothing is written without it).
     #[arg(long, value_name = "DIR")]
     pub out: Option<PathBuf>,
+    /// Evaluate on every map of a suite, one table row per map, instead of one map:
+    /// `real-maps` (the SLAM maps in trainer/maps/real/) or `paper` (simple, complex, maze,
+    /// dynamic). With --out: DIR/MAP/metrics.json, DIR/MAP/trajectories.png, DIR/suite.json.
+    #[arg(long, value_name = "SUITE", conflicts_with_all = ["map", "env", "generated", "maps"])]
+    pub suite: Option<Suite>,
+    /// Clean-up of --map / suite maps.
+    #[command(flatten)]
+    pub hygiene: HygieneArgs,
+}
+
+/// The evaluation suites of `vxs eval --suite`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum Suite {
+    /// The maps made by SLAM on real robots, shipped in trainer/maps/real/.
+    RealMaps,
+    /// The four built-in maps of the paper.
+    Paper,
+}
+
+/// Where the real-maps suite lives (the trainer crate's `maps/real/`).
+pub const REAL_MAPS_DIR: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/maps/real");
+
+/// The map files (`*.yaml`, sorted) of the real-maps suite.
+pub fn real_map_files() -> Result<Vec<PathBuf>, CliError> {
+    let dir = std::path::Path::new(REAL_MAPS_DIR);
+    let io = |source| CliError::Io {
+        path: dir.to_path_buf(),
+        source,
+    };
+    let mut out = vec![];
+    for e in std::fs::read_dir(dir).map_err(io)? {
+        let f = e.map_err(io)?.path();
+        if f.extension().is_some_and(|x| x == "yaml") {
+            out.push(f);
+        }
+    }
+    out.sort();
+    Ok(out)
 }
 
 /// Runs one episode of `policy` in `env` from `seed`.
@@ -59,6 +97,7 @@ pub fn run_episode(
         obs = s.obs;
         if s.terminated || s.truncated {
             trace.collision = s.info.collision;
+            trace.finished_at = policy.finished_at();
             trace.obstacles = env.obstacles().to_vec();
             return Ok((rec.metrics(), trace));
         }
@@ -135,12 +174,160 @@ fn write_json(
     Ok(path)
 }
 
+/// One map's episodes: metrics, explored counts per cell, traces.
+fn run_map(
+    env: &mut Env,
+    policy: &mut dyn Policy,
+    a: &EvalArgs,
+    label: &str,
+) -> Result<(Summary, Vec<u32>, Vec<EpisodeTrace>), CliError> {
+    let n = a.episodes as usize;
+    let bar = ProgressBar::new(n as u64).with_style(
+        ProgressStyle::with_template("{msg} [{bar:30}] {pos}/{len} episodes, eta {eta}")
+            .expect("static template")
+            .progress_chars("=> "),
+    );
+    bar.set_message(format!("{} on {label}", policy.name()));
+    let cells = env.explored().explored().len();
+    let mut counts = vec![0u32; cells];
+    let mut episodes = Vec::with_capacity(n);
+    let mut traces = Vec::with_capacity(n);
+    for i in 0..n {
+        let (m, t) = run_episode(env, policy, a.seed.wrapping_add(i as u64))?;
+        for (c, e) in counts.iter_mut().zip(env.explored().explored()) {
+            *c += *e as u32;
+        }
+        episodes.push(m);
+        traces.push(t);
+        bar.inc(1);
+    }
+    bar.finish_and_clear();
+    Ok((Summary::new(episodes), counts, traces))
+}
+
+/// "policy had nothing left to do in N of M episodes (from step S on average)", if any.
+fn finished_note(name: &str, traces: &[EpisodeTrace]) -> Option<String> {
+    let steps: Vec<usize> = traces.iter().filter_map(|t| t.finished_at).collect();
+    if steps.is_empty() {
+        return None;
+    }
+    let mean = steps.iter().sum::<usize>() as f64 / steps.len() as f64;
+    Some(format!(
+        "{name}: no reachable frontier left in {} of {} episodes (from step {mean:.0} on average)",
+        steps.len(),
+        traces.len()
+    ))
+}
+
+/// `vxs eval --suite`: every map of the suite, one row each.
+fn run_suite(a: &EvalArgs, suite: Suite) -> Result<(), CliError> {
+    let hygiene = a.hygiene.hygiene();
+    let maps: Vec<(String, EnvArgs)> = match suite {
+        Suite::RealMaps => real_map_files()?
+            .into_iter()
+            .map(|f| {
+                let name = f
+                    .file_stem()
+                    .map(|s| s.to_string_lossy().into_owned())
+                    .unwrap_or_default();
+                let mut e = a.env.clone();
+                e.map = Some(f);
+                (name, e)
+            })
+            .collect(),
+        Suite::Paper => crate::sim::BuiltinEnv::ALL
+            .into_iter()
+            .map(|b| {
+                let mut e = a.env.clone();
+                e.env = b;
+                e.map = None;
+                (b.name().to_string(), e)
+            })
+            .collect(),
+    };
+    if maps.is_empty() {
+        return Err(CliError::Io {
+            path: REAL_MAPS_DIR.into(),
+            source: std::io::Error::new(std::io::ErrorKind::NotFound, "no *.yaml map files"),
+        });
+    }
+    let mut policy = policy_from_spec(&a.policy)?;
+    println!(
+        "{} on suite {:?}, {} episodes per map\n",
+        policy.name(),
+        suite,
+        a.episodes
+    );
+    println!(
+        "| map | size (m) | cells | resolution (m) | coverage | path length (m) | collision rate | return | s / episode |\n|---|---|---|---|---|---|---|---|---|"
+    );
+    let mut rows = serde_json::Map::new();
+    let mut notes = vec![];
+    for (name, e) in &maps {
+        let mut env = e.build_with(&hygiene)?;
+        let t0 = std::time::Instant::now();
+        let (summary, counts, traces) = run_map(&mut env, policy.as_mut(), a, name)?;
+        let secs = t0.elapsed().as_secs_f64() / a.episodes as f64;
+        let m = env.map();
+        let res = m.resolution();
+        println!(
+            "| {name} | {:.1} x {:.1} | {} x {} | {res} | {:.3} | {:.1} | {:.2} | {:.1} | {secs:.2} |",
+            m.width() as f64 * res,
+            m.height() as f64 * res,
+            m.width(),
+            m.height(),
+            summary.mean.coverage,
+            summary.mean.path_length_m,
+            summary.mean.collision,
+            summary.mean.ret,
+        );
+        if let Some(note) = finished_note(&format!("{} on {name}", policy.name()), &traces) {
+            notes.push(note);
+        }
+        if let Some(dir) = &a.out {
+            let sub = dir.join(name);
+            write_json(&sub, "metrics.json", &summary)?;
+            render_png(
+                &sub.join("trajectories.png"),
+                env.map(),
+                env.explored(),
+                &counts,
+                traces.len(),
+                &traces,
+            )?;
+        }
+        rows.insert(
+            name.clone(),
+            serde_json::json!({
+                "width_cells": m.width(),
+                "height_cells": m.height(),
+                "resolution": res,
+                "mean": summary.mean,
+                "ci95": summary.ci95,
+                "seconds_per_episode": secs,
+                "finished_at": traces.iter().map(|t| t.finished_at).collect::<Vec<_>>(),
+            }),
+        );
+    }
+    for n in &notes {
+        println!("{n}");
+    }
+    if let Some(dir) = &a.out {
+        let path = write_json(dir, "suite.json", &rows)?;
+        println!("\nwrote {}", path.display());
+    }
+    Ok(())
+}
+
 /// Runs `vxs eval`.
 pub fn run(a: &EvalArgs) -> Result<(), CliError> {
+    if let Some(suite) = a.suite {
+        return run_suite(a, suite);
+    }
     if let Some(spec) = a.pool.spec() {
         return run_pool(a, &spec);
     }
-    let mut env = a.env.build()?;
+    let mut env = a.env.build_with(&a.hygiene.hygiene())?;
     let mut policy = policy_from_spec(&a.policy)?;
     let n = a.episodes as usize;
     let bar = ProgressBar::new(n as u64).with_style(
@@ -168,6 +355,9 @@ pub fn run(a: &EvalArgs) -> Result<(), CliError> {
         "{}",
         summary.markdown(&format!("{} on {}", policy.name(), a.env.label()))
     );
+    if let Some(note) = finished_note(&policy.name(), &traces) {
+        println!("{note}");
+    }
     if let Some(dir) = &a.out {
         let path = write_json(dir, "metrics.json", &summary)?;
         let png = dir.join("trajectories.png");

@@ -114,6 +114,35 @@ pub struct EnvArgs {
     pub odom_drift: f64,
 }
 
+/// Clean-up of a user's SLAM map (`--map`, `--suite real-maps`); the defaults change nothing.
+/// See `docs/simulator.md`, "Maps from SLAM".
+#[derive(Debug, Clone, Copy, Default, Args)]
+pub struct HygieneArgs {
+    /// Remove speckle: blobs of at most N occupied (or unknown) cells surrounded by free
+    /// space become free (0 = off).
+    #[arg(long, value_name = "N", default_value_t = 0)]
+    pub despeckle: usize,
+    /// What unknown (grey) cells are: obstacle (default, as map_server), free, or enclosed
+    /// (free where the unknown region does not reach the image border).
+    #[arg(long, value_enum, value_name = "AS", default_value_t = crate::sim::UnknownAs::Obstacle)]
+    pub unknown: crate::sim::UnknownAs,
+    /// Where episodes start: any cell with 0.5 m clearance (default), or largest (only in
+    /// the largest region the robot disk can drive in).
+    #[arg(long, value_enum, value_name = "REGION", default_value_t = crate::sim::StartRegion::Any)]
+    pub start_region: crate::sim::StartRegion,
+}
+
+impl HygieneArgs {
+    /// The map hygiene these flags ask for.
+    pub fn hygiene(&self) -> crate::sim::MapHygiene {
+        crate::sim::MapHygiene {
+            despeckle: self.despeckle,
+            unknown: self.unknown,
+            start_region: self.start_region,
+        }
+    }
+}
+
 impl EnvArgs {
     /// A built-in env with no perturbation, as `vxs eval --env ENV --max-steps STEPS` with
     /// no other flags builds it.
@@ -139,8 +168,14 @@ impl EnvArgs {
     }
     /// Loads the map and builds one environment.
     pub fn build(&self) -> Result<Env, CliError> {
+        self.build_with(&crate::sim::MapHygiene::default())
+    }
+
+    /// [`EnvArgs::build`] with map hygiene applied to a `--map` file (built-in maps are
+    /// used as they are).
+    pub fn build_with(&self, hygiene: &crate::sim::MapHygiene) -> Result<Env, CliError> {
         let map = match &self.map {
-            Some(p) => OccupancyMap::load(p)?,
+            Some(p) => OccupancyMap::load_with(p, hygiene)?,
             None => self.env.load_map()?,
         };
         let cfg = self.env_config();

@@ -5,7 +5,7 @@ use std::path::PathBuf;
 use clap::Args;
 
 use super::eval::run_episode;
-use super::{CliError, EnvArgs};
+use super::{CliError, EnvArgs, HygieneArgs};
 use crate::metrics::Summary;
 use crate::policy::policy_from_spec;
 use crate::render::render_png;
@@ -25,11 +25,14 @@ pub struct RenderArgs {
     /// Output PNG.
     #[arg(long, default_value = "episode.png", value_name = "FILE.png")]
     pub out: PathBuf,
+    /// Clean-up of a --map file.
+    #[command(flatten)]
+    pub hygiene: HygieneArgs,
 }
 
 /// Runs `vxs render`.
 pub fn run(a: &RenderArgs) -> Result<(), CliError> {
-    let mut env = a.env.build()?;
+    let mut env = a.env.build_with(&a.hygiene.hygiene())?;
     let mut policy = policy_from_spec(&a.policy)?;
     let (m, t) = run_episode(&mut env, policy.as_mut(), a.seed)?;
     let counts: Vec<u32> = env

@@ -7,11 +7,18 @@
 //! frontier; pure pursuit follows the path within the robot's limits, yielding to moving
 //! obstacles (privileged: their positions come from the context). Goals reached
 //! without the frontier clearing are blacklisted, so the planner cannot get stuck on them.
+//!
+//! Built for SLAM maps as well as drawn ones: path cells need the robot radius plus a margin
+//! of clearance at their centre (isolated speckle beside the path does not block it), the
+//! speed check looks only at the corridor the robot sweeps, and the planner runs on the
+//! 0.1 m explored grid whatever the map's resolution. When no frontier is left, or none is
+//! reachable, the explorer turns in place (its 360-degree scan sees nothing new) until the
+//! episode ends, and [`Policy::finished_at`] reports the step this started.
 
 use std::cmp::Ordering;
 use std::collections::{BinaryHeap, VecDeque};
 
-use super::{min_range, Policy, PolicyContext, PolicyError};
+use super::{free_ahead, free_towards, Policy, PolicyContext, PolicyError};
 use crate::sim::robot::wrap_angle;
 use crate::sim::{ExploredGrid, Scan, World};
 
@@ -22,11 +29,18 @@ pub struct FrontierExplorer {
     pub replan_every: usize,
     /// Smallest frontier group (cells) worth visiting.
     pub min_frontier: usize,
-    /// Clearance (m) a cell needs to be on a path.
+    /// Clearance (m) below which path cells cost more (up to 4x next to this value, 7x at
+    /// `hard_clearance`): paths keep to the middle of corridors.
     pub min_clearance: f32,
+    /// Clearance (m) from a cell centre to the nearest blocked cell's edge needed to be on
+    /// a path at all: the robot radius and 2 cm, so the robot passes through doors as
+    /// narrow as 0.64 m and between isolated speckle obstacles.
+    pub hard_clearance: f32,
     /// Pure-pursuit look-ahead (m).
     pub lookahead: f64,
     cell_clear: Vec<f32>,
+    /// `hard_clearance` as a centre-to-centre clearance (plus half a map cell).
+    hard_centre: f32,
     cache_key: (usize, usize, usize),
     blacklist: Vec<bool>,
     path: Vec<[f64; 2]>,
@@ -37,6 +51,7 @@ pub struct FrontierExplorer {
     dist: Vec<f32>,
     parent: Vec<u32>,
     goal_mask: Vec<bool>,
+    exhausted_at: Option<usize>,
 }
 
 impl Default for FrontierExplorer {
@@ -45,8 +60,10 @@ impl Default for FrontierExplorer {
             replan_every: 10,
             min_frontier: 4,
             min_clearance: 0.4,
+            hard_clearance: 0.32,
             lookahead: 0.5,
             cell_clear: Vec::new(),
+            hard_centre: 0.0,
             cache_key: (0, 0, 0),
             blacklist: Vec::new(),
             path: Vec::new(),
@@ -57,6 +74,7 @@ impl Default for FrontierExplorer {
             dist: Vec::new(),
             parent: Vec::new(),
             goal_mask: Vec::new(),
+            exhausted_at: None,
         }
     }
 }
@@ -76,7 +94,8 @@ impl PartialOrd for Node {
 }
 
 impl FrontierExplorer {
-    /// Per explored cell: the smallest map clearance of its sub-cells.
+    /// Per explored cell: the map clearance at its centre (the smallest over the one, two
+    /// or four map cells nearest the centre).
     fn ensure_cache(&mut self, world: &World, e: &ExploredGrid) {
         let key = (world as *const World as usize, e.width(), e.height());
         if key == self.cache_key {
@@ -88,8 +107,8 @@ impl FrontierExplorer {
         for (cy, row) in cc.chunks_mut(e.width()).enumerate() {
             for (cx, c) in row.iter_mut().enumerate() {
                 let mut m = f32::INFINITY;
-                for iy in cy * k..(cy + 1) * k {
-                    for ix in cx * k..(cx + 1) * k {
+                for iy in cy * k + (k - 1) / 2..=cy * k + k / 2 {
+                    for ix in cx * k + (k - 1) / 2..=cx * k + k / 2 {
                         let v = if ix < map.width() && iy < map.height() {
                             world.clearance()[iy * map.width() + ix]
                         } else {
@@ -102,6 +121,7 @@ impl FrontierExplorer {
             }
         }
         self.cell_clear = cc;
+        self.hard_centre = self.hard_clearance + 0.5 * map.resolution() as f32;
         self.cache_key = key;
         self.blacklist = vec![false; e.width() * e.height()];
     }
@@ -177,8 +197,10 @@ impl FrontierExplorer {
         any
     }
 
+    /// Seen, and the robot fits at its centre with the margin (speckle inside the cell
+    /// does not matter as long as it is `hard_clearance` away from the centre).
     fn traversable(&self, e: &ExploredGrid, i: usize) -> bool {
-        Self::known_free(e, i) && self.cell_clear[i] >= self.min_clearance
+        e.explored()[i] && self.cell_clear[i] >= self.hard_centre
     }
 
     /// Blacklists frontier cells within `r` cells of cell `c`.
@@ -261,9 +283,14 @@ impl FrontierExplorer {
                 } else {
                     cell
                 };
-                // Prefer the middle of corridors: up to 4x cost next to walls.
-                let near = (1.0 - (self.cell_clear[j] - self.min_clearance) / 0.5).clamp(0.0, 1.0);
-                let nd = d + len * (1.0 + 3.0 * near);
+                // Prefer the middle of corridors: up to 4x cost at `min_clearance`, 7x at
+                // `hard_clearance`.
+                let c = self.cell_clear[j];
+                let near = (1.0 - (c - self.min_clearance) / 0.5).clamp(0.0, 1.0);
+                let tight = ((self.min_clearance - c)
+                    / (self.min_clearance - self.hard_centre).max(1e-3))
+                .clamp(0.0, 1.0);
+                let nd = d + len * (1.0 + 3.0 * near + 3.0 * tight);
                 if nd < self.dist[j] {
                     self.dist[j] = nd;
                     self.parent[j] = i as u32;
@@ -288,24 +315,46 @@ impl FrontierExplorer {
         {
             self.path_idx = j;
         }
+        // Free straight travel before the robot (plus 2 cm) touches a return.
+        let radius = ctx.robot.radius + 0.02;
+        let gap = free_ahead(obs, radius);
+        // Close to obstacles, aim at a nearer path point: the straight line to a far one
+        // cuts the corner the path goes round.
+        let look = if gap < 0.3 {
+            self.lookahead * 0.5
+        } else {
+            self.lookahead
+        };
         let target = self.path[self.path_idx..]
             .iter()
             .copied()
-            .find(|q| d(*q) >= self.lookahead)
+            .find(|q| d(*q) >= look)
             .unwrap_or(*self.path.last().expect("path not empty"));
-        let alpha = wrap_angle((target[1] - p.y).atan2(target[0] - p.x) - p.theta);
+        let mut alpha = wrap_angle((target[1] - p.y).atan2(target[0] - p.x) - p.theta);
+        // Squeezed against an obstacle the path passes (pure pursuit drifts off the path):
+        // steer for the free heading nearest the target's bearing.
+        let want = alpha.to_degrees().round() as i32;
+        if free_towards(obs, radius, want) < 0.1 {
+            if let Some(h) = (1..=18)
+                .flat_map(|k| [want - 5 * k, want + 5 * k])
+                .find(|h| free_towards(obs, radius, *h) >= 0.2)
+            {
+                alpha = wrap_angle((h as f64).to_radians());
+            }
+        }
         let w = (2.0 * alpha).clamp(-ctx.robot.w_max, ctx.robot.w_max);
         let mut v = if alpha.abs() > 0.8 {
             0.0
         } else {
             ctx.robot.v_max * alpha.cos()
         };
-        let front = min_range(obs, -30, 30) as f64;
-        if front < 0.45 {
-            v = 0.0;
-        } else if front < 0.8 {
+        // Never drive into what the scan shows in the swept corridor (one step of travel
+        // plus 2 cm to spare), and slow down when it is near.
+        v = v.min(((gap - 0.02) / ctx.robot.dt).max(0.0));
+        if gap < 0.35 {
             v = v.min(0.15);
         }
+        let front = gap + radius;
         // Moving obstacles do not give way: wait and turn from one closing in ahead,
         // drive on at full speed from one behind (they are slower than the robot).
         let mut w = w;
@@ -340,6 +389,10 @@ impl Policy for FrontierExplorer {
         self.goal = None;
         self.since_plan = 0;
         self.progress = ([f64::NAN; 2], 0);
+        self.exhausted_at = None;
+    }
+    fn finished_at(&self) -> Option<usize> {
+        self.exhausted_at
     }
     fn act(&mut self, obs: &Scan, ctx: &PolicyContext<'_>) -> Result<[f32; 2], PolicyError> {
         let e = ctx.explored;
@@ -375,8 +428,10 @@ impl Policy for FrontierExplorer {
             let any = self.frontiers(e);
             if !any || !self.plan(e, start) {
                 // Nothing left to explore (or reachable): turn in place and look around.
+                self.exhausted_at.get_or_insert(ctx.step);
                 return Ok([0.0, 0.5]);
             }
+            self.exhausted_at = None;
             if self.path.is_empty() {
                 return Ok([0.0, 0.5]);
             }

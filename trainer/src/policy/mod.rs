@@ -75,6 +75,11 @@ pub trait Policy: Send {
     fn reset(&mut self, seed: u64);
     /// The action `[v, w]` for the current scan.
     fn act(&mut self, obs: &Scan, ctx: &PolicyContext<'_>) -> Result<[f32; 2], PolicyError>;
+    /// The step from which the policy has had nothing left to do in this episode (frontier
+    /// exploration: no reachable frontier), if it has come to that. `None` for most policies.
+    fn finished_at(&self) -> Option<usize> {
+        None
+    }
 }
 
 /// Parses `--policy`: `random`, `wall`, `frontier`, `map-follower` (scripted, steers by
@@ -106,4 +111,36 @@ pub fn min_range(obs: &Scan, from: i32, to: i32) -> f32 {
     (from..=to)
         .map(|d| obs[d.rem_euclid(360) as usize])
         .fold(f32::INFINITY, f32::min)
+}
+
+/// How far (m) a disk of radius `radius` can drive straight ahead before it touches a
+/// return of the front half of the scan (|bearing| < 90 degrees); infinite when nothing is
+/// in the corridor it sweeps. Obstacles beside the corridor, such as speckle or the wall the
+/// robot drives along, do not count.
+pub fn free_ahead(obs: &Scan, radius: f64) -> f64 {
+    free_towards(obs, radius, 0)
+}
+
+/// [`free_ahead`] for driving towards bearing `heading` (whole degrees, CCW from the
+/// robot's heading) instead of straight ahead.
+pub fn free_towards(obs: &Scan, radius: f64, heading: i32) -> f64 {
+    let mut best = f64::INFINITY;
+    for d in -89i32..=89 {
+        let r = obs[(heading + d).rem_euclid(360) as usize] as f64;
+        if r >= crate::sim::MAX_RANGE as f64 {
+            continue;
+        }
+        let b = (d as f64).to_radians();
+        let lat = r * b.sin();
+        if lat.abs() < radius {
+            best = best.min(r * b.cos() - (radius * radius - lat * lat).sqrt());
+        }
+    }
+    best.max(0.0)
+}
+
+/// The proximity rule of the random walk and the wall follower: is there a return closer
+/// than 0.5 m of straight driving (robot radius 0.3 m plus 0.02 m)?
+pub fn too_close_ahead(obs: &Scan) -> bool {
+    free_ahead(obs, 0.32) < 0.5 - 0.32
 }

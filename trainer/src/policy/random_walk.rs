@@ -1,10 +1,11 @@
-//! Random walk: cruise with a wandering turn rate; when the front is closer than 1 m, turn
-//! in place towards the more open side for a random while.
+//! Random walk: cruise with a wandering turn rate; when the front is closer than 1 m (or
+//! anything is within 0.5 m in the corridor the robot sweeps), turn in place towards the
+//! more open side for a random while.
 
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
-use super::{min_range, Policy, PolicyContext, PolicyError};
+use super::{min_range, too_close_ahead, Policy, PolicyContext, PolicyError};
 use crate::sim::Scan;
 
 /// The random-walk baseline.
@@ -40,7 +41,13 @@ impl Policy for RandomWalk {
         };
     }
     fn act(&mut self, obs: &Scan, _ctx: &PolicyContext<'_>) -> Result<[f32; 2], PolicyError> {
-        let front = min_range(obs, -30, 30);
+        // Something in the swept corridor within 0.5 m counts as an obstacle ahead, even
+        // outside the +-30 degree cone (a corner or speckle beside the heading).
+        let front = if too_close_ahead(obs) {
+            0.0
+        } else {
+            min_range(obs, -30, 30)
+        };
         if self.turn_steps > 0 {
             self.turn_steps -= 1;
             let left = self.turn_left.unwrap_or(true);

@@ -1,8 +1,9 @@
 //! Right-hand wall follower from the scan alone: keep a wall about 0.7 m on the right,
-//! turn left at obstacles ahead, curve right round a wall's end, and drive straight to find
-//! a wall when none has been seen for a while (arcing forever in open space explores nothing).
+//! turn left at obstacles ahead (also at anything within 0.5 m in the corridor it sweeps),
+//! curve right round a wall's end, and drive straight to find a wall when none has been
+//! seen for a while (arcing forever in open space explores nothing).
 
-use super::{min_range, Policy, PolicyContext, PolicyError};
+use super::{min_range, too_close_ahead, Policy, PolicyContext, PolicyError};
 use crate::sim::Scan;
 
 /// The wall-following baseline.
@@ -36,7 +37,8 @@ impl Policy for WallFollower {
         let front = min_range(obs, -25, 25);
         let front_right = min_range(obs, -60, -25);
         let right = min_range(obs, -110, -60);
-        if front < self.distance + 0.1 || front_right < self.distance * 0.8 {
+        if front < self.distance + 0.1 || front_right < self.distance * 0.8 || too_close_ahead(obs)
+        {
             self.since_wall = 0;
             return Ok([0.0, 1.0]);
         }

@@ -1,12 +1,16 @@
-//! Occupancy grids in ROS `map_server` format (YAML + PGM).
+//! Occupancy grids in ROS `map_server` format (YAML + PGM, PPM or PNG).
 //!
 //! Cells are stored bottom row first (row 0 at `origin.y`), so a cell index maps to world
 //! coordinates without flipping; the PGM's first row is the top of the map, as in ROS.
-//! Unknown cells count as obstacles: the robot may only drive where the map says "free".
+//! Unknown cells count as obstacles by default: the robot may only drive where the map says
+//! "free". [`MapHygiene`] cleans SLAM maps on loading (speckle removal, what unknown cells
+//! are, where episodes may start); its default changes nothing.
 
 use std::path::{Path, PathBuf};
 
-use serde::Deserialize;
+use serde::{Deserialize, Serialize};
+
+use super::map_image::decode;
 
 /// Why a map could not be loaded. Every variant names the file it is about.
 #[derive(Debug, thiserror::Error)]
@@ -27,9 +31,9 @@ pub enum MapError {
         /// What is wrong.
         msg: String,
     },
-    /// The PGM image is malformed.
-    #[error("{path}: invalid PGM image: {msg}")]
-    Pgm {
+    /// The image is malformed or not PGM, PPM or PNG.
+    #[error("{path}: invalid map image: {msg}")]
+    Image {
         /// The image file.
         path: PathBuf,
         /// What is wrong.
@@ -98,6 +102,7 @@ pub struct OccupancyMap {
     origin: [f64; 2],
     blocked: Vec<bool>,
     free_cells: usize,
+    start_region: StartRegion,
 }
 
 impl OccupancyMap {
@@ -144,11 +149,18 @@ impl OccupancyMap {
             origin,
             blocked,
             free_cells,
+            start_region: StartRegion::Any,
         })
     }
 
-    /// Loads a map_server YAML file and the image it points at.
+    /// Loads a map_server YAML file and the image it points at (PGM, PPM or PNG; the path
+    /// is relative to the YAML file unless absolute).
     pub fn load(yaml_path: &Path) -> Result<Self, MapError> {
+        Self::load_with(yaml_path, &MapHygiene::default())
+    }
+
+    /// [`OccupancyMap::load`] with map hygiene applied to the cells.
+    pub fn load_with(yaml_path: &Path, hygiene: &MapHygiene) -> Result<Self, MapError> {
         let text = std::fs::read_to_string(yaml_path).map_err(|source| MapError::Io {
             path: yaml_path.to_path_buf(),
             source,
@@ -164,15 +176,27 @@ impl OccupancyMap {
             path: img_path.clone(),
             source,
         })?;
-        Self::from_parts(&yaml, yaml_path, &bytes, &img_path)
+        Self::from_parts_with(&yaml, yaml_path, &bytes, &img_path, hygiene)
     }
 
-    /// Builds a map from parsed YAML and the PGM bytes (`*_path` only name things in errors).
+    /// Builds a map from parsed YAML and the image bytes (`*_path` only name things in
+    /// errors).
     pub fn from_parts(
         yaml: &MapYaml,
         yaml_path: &Path,
         pgm: &[u8],
         pgm_path: &Path,
+    ) -> Result<Self, MapError> {
+        Self::from_parts_with(yaml, yaml_path, pgm, pgm_path, &MapHygiene::default())
+    }
+
+    /// [`OccupancyMap::from_parts`] with map hygiene applied to the cells.
+    pub fn from_parts_with(
+        yaml: &MapYaml,
+        yaml_path: &Path,
+        pgm: &[u8],
+        pgm_path: &Path,
+        hygiene: &MapHygiene,
     ) -> Result<Self, MapError> {
         let bad = |msg: String| MapError::Invalid {
             path: yaml_path.to_path_buf(),
@@ -201,22 +225,24 @@ impl OccupancyMap {
         if yaml.negate != 0 && yaml.negate != 1 {
             return Err(bad(format!("negate must be 0 or 1, got {}", yaml.negate)));
         }
-        let img = parse_pgm(pgm).map_err(|msg| MapError::Pgm {
+        let img = decode(pgm).map_err(|msg| MapError::Image {
             path: pgm_path.to_path_buf(),
             msg,
         })?;
         let (w, h) = (img.width, img.height);
-        let mut blocked = vec![true; w * h];
+        let mut class = vec![Cell::Unknown; w * h];
         for row in 0..h {
-            // PGM row 0 is the top of the map.
+            // Image row 0 is the top of the map.
             let iy = h - 1 - row;
             for ix in 0..w {
-                let v = img.pixels[row * w + ix];
-                blocked[iy * w + ix] = !pixel_is_free(v, img.maxval, yaml);
+                let i = row * w + ix;
+                class[iy * w + ix] = classify(img.grey[i], img.transparent[i], img.maxval, yaml);
             }
         }
+        hygiene.apply(&mut class, w, h);
+        let blocked = class.iter().map(|c| *c != Cell::Free).collect();
         let name = yaml_path.display().to_string();
-        Self::from_cells(
+        let mut map = Self::from_cells(
             &name,
             w,
             h,
@@ -227,9 +253,19 @@ impl OccupancyMap {
         .map_err(|e| match e {
             MapError::Invalid { msg, .. } => bad(msg),
             other => other,
-        })
+        })?;
+        map.start_region = hygiene.start_region;
+        Ok(map)
     }
 
+    /// Where episodes on this map may start (set by [`MapHygiene::start_region`]).
+    pub fn start_region(&self) -> StartRegion {
+        self.start_region
+    }
+    /// Sets where episodes on this map may start.
+    pub fn set_start_region(&mut self, r: StartRegion) {
+        self.start_region = r;
+    }
     /// Renames the map (built-ins use their short name).
     pub fn set_name(&mut self, name: &str) {
         self.name = name.to_string();
@@ -314,104 +350,38 @@ pub fn parse_yaml(text: &str, path: &Path) -> Result<MapYaml, MapError> {
     })
 }
 
-fn pixel_is_free(v: u16, maxval: u16, y: &MapYaml) -> bool {
+/// What a map cell is before hygiene turns it into free or blocked.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub(crate) enum Cell {
+    Free,
+    Occupied,
+    Unknown,
+}
+
+/// map_server's reading of one pixel (`v` on `0..=maxval`, the mean of its colour channels).
+/// Trinary: free below `free_thresh`, occupied above `occupied_thresh`, else unknown. Scale:
+/// values between the thresholds are partly occupied (not free, not unknown) and transparent
+/// pixels are unknown. Raw: the value is the occupancy in percent (0 free, 100 occupied).
+fn classify(v: f32, transparent: bool, maxval: u16, y: &MapYaml) -> Cell {
     if y.mode == MapMode::Raw {
-        return v == 0;
+        return match v.round() as i64 {
+            0 => Cell::Free,
+            100 => Cell::Occupied,
+            _ => Cell::Unknown,
+        };
     }
     let f = v as f64 / maxval as f64;
     let p = if y.negate == 1 { f } else { 1.0 - f };
-    // free_thresh <= occupied_thresh (checked), so a free pixel is never occupied.
-    p < y.free_thresh
-}
-
-/// A decoded grey image.
-struct Pgm {
-    width: usize,
-    height: usize,
-    maxval: u16,
-    pixels: Vec<u16>,
-}
-
-/// Reads binary (P5) and ASCII (P2) PGM, 8 or 16 bit.
-fn parse_pgm(b: &[u8]) -> Result<Pgm, String> {
-    if b.len() < 2 || b[0] != b'P' || (b[1] != b'5' && b[1] != b'2') {
-        return Err("not a PGM file (expected magic P5 or P2)".into());
-    }
-    let ascii = b[1] == b'2';
-    let mut pos = 2;
-    let mut header = [0usize; 3];
-    for (k, slot) in header.iter_mut().enumerate() {
-        *slot = read_number(b, &mut pos)
-            .ok_or_else(|| format!("bad header: missing {}", ["width", "height", "maxval"][k]))?;
-    }
-    let [width, height, maxval] = header;
-    if width == 0 || height == 0 {
-        return Err(format!("empty image {width}x{height}"));
-    }
-    if maxval == 0 || maxval > 65535 {
-        return Err(format!("maxval {maxval} out of range 1..=65535"));
-    }
-    let n = width
-        .checked_mul(height)
-        .filter(|n| *n < 1 << 28)
-        .ok_or("image too large")?;
-    let mut pixels = Vec::with_capacity(n);
-    if ascii {
-        for i in 0..n {
-            let v = read_number(b, &mut pos)
-                .ok_or_else(|| format!("truncated: {i} of {n} pixels present"))?;
-            if v > maxval {
-                return Err(format!("pixel {i} = {v} exceeds maxval {maxval}"));
-            }
-            pixels.push(v as u16);
-        }
+    if p > y.occupied_thresh {
+        Cell::Occupied
+    } else if p < y.free_thresh && !(transparent && y.mode == MapMode::Scale) {
+        // free_thresh <= occupied_thresh (checked), so a free pixel is never occupied.
+        Cell::Free
+    } else if y.mode == MapMode::Scale && !transparent {
+        Cell::Occupied
     } else {
-        // Exactly one whitespace byte separates the header from the raster.
-        pos += 1;
-        let bpp = if maxval > 255 { 2 } else { 1 };
-        let data = b.get(pos..).unwrap_or(&[]);
-        if data.len() < n * bpp {
-            return Err(format!(
-                "truncated: {} of {} raster bytes present",
-                data.len(),
-                n * bpp
-            ));
-        }
-        for i in 0..n {
-            let v = if bpp == 1 {
-                data[i] as u16
-            } else {
-                u16::from_be_bytes([data[2 * i], data[2 * i + 1]])
-            };
-            pixels.push(v.min(maxval as u16));
-        }
+        Cell::Unknown
     }
-    Ok(Pgm {
-        width,
-        height,
-        maxval: maxval as u16,
-        pixels,
-    })
-}
-
-/// Skips whitespace and `#` comments, then reads a decimal number.
-fn read_number(b: &[u8], pos: &mut usize) -> Option<usize> {
-    loop {
-        match b.get(*pos)? {
-            c if c.is_ascii_whitespace() => *pos += 1,
-            b'#' => {
-                while *b.get(*pos)? != b'\n' {
-                    *pos += 1;
-                }
-            }
-            _ => break,
-        }
-    }
-    let start = *pos;
-    while b.get(*pos).is_some_and(|c| c.is_ascii_digit()) {
-        *pos += 1;
-    }
-    std::str::from_utf8(&b[start..*pos]).ok()?.parse().ok()
 }
 
 /// Encodes blocked cells as a P5 PGM the way `map_saver` does (254 free, 0 occupied).
@@ -435,4 +405,162 @@ pub fn encode_yaml(image: &str, map: &OccupancyMap) -> String {
         "image: {image}\nresolution: {}\norigin: [{:.3}, {:.3}, 0.0]\nnegate: 0\noccupied_thresh: 0.65\nfree_thresh: 0.196\nmode: trinary\n",
         map.resolution, map.origin[0], map.origin[1]
     )
+}
+
+/// What unknown cells (grey in a SLAM map) become.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize, clap::ValueEnum)]
+#[serde(rename_all = "kebab-case")]
+pub enum UnknownAs {
+    /// Blocked, like walls (map_server's and the default reading: drive only where known free).
+    #[default]
+    Obstacle,
+    /// Free: the robot may drive through every unknown cell, also outside the building.
+    Free,
+    /// Free where an unknown region is enclosed (does not reach the image border), such as a
+    /// grey gap inside a room; unknown space reaching the border stays blocked.
+    Enclosed,
+}
+
+/// Where episodes may start.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize, clap::ValueEnum)]
+#[serde(rename_all = "kebab-case")]
+pub enum StartRegion {
+    /// Any cell with the start clearance (the default).
+    #[default]
+    Any,
+    /// Only cells in the largest region the robot can drive in (free space inflated by the
+    /// robot radius, 8-connected): no starts in pockets cut off by speckle or ray artifacts.
+    Largest,
+}
+
+/// Clean-up of a SLAM map on loading. The default changes nothing (the built-in maps and
+/// every map loaded without options read exactly as map_server reads them).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+pub struct MapHygiene {
+    /// Remove speckle: an 8-connected blob of occupied (or unknown) cells of at most this
+    /// many cells whose every neighbour is free becomes free. 0 = off.
+    pub despeckle: usize,
+    /// What unknown cells become.
+    pub unknown: UnknownAs,
+    /// Where episodes may start.
+    pub start_region: StartRegion,
+}
+
+impl MapHygiene {
+    /// Is this the no-op default?
+    pub fn is_default(&self) -> bool {
+        *self == Self::default()
+    }
+
+    /// Applies speckle removal, then the unknown-cell rule, to cells (row 0 = bottom).
+    pub(crate) fn apply(&self, class: &mut [Cell], w: usize, h: usize) {
+        if self.despeckle > 0 {
+            for kind in [Cell::Occupied, Cell::Unknown] {
+                remove_blobs(class, w, h, kind, self.despeckle);
+            }
+        }
+        match self.unknown {
+            UnknownAs::Obstacle => {}
+            UnknownAs::Free => {
+                for c in class.iter_mut().filter(|c| **c == Cell::Unknown) {
+                    *c = Cell::Free;
+                }
+            }
+            UnknownAs::Enclosed => free_enclosed_unknown(class, w, h),
+        }
+    }
+}
+
+/// Offsets of the 8 neighbours.
+const N8: [(isize, isize); 8] = [
+    (1, 0),
+    (-1, 0),
+    (0, 1),
+    (0, -1),
+    (1, 1),
+    (1, -1),
+    (-1, 1),
+    (-1, -1),
+];
+
+/// Turns 8-connected blobs of `kind` with at most `max` cells and only free neighbours
+/// (none on the image border) into free cells.
+fn remove_blobs(class: &mut [Cell], w: usize, h: usize, kind: Cell, max: usize) {
+    let mut seen = vec![false; w * h];
+    let mut blob = Vec::new();
+    let mut stack = Vec::new();
+    for s in 0..w * h {
+        if class[s] != kind || seen[s] {
+            continue;
+        }
+        blob.clear();
+        seen[s] = true;
+        stack.push(s);
+        let mut removable = true;
+        while let Some(i) = stack.pop() {
+            blob.push(i);
+            let (x, y) = ((i % w) as isize, (i / w) as isize);
+            for (dx, dy) in N8 {
+                let (nx, ny) = (x + dx, y + dy);
+                if nx < 0 || ny < 0 || nx >= w as isize || ny >= h as isize {
+                    removable = false;
+                    continue;
+                }
+                let j = ny as usize * w + nx as usize;
+                if class[j] == kind {
+                    if !seen[j] {
+                        seen[j] = true;
+                        stack.push(j);
+                    }
+                } else if class[j] != Cell::Free {
+                    removable = false;
+                }
+            }
+        }
+        if removable && blob.len() <= max {
+            for &i in &blob {
+                class[i] = Cell::Free;
+            }
+        }
+    }
+}
+
+/// Frees the 4-connected unknown regions that do not touch the image border.
+fn free_enclosed_unknown(class: &mut [Cell], w: usize, h: usize) {
+    let mut outside = vec![false; w * h];
+    let mut stack: Vec<usize> = (0..w * h)
+        .filter(|&i| {
+            let (x, y) = (i % w, i / w);
+            (x == 0 || y == 0 || x + 1 == w || y + 1 == h) && class[i] == Cell::Unknown
+        })
+        .collect();
+    for &i in &stack {
+        outside[i] = true;
+    }
+    while let Some(i) = stack.pop() {
+        let (x, y) = (i % w, i / w);
+        let mut visit = |j: usize| {
+            if class[j] == Cell::Unknown && !outside[j] {
+                outside[j] = true;
+                stack.push(j);
+            }
+        };
+        if x > 0 {
+            visit(i - 1);
+        }
+        if x + 1 < w {
+            visit(i + 1);
+        }
+        if y > 0 {
+            visit(i - w);
+        }
+        if y + 1 < h {
+            visit(i + w);
+        }
+    }
+    for (c, o) in class.iter_mut().zip(&outside) {
+        if *c == Cell::Unknown && !o {
+            *c = Cell::Free;
+        }
+    }
 }

@@ -4,7 +4,10 @@ use std::sync::Arc;
 
 use super::explored::ExploredGrid;
 use super::lidar::Lidar;
-use super::map::OccupancyMap;
+use super::map::{OccupancyMap, StartRegion};
+
+/// The robot radius the start region is inflated by (the default robot's).
+const ROBOT_RADIUS: f64 = 0.3;
 
 /// Why a world cannot host the robot.
 #[derive(Debug, thiserror::Error)]
@@ -47,6 +50,16 @@ impl World {
             .filter(|(_, c)| **c as f64 / 1.0824 - slack >= start_clearance)
             .map(|(i, _)| i as u32)
             .collect();
+        let start_cells = match map.start_region() {
+            StartRegion::Any => start_cells,
+            StartRegion::Largest => {
+                let region = largest_region(&map, &clearance, ROBOT_RADIUS);
+                start_cells
+                    .into_iter()
+                    .filter(|&i| region[i as usize])
+                    .collect()
+            }
+        };
         if start_cells.is_empty() {
             return Err(WorldError::NoFreeSpace {
                 map: map.name().to_string(),
@@ -87,6 +100,48 @@ impl World {
     pub fn start_clearance(&self) -> f64 {
         self.start_clearance
     }
+}
+
+/// The largest 8-connected set of cells whose centre is provably at least `r` from anything
+/// blocked (the start cells' bound: chamfer / 1.0824 - res / sqrt(2)).
+fn largest_region(map: &OccupancyMap, clearance: &[f32], r: f64) -> Vec<bool> {
+    let (w, h) = (map.width(), map.height());
+    let slack = map.resolution() * std::f64::consts::FRAC_1_SQRT_2;
+    let ok = |i: usize| clearance[i] as f64 / 1.0824 - slack >= r;
+    let mut label = vec![u32::MAX; w * h];
+    let (mut best, mut best_size) = (u32::MAX, 0usize);
+    let mut stack = Vec::new();
+    let mut next = 0u32;
+    for s in 0..w * h {
+        if !ok(s) || label[s] != u32::MAX {
+            continue;
+        }
+        label[s] = next;
+        stack.push(s);
+        let mut size = 0;
+        while let Some(i) = stack.pop() {
+            size += 1;
+            let (x, y) = ((i % w) as isize, (i / w) as isize);
+            for dy in -1..=1 {
+                for dx in -1..=1 {
+                    let (nx, ny) = (x + dx, y + dy);
+                    if nx < 0 || ny < 0 || nx >= w as isize || ny >= h as isize {
+                        continue;
+                    }
+                    let j = ny as usize * w + nx as usize;
+                    if ok(j) && label[j] == u32::MAX {
+                        label[j] = next;
+                        stack.push(j);
+                    }
+                }
+            }
+        }
+        if size > best_size {
+            (best, best_size) = (next, size);
+        }
+        next += 1;
+    }
+    label.iter().map(|l| *l == best).collect()
 }
 
 /// Two-pass 8-neighbour chamfer distance to the nearest blocked cell (outside = blocked).
