@@ -331,3 +331,49 @@ fn frontier_explores_past_its_start_room_on_a_real_map() {
         "explored {seen:.0} m^2, {first:.0} m^2 at the start"
     );
 }
+
+/// Runs frontier exploration for `steps` steps; returns (path length, finished_at).
+fn frontier_run(map: OccupancyMap, seed: u64, steps: usize) -> (f64, Option<usize>) {
+    let world = Arc::new(World::new(Arc::new(map), START_CLEARANCE).unwrap());
+    let cfg = EnvConfig {
+        max_steps: steps,
+        ..EnvConfig::default()
+    };
+    let mut env = Env::new(world, cfg).unwrap();
+    let mut policy = FrontierExplorer::default();
+    let mut obs = env.reset(seed).unwrap();
+    policy.reset(seed);
+    let (mut path, mut last) = (0.0, [env.pose().x, env.pose().y]);
+    loop {
+        let a = policy.act(&obs, &PolicyContext::from_env(&env)).unwrap();
+        let s = env.step(a).unwrap();
+        assert!(!s.info.collision);
+        let p = [s.info.pose.x, s.info.pose.y];
+        path += (p[0] - last[0]).hypot(p[1] - last[1]);
+        last = p;
+        obs = s.obs;
+        if s.terminated || s.truncated {
+            return (path, policy.finished_at());
+        }
+    }
+}
+
+#[test]
+fn frontier_says_when_speckle_boxes_it_in_and_largest_start_region_avoids_that() {
+    // Seed 12 starts willow-full's robot on open floor ringed by single-cell grey specks
+    // closer than the robot radius: no way out without a collision.
+    let y = real("willow-full.yaml");
+    let (path, done) = frontier_run(OccupancyMap::load(&y).unwrap(), 12, 200);
+    assert!(done.is_some_and(|s| s < 50), "finished_at {done:?}");
+    assert!(path < 1.0, "path {path:.2} m");
+    // Starting only where the robot can drive, the same seed explores.
+    let largest = MapHygiene {
+        start_region: StartRegion::Largest,
+        ..MapHygiene::default()
+    };
+    let (path, done) = frontier_run(OccupancyMap::load_with(&y, &largest).unwrap(), 12, 200);
+    assert!(
+        done.is_none() && path > 5.0,
+        "path {path:.2} m, finished_at {done:?}"
+    );
+}

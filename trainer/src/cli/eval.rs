@@ -252,10 +252,12 @@ fn run_suite(a: &EvalArgs, suite: Suite) -> Result<(), CliError> {
         });
     }
     let mut policy = policy_from_spec(&a.policy)?;
+    let suite_name = clap::ValueEnum::to_possible_value(&suite)
+        .map(|v| v.get_name().to_string())
+        .unwrap_or_default();
     println!(
-        "{} on suite {:?}, {} episodes per map\n",
+        "{} on suite {suite_name}, {} episodes per map\n",
         policy.name(),
-        suite,
         a.episodes
     );
     println!(
