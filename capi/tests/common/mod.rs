@@ -142,8 +142,16 @@ pub fn step_lines(out: &str) -> Vec<String> {
 /// `target/<profile>`, where cargo put libvxs.a and libvxs.so for this test run.
 pub fn lib_dir() -> PathBuf {
     let exe = std::env::current_exe().unwrap();
-    // target/<profile>/deps/<test>-<hash>
-    exe.parent().and_then(Path::parent).unwrap().to_path_buf()
+    // target/<profile>/deps/<test>-<hash>. Cargo builds libvxs.a / libvxs.so into deps/
+    // next to the rlib the test links, but does not always copy them up to
+    // target/<profile>/ (`cargo test --workspace` in this workspace leaves them in deps/
+    // only), so deps/ is looked at first.
+    let deps = exe.parent().unwrap().to_path_buf();
+    if deps.join("libvxs.a").exists() {
+        deps
+    } else {
+        deps.parent().unwrap().to_path_buf()
+    }
 }
 
 /// A scratch directory of this test binary.

@@ -106,7 +106,7 @@ pub fn frontier_bearing(frontier: &[f32]) -> Option<f32> {
         .iter()
         .enumerate()
         .max_by(|a, b| a.1.total_cmp(b.1))?;
-    if !(peak > 0.0) {
+    if !peak.is_finite() || peak <= 0.0 {
         return None;
     }
     let step = std::f32::consts::TAU / n as f32;
@@ -127,7 +127,7 @@ pub fn frontier_bearing(frontier: &[f32]) -> Option<f32> {
 /// (`agent.imitation`) uses it as the target on replayed observations. Inputs of another
 /// length (not three channels) get the turn-on-the-spot command.
 pub fn command_from_observation(obs: &[f32], max_range: f32) -> [f32; 2] {
-    if obs.is_empty() || obs.len() % 3 != 0 {
+    if obs.is_empty() || !obs.len().is_multiple_of(3) {
         return command(&[], None);
     }
     let beams = obs.len() / 3;
