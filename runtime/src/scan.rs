@@ -26,9 +26,14 @@ impl LaserScan<'_> {
     ///
     /// Each bin gets the minimum of its valid returns (`-inf` counts as a return at 0 m);
     /// a bin without any valid return gets `+inf` (no return), which the policy maps to
-    /// the maximum range. Errors when the angles are not finite or `out` is empty.
+    /// the maximum range. Errors when the angles are not finite, the increment is zero (every
+    /// beam at one angle) or `out` is empty.
     pub fn resample(&self, out: &mut [f32]) -> Result<(), Error> {
-        if !self.angle_min.is_finite() || !self.angle_increment.is_finite() || out.is_empty() {
+        if !self.angle_min.is_finite()
+            || !self.angle_increment.is_finite()
+            || self.angle_increment == 0.0
+            || out.is_empty()
+        {
             return Err(Error::BadLaserScan);
         }
         out.fill(f32::INFINITY);

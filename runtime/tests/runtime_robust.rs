@@ -276,6 +276,11 @@ fn laserscan_resampling_follows_rep117() {
         ..s2
     };
     assert_eq!(bad.resample(&mut bins), Err(Error::BadLaserScan));
+    let still = LaserScan {
+        angle_increment: 0.0,
+        ..s2
+    };
+    assert_eq!(still.resample(&mut bins), Err(Error::BadLaserScan));
     let none = LaserScan { ranges: &[], ..s2 };
     none.resample(&mut bins).unwrap();
     assert!(bins.iter().all(|b| b.is_infinite()));
