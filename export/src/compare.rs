@@ -13,9 +13,9 @@ use serde::Serialize;
 use std::fmt::Write as _;
 use std::path::Path;
 use vxs_runtime::Precision;
+use vxs_trainer::checkpoint::checkpoint_dir;
 use vxs_trainer::cli::{CliError, EnvArgs};
 use vxs_trainer::metrics::{mean_ci95, EpisodeRecorder, Summary};
-use vxs_trainer::policy::learned::checkpoint_dir;
 use vxs_trainer::policy::{LearnedPolicy, Policy as _, RuntimePolicy};
 use vxs_trainer::sim::BuiltinEnv;
 

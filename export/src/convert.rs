@@ -7,9 +7,9 @@ use crate::plan::PrecisionPlan;
 use candle_core::{DType, Device};
 use std::path::{Path, PathBuf};
 use vxs_runtime::{tensor_specs, Arch, Heads, ModelWriter};
+use vxs_trainer::checkpoint::checkpoint_dir;
 use vxs_trainer::checkpoint::Checkpoint;
 use vxs_trainer::config::Config;
-use vxs_trainer::policy::learned::checkpoint_dir;
 
 /// Which optional heads go into the file (`--heads`).
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]

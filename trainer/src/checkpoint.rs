@@ -61,6 +61,16 @@ pub enum CheckpointError {
     Candle(#[from] candle_core::Error),
 }
 
+/// The directory holding `checkpoint.json`: `dir` itself or `dir/checkpoint` (a `vxs train`
+/// run directory).
+pub fn checkpoint_dir(dir: &Path) -> PathBuf {
+    if dir.join("checkpoint.json").is_file() {
+        dir.to_path_buf()
+    } else {
+        dir.join("checkpoint")
+    }
+}
+
 /// Progress counters of a run.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
 pub struct Counters {

@@ -76,7 +76,7 @@ pub fn preset_overlay(name: &str) -> Option<&'static str> {
 /// `config.toml` (`off_policy.algo`); `None` for a DREAMer-VXS checkpoint or no checkpoint.
 /// Cheap: reads one small text file.
 pub fn detect(dir: &Path) -> Option<Algo> {
-    let cdir = crate::policy::learned::checkpoint_dir(dir);
+    let cdir = crate::checkpoint::checkpoint_dir(dir);
     let text = std::fs::read_to_string(cdir.join("config.toml")).ok()?;
     let cfg = crate::config::Config::from_toml(&text).ok()?;
     Algo::parse(&cfg.off_policy.algo)

@@ -2,9 +2,10 @@
 //! deterministically (`tanh(mean)` for SAC, `tanh(mu)` for TD3) on one scan at a time. The
 //! critics and targets in the checkpoint are not loaded.
 
-use super::learned::{checkpoint_dir, command, observation, robot_map_for};
+use super::learned::{command, observation, robot_map_for};
 use super::{Policy, PolicyContext, PolicyError};
 use crate::baselines::{detect, Algo, SacActor, Td3Actor};
+use crate::checkpoint::checkpoint_dir;
 use crate::checkpoint::Checkpoint;
 use crate::sim::{Pose, RobotMap, Scan};
 use crate::wm::{conv_op, Encoder};

@@ -6,24 +6,15 @@
 
 use super::{Policy, PolicyContext, PolicyError};
 use crate::agent::Actor;
+use crate::checkpoint::checkpoint_dir;
 use crate::checkpoint::Checkpoint;
 use crate::config::Config;
 use crate::sim::{Pose, RobotMap, Scan};
 use crate::wm::{push_observation, RssmState, WorldModel};
 use candle_core::{DType, Device, Tensor};
 use candle_nn::{VarBuilder, VarMap};
-use std::path::{Path, PathBuf};
+use std::path::Path;
 use vxs_runtime::Arch;
-
-/// The directory holding `checkpoint.json`: `dir` itself or `dir/checkpoint` (a `vxs train`
-/// run directory).
-pub fn checkpoint_dir(dir: &Path) -> PathBuf {
-    if dir.join("checkpoint.json").is_file() {
-        dir.to_path_buf()
-    } else {
-        dir.join("checkpoint")
-    }
-}
 
 /// What one deterministic step computed (for comparisons against the runtime).
 #[derive(Clone, Debug)]
