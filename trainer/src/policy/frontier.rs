@@ -253,16 +253,7 @@ impl FrontierExplorer {
                 }
             }
             let (cx, cy) = ((i % w) as isize, (i / w) as isize);
-            for (dx, dy) in [
-                (1, 0),
-                (-1, 0),
-                (0, 1),
-                (0, -1),
-                (1, 1),
-                (1, -1),
-                (-1, 1),
-                (-1, -1),
-            ] {
+            for (dx, dy) in crate::sim::map::N8 {
                 let (x, y) = (cx + dx, cy + dy);
                 if x < 0 || y < 0 || x >= w as isize || y >= h as isize {
                     continue;

@@ -471,8 +471,8 @@ impl MapHygiene {
     }
 }
 
-/// Offsets of the 8 neighbours.
-const N8: [(isize, isize); 8] = [
+/// Offsets `(dx, dy)` of a grid cell's 8 neighbours, the 4 straight ones first.
+pub(crate) const N8: [(isize, isize); 8] = [
     (1, 0),
     (-1, 0),
     (0, 1),
