@@ -1,4 +1,4 @@
-//! The experiment runner's plan and tables (`vxs experiment`, issue 7, docs/results.md):
+//! The experiment runner's plan and tables (`vxs experiment`, docs/results.md):
 //! which agents each suite trains and evaluates, how test episodes and seeds aggregate into
 //! mean ± 95% CI cells, the markdown tables of the paper's layout, and the learning curves of
 //! the efficiency suite read from the runs' `log.jsonl`.
