@@ -87,21 +87,27 @@ pub fn posterior_starts(
     batch: crate::wm::Batch,
     rng: &mut Rng,
 ) -> candle_core::Result<RssmState> {
-    posterior_states(model, &batch, Some(rng))
+    let embed = model.encode(&batch.obs)?;
+    posterior_states(model, &batch, &embed, Some(rng))
 }
 
 /// The posterior states of every step of `batch`, `[B * T]`, gradients cut: z sampled with
-/// `rng`, or the posterior means (what the robot's step computes) without one.
+/// `rng`, or the posterior means (what the robot's step computes) without one. `embed` is
+/// `model.encode(&batch.obs)`, so a caller that needs both kinds encodes once.
 pub fn posterior_states(
     model: &WorldModel,
     batch: &crate::wm::Batch,
+    embed: &Tensor,
     rng: Option<&mut Rng>,
 ) -> candle_core::Result<RssmState> {
-    let b = crate::wm::Batch {
-        is_first: model.reset_mask(batch)?,
-        ..batch.clone()
-    };
-    let obs = model.observe(&model.initial(b.batch())?, &b, rng)?;
+    let reset = model.reset_mask(batch)?;
+    let obs = model.rssm().observe(
+        &model.initial(batch.batch())?,
+        embed,
+        &batch.prev_action,
+        &reset,
+        rng,
+    )?;
     Ok(RssmState {
         h: obs.h.flatten(0, 1)?,
         z: obs.z.flatten(0, 1)?,
@@ -236,15 +242,17 @@ impl AgentTrainer {
             &mut self.wm.rng,
             self.wm.model.device(),
         )?;
+        let model = &self.wm.model;
+        let embed = model.encode(&batch.obs)?;
         let imitation = if c.agent.imitation > 0.0 {
             Some(Imitation {
-                states: posterior_states(&self.wm.model, &batch, None)?,
+                states: posterior_states(model, &batch, &embed, None)?,
                 target: follower_targets(&batch.obs, &c.arch)?,
             })
         } else {
             None
         };
-        let start = posterior_starts(&self.wm.model, batch, &mut self.wm.rng)?;
+        let start = posterior_states(model, &batch, &embed, Some(&mut self.wm.rng))?;
         Ok((start, imitation))
     }
 
