@@ -116,12 +116,11 @@ pub enum ConvOp {
 
 impl std::str::FromStr for ConvOp {
     type Err = String;
+    /// The spelling of the config file (serde's names), for command-line flags.
     fn from_str(s: &str) -> Result<Self, String> {
-        match s {
-            "plain" => Ok(Self::Plain),
-            "fast" => Ok(Self::Fast),
-            other => Err(format!("unknown conv_op `{other}` (known: plain, fast)")),
-        }
+        use serde::de::{value::StrDeserializer, IntoDeserializer};
+        let d: StrDeserializer<'_, serde::de::value::Error> = s.into_deserializer();
+        Self::deserialize(d).map_err(|e| format!("conv_op: {e}"))
     }
 }
 
@@ -645,10 +644,11 @@ mod tests {
             assert!(valid.iter().all(|v| err.contains(v)), "{err}");
         }
         assert_eq!("plain".parse::<ConvOp>(), Ok(ConvOp::Plain));
-        assert!("Fast"
-            .parse::<ConvOp>()
-            .unwrap_err()
-            .contains("plain, fast"));
+        let err = "Fast".parse::<ConvOp>().unwrap_err();
+        assert!(
+            err.contains("conv_op") && err.contains("`plain` or `fast`"),
+            "{err}"
+        );
     }
 
     #[test]
