@@ -4,7 +4,7 @@
 
 use candle_core::{DType, Device, Tensor};
 use candle_nn::{VarBuilder, VarMap};
-use vxs_trainer::agent::{lambda_return, Behaviour, Imitation};
+use vxs_trainer::agent::{lambda_return, shield_imagined, Behaviour, Imitation};
 use vxs_trainer::config::Config;
 use vxs_trainer::nn::he_init;
 use vxs_trainer::rng::{normal, seeded};
@@ -310,4 +310,41 @@ fn the_imitation_term_pulls_the_actor_toward_its_targets() {
         after < 0.25 * before,
         "imitation did not pull the actor: {before} -> {after}"
     );
+}
+
+#[test]
+fn imagined_actions_get_the_shield_cap_of_the_decoded_scan() {
+    let s = setup_full(true, "fast", 0.0);
+    let arch = *s.wm.arch();
+    let feat = s.start.feat().unwrap();
+    let n = feat.dim(0).unwrap();
+    // Full speed ahead and a slow one, each with a turn.
+    let mut rows = vec![];
+    for i in 0..n {
+        rows.extend([if i % 2 == 0 { 1.0f32 } else { -0.9 }, 0.3]);
+    }
+    let action = Tensor::from_vec(rows.clone(), (n, 2), &Device::Cpu).unwrap();
+    let got: Vec<Vec<f32>> = shield_imagined(&s.wm, &feat, &action)
+        .unwrap()
+        .to_vec2()
+        .unwrap();
+    let decoded: Vec<Vec<f32>> = s.wm.decode(&feat).unwrap().to_vec2().unwrap();
+    let mut capped = 0;
+    for (i, (g, d)) in got.iter().zip(&decoded).enumerate() {
+        let want = vxs_runtime::shield::apply(&d[..arch.beams as usize], [rows[2 * i], 0.3], &arch);
+        assert_eq!(g[..], want[..], "row {i}");
+        capped += usize::from(g[0] < rows[2 * i]);
+    }
+    // The decoded scans of random states are short enough somewhere ahead to cap some rows.
+    assert!(capped > 0, "no row was capped: {got:?}");
+    // Gradients pass where the cap does not bind.
+    let var = candle_core::Var::from_tensor(&action).unwrap();
+    let out = shield_imagined(&s.wm, &feat, var.as_tensor()).unwrap();
+    let grads = out.sum_all().unwrap().backward().unwrap();
+    let g: Vec<Vec<f32>> = grads.get(var.as_tensor()).unwrap().to_vec2().unwrap();
+    for (i, gi) in g.iter().enumerate() {
+        assert_eq!(gi[1], 1.0, "w always passes");
+        let free = got[i][0] == rows[2 * i];
+        assert_eq!(gi[0], if free { 1.0 } else { 0.0 }, "row {i}: {:?}", got[i]);
+    }
 }

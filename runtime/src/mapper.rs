@@ -87,6 +87,23 @@ pub const AIM_DISTANCE: f32 = 1.0;
 pub const FRONTIER_SIGMA: f32 = 15.0 * core::f32::consts::PI / 180.0;
 /// The bump's height is `1 / (1 + path_length / FRONTIER_DECAY)` (m).
 pub const FRONTIER_DECAY: f32 = 5.0;
+/// The search keeps the previous step's frontier while one lies within [`STICK_RADIUS`]
+/// blocks of it and at most this many more search steps (0.2 m each) away than the
+/// nearest. Without it, two frontiers at nearly the same distance take turns as the
+/// nearest while the evidence of a few cells flickers, and a robot that turns toward one
+/// is sent back to the other.
+pub const STICK_BLOCKS: u32 = 5;
+/// For how many consecutive steps the previous frontier is kept while it is still a
+/// frontier but the search did not reach it within [`STICK_BLOCKS`] of the nearest (its
+/// aim point is kept, the bearing taken from the new pose). The evidence of a cell in a
+/// narrow gap can flicker with the heading; a frontier that comes and goes every other
+/// step would otherwise send a turning robot back and forth for ever. The cost: a
+/// frontier that became truly unreachable, or much farther than a new one, is followed
+/// for 1 s more.
+pub const HOLD_STEPS: u8 = 10;
+/// How far (blocks, Chebyshev) a frontier block may be from the previous step's and
+/// still count as the same frontier (it recedes as the robot explores it).
+pub const STICK_RADIUS: i32 = 2;
 
 /// A pose in the odom frame (REP 103/105).
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
@@ -177,6 +194,12 @@ pub struct Mapper<M> {
     /// World index of the window's lowest block (x, y); the window covers blocks
     /// `lo .. lo + BLOCK_SIDE`, cells `2 lo .. 2 lo + SIDE`. `None` until the first scan.
     lo: Option<(i32, i32)>,
+    /// World index of the frontier block the latest search chose (see [`STICK_BLOCKS`]).
+    target: Option<(i32, i32)>,
+    /// The latest frontier returned and the steps it has been held unreached
+    /// (see [`HOLD_STEPS`]).
+    last: Option<Frontier>,
+    held: u8,
     work: Work,
 }
 
@@ -331,6 +354,9 @@ impl<M: AsRef<[u8]> + AsMut<[u8]>> Mapper<M> {
         Ok(Self {
             mem,
             lo: None,
+            target: None,
+            last: None,
+            held: 0,
             work: Work::default(),
         })
     }
@@ -346,6 +372,9 @@ impl<M: AsRef<[u8]> + AsMut<[u8]>> Mapper<M> {
             g.fill(UNKNOWN);
         }
         self.lo = None;
+        self.target = None;
+        self.last = None;
+        self.held = 0;
     }
 
     /// World index of the window's low corner cell (x, y); `None` before the first scan.
@@ -657,11 +686,37 @@ impl<M: AsRef<[u8]> + AsMut<[u8]>> Mapper<M> {
         }
         put(queue, 0, start);
         let (mut head, mut tail) = (0usize, 1usize);
+        // Breadth-first layers: `depth` search steps from the start for the blocks queued
+        // before `layer_end`.
+        let (mut depth, mut layer_end) = (0u32, 1usize);
+        // The previous frontier's block in window indices, and whether `idx` is near it.
+        let prev = self.target.map(|(wx, wy)| {
+            (
+                i64::from(wx) - i64::from(lbx),
+                i64::from(wy) - i64::from(lby),
+            )
+        });
+        let near_prev = |idx: usize| {
+            prev.is_some_and(|(pi, pj)| {
+                let (i, j) = ((idx % BLOCK_SIDE) as i64, (idx / BLOCK_SIDE) as i64);
+                (i - pi).abs() <= i64::from(STICK_RADIUS)
+                    && (j - pj).abs() <= i64::from(STICK_RADIUS)
+            })
+        };
+        // The nearest frontier and its depth; `found` once the choice is made.
+        let mut nearest: Option<(usize, u32)> = None;
         let mut found = None;
         // Each block is queued at most once (the visited bit), so head < tail <= BLOCKS.
         // Every queued block is the start or traversable, so never in the border ring:
         // its eight neighbours are inside the window.
         while head < tail && head < BLOCKS {
+            if head == layer_end {
+                depth += 1;
+                layer_end = tail;
+            }
+            if nearest.is_some_and(|(_, d)| depth > d + STICK_BLOCKS) {
+                break;
+            }
             let cur = get(queue, head);
             head += 1;
             let at = |k: usize| {
@@ -675,8 +730,14 @@ impl<M: AsRef<[u8]> + AsMut<[u8]>> Mapper<M> {
             let nb = [at(0), at(1), at(2), at(3), at(4), at(5), at(6), at(7)];
             let [e, w, n, s, ..] = nb;
             if cur != start && (e & w & n & s) & BLK_SEEN == 0 {
-                found = Some(cur);
-                break;
+                // The previous frontier wins while it is still one and not much farther.
+                if near_prev(cur) || (nearest.is_none() && prev.is_none()) {
+                    found = Some(cur);
+                    break;
+                }
+                if nearest.is_none() {
+                    nearest = Some((cur, depth));
+                }
             }
             // No corner cutting: a diagonal step needs both straight neighbours open.
             let (oe, ow, on, os) = (
@@ -714,7 +775,38 @@ impl<M: AsRef<[u8]> + AsMut<[u8]>> Mapper<M> {
             }
         }
         self.work.search_blocks = head as u32;
-        let f = found?;
+        // The previous frontier was not reached but is still a frontier: hold it.
+        if found.is_none() && self.held < HOLD_STEPS {
+            let still = prev.and_then(|(pi, pj)| {
+                let bs = BLOCK_SIDE as i64;
+                if !(1..bs - 1).contains(&pi) || !(1..bs - 1).contains(&pj) {
+                    return None;
+                }
+                let idx = (pj * bs + pi) as usize;
+                let b = |k: usize| blocks.get(k).copied().unwrap_or(0);
+                let open = [idx + 1, idx - 1, idx + BLOCK_SIDE, idx - BLOCK_SIDE]
+                    .iter()
+                    .any(|&k| b(k) & BLK_SEEN == 0);
+                (b(idx) & BLK_SEEN != 0 && open).then_some(())
+            });
+            if let (Some(()), Some(last)) = (still, self.last) {
+                self.held += 1;
+                let world = libm::atan2f(last.aim[1] - pose.y, last.aim[0] - pose.x);
+                let bearing = libm::remainderf(world - libm::remainderf(pose.yaw, TAU), TAU);
+                let f = Frontier { bearing, ..last };
+                self.last = Some(f);
+                return Some(f);
+            }
+        }
+        self.held = 0;
+        let f = found.or(nearest.map(|(b, _)| b));
+        self.target = f.map(|b| {
+            (
+                lbx.wrapping_add((b % BLOCK_SIDE) as i32),
+                lby.wrapping_add((b / BLOCK_SIDE) as i32),
+            )
+        });
+        let f = f?;
 
         // Walk the parent chain back to the robot: path length and aim point.
         let centre = |idx: usize| -> [f32; 2] {
@@ -756,12 +848,14 @@ impl<M: AsRef<[u8]> + AsMut<[u8]>> Mapper<M> {
         let a = centre(aim);
         let world = libm::atan2f(a[1] - pose.y, a[0] - pose.x);
         let bearing = libm::remainderf(world - libm::remainderf(pose.yaw, TAU), TAU);
-        Some(Frontier {
+        let f = Frontier {
             bearing,
             path_length: len,
             aim: a,
             target: centre(f),
-        })
+        };
+        self.last = Some(f);
+        Some(f)
     }
 }
 

@@ -3,8 +3,8 @@
 
 use core::f64::consts::TAU;
 use vxs_runtime::mapper::{
-    CellState, Frontier, Mapper, Pose2, BLOCKS, CELL, CELLS, HIT_EPS, LOOKAHEAD, MEM_BYTES,
-    RAY_LIMIT, SIDE,
+    CellState, Frontier, Mapper, Pose2, BLOCKS, CELL, CELLS, HIT_EPS, HOLD_STEPS, LOOKAHEAD,
+    MEM_BYTES, RAY_LIMIT, SIDE,
 };
 use vxs_runtime::Error;
 
@@ -773,5 +773,114 @@ fn a_door_of_0_8_m_stays_passable_at_any_alignment() {
         let f = m.features(ROBOT, &mut unknown, &mut frontier);
         let f = f.unwrap_or_else(|| panic!("door at {lo:.3}..{hi:.3}: no frontier"));
         assert!(f.target[0] > HALF as f32, "door at {lo:.3}: {f:?}");
+    }
+}
+
+/// A 6 m x 4 m room (`x, y in [-3.05, 3.05] x [-2.05, 2.05]`) with a 1.2 m door in the
+/// middle of each end wall.
+fn two_door_room() -> Vec<Wall> {
+    let (hx, hy, d) = (3.05, HALF, 0.6);
+    let mut w = vec![
+        Wall {
+            vertical: false,
+            c: -hy,
+            lo: -hx,
+            hi: hx,
+        },
+        Wall {
+            vertical: false,
+            c: hy,
+            lo: -hx,
+            hi: hx,
+        },
+    ];
+    for c in [-hx, hx] {
+        w.push(Wall {
+            vertical: true,
+            c,
+            lo: -hy,
+            hi: -d,
+        });
+        w.push(Wall {
+            vertical: true,
+            c,
+            lo: d,
+            hi: hy,
+        });
+    }
+    w
+}
+
+#[test]
+fn the_search_keeps_its_frontier_until_another_is_clearly_nearer() {
+    let walls = two_door_room();
+    let frontier_at = |m: &mut Mapper<Vec<u8>>, p: Pose2| {
+        m.update(&scan_of(&walls, p), p, MAX_RANGE);
+        let (mut unknown, mut frontier) = ([0f32; N], [0f32; N]);
+        m.features(p, &mut unknown, &mut frontier)
+            .expect("both doors lead out")
+    };
+    let pose = |x: f32| Pose2 {
+        x,
+        y: 0.05,
+        yaw: 0.0,
+    };
+    // Nearer the east door: that one. The west door stays just out of LiDAR reach of the
+    // east end, so both remain frontiers throughout.
+    let mut m = new_mapper();
+    assert!(frontier_at(&mut m, pose(0.45)).target[0] > 3.0);
+    // Slightly nearer the west door now: still the east one.
+    let f = frontier_at(&mut m, pose(-0.25));
+    assert!(f.target[0] > 3.0, "kept the east door: {f:?}");
+    // A fresh mapper at the same pose picks the nearest, the west door.
+    let mut fresh = new_mapper();
+    fresh.update(&scan_of(&walls, pose(0.45)), pose(0.45), MAX_RANGE);
+    assert!(frontier_at(&mut fresh, pose(-0.25)).target[0] < -3.0);
+    // Much nearer the west door: the east door is held for HOLD_STEPS more steps (it is
+    // still a frontier), then the choice changes.
+    for k in 0..=HOLD_STEPS {
+        let f = frontier_at(&mut m, pose(-2.5));
+        if k < HOLD_STEPS {
+            assert!(f.target[0] > 3.0, "held the east door at step {k}: {f:?}");
+        } else {
+            assert!(f.target[0] < -3.0, "switched to the west door: {f:?}");
+        }
+    }
+    // reset forgets the choice with the map.
+    m.reset();
+    let f = frontier_at(&mut m, pose(0.45));
+    assert!(f.target[0] > 3.0, "after reset: {f:?}");
+}
+
+#[test]
+fn a_frontier_cut_off_for_a_few_steps_is_held_then_dropped() {
+    let mut m = new_mapper();
+    m.update(&room_scan(ROBOT), ROBOT, MAX_RANGE);
+    let (mut unknown, mut frontier) = ([0f32; N], [0f32; N]);
+    let first = m
+        .features(ROBOT, &mut unknown, &mut frontier)
+        .expect("the door leads to a frontier");
+    // Something now stands in the door: the frontier beyond it is still unexplored but
+    // no longer reachable. The search holds it (bearing from the current pose) for
+    // HOLD_STEPS steps, then reports nothing.
+    let mut closed = room();
+    closed.push(Wall {
+        vertical: true,
+        c: HALF,
+        lo: -DOOR,
+        hi: DOOR,
+    });
+    let turned = Pose2 { yaw: 1.0, ..ROBOT };
+    for k in 0..=HOLD_STEPS {
+        m.update(&scan_of(&closed, turned), turned, MAX_RANGE);
+        let got = m.features(turned, &mut unknown, &mut frontier);
+        if k < HOLD_STEPS {
+            let f = got.unwrap_or_else(|| panic!("held at step {k}"));
+            assert_eq!((f.aim, f.target), (first.aim, first.target));
+            let want = wrap(first.bearing as f64 - 0.7);
+            assert!((f.bearing as f64 - want).abs() < 1e-4, "{f:?} vs {want}");
+        } else {
+            assert_eq!(got, None, "dropped after {HOLD_STEPS} steps");
+        }
     }
 }

@@ -381,6 +381,12 @@ pub struct AgentConfig {
     /// term gives it the follower's way out of a room from the first updates on.
     /// Needs `arch.inputs = "scan_map"`. 0: off.
     pub imitation: f64,
+    /// Weight of the same imitation term in the world-model loss: the actor's mode at the
+    /// posterior states of the world-model batch (actor weights not updated by it) against
+    /// the follower's commands, so the representation keeps what the command depends on
+    /// (the frontier bearing and the free lanes of the scan), which reconstruction alone
+    /// weighs little. Needs `arch.inputs = "scan_map"`. 0: off.
+    pub imitation_wm: f64,
 }
 
 impl Default for AgentConfig {
@@ -412,6 +418,7 @@ impl Default for AgentConfig {
             keep_best: true,
             frontier_shaping: 0.0,
             imitation: 0.0,
+            imitation_wm: 0.0,
         }
     }
 }
@@ -532,6 +539,13 @@ impl Config {
         }
         if b > 0.0 && !self.arch.inputs.needs_pose() {
             return bad("agent.imitation needs arch.inputs = \"scan_map\" (the robot's map)");
+        }
+        let b = self.agent.imitation_wm;
+        if !b.is_finite() || b < 0.0 {
+            return bad("agent.imitation_wm must be finite and >= 0");
+        }
+        if b > 0.0 && !self.arch.inputs.needs_pose() {
+            return bad("agent.imitation_wm needs arch.inputs = \"scan_map\" (the robot's map)");
         }
         let w = &self.world_model;
         let finite_nonneg = [
@@ -677,6 +691,17 @@ mod tests {
             "{err}"
         );
         let bad = "[agent]\nimitation = -0.5\n";
+        assert!(Config::resolve("explorer", &[("t", bad)]).is_err());
+        let wm_term = "[agent]\nimitation_wm = 100.0\n";
+        assert!(Config::resolve("explorer", &[("t", wm_term)]).is_ok());
+        let err = Config::resolve("quick", &[("t", wm_term)])
+            .unwrap_err()
+            .to_string();
+        assert!(
+            err.contains("imitation_wm") && err.contains("scan_map"),
+            "{err}"
+        );
+        let bad = "[agent]\nimitation_wm = nan\n";
         assert!(Config::resolve("explorer", &[("t", bad)]).is_err());
         let typo = "[arch]\ninputs = \"scan_mapp\"\n";
         let err = Config::resolve("explorer", &[("t", typo)])

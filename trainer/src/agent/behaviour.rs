@@ -9,7 +9,7 @@ use crate::config::AgentConfig;
 use crate::nn::{Adam, StepOutcome};
 use crate::rng::Rng;
 use crate::wm::{RssmState, WorldModel};
-use candle_core::{Result, Tensor, Var};
+use candle_core::{Result, Tensor, Var, D};
 use candle_nn::{VarBuilder, VarMap};
 use std::collections::BTreeMap;
 use vxs_runtime::Arch;
@@ -66,6 +66,31 @@ pub struct BehaviourLosses {
     pub terms: BTreeMap<String, f64>,
     /// The return range (95th - 5th percentile) of this batch, for the scale EMA.
     pub return_range: f64,
+}
+
+/// `action [N, 2]` (normalised) with the collision shield's speed cap, for models with
+/// `arch.shield`: the robot's step caps the speed from the scan it reads, so imagination
+/// caps it from the scan the model decodes from the state `feat [N, state]`. Without it the
+/// actor is scored on imagined drives into walls that the robot never makes (and the model
+/// never saw, since the replayed actions are the capped ones). Gradients pass where the cap
+/// does not bind.
+pub fn shield_imagined(wm: &WorldModel, feat: &Tensor, action: &Tensor) -> Result<Tensor> {
+    let arch = wm.arch();
+    let beams = arch.beams as usize;
+    let scan = wm
+        .decode(&feat.detach())?
+        .narrow(D::Minus1, 0, beams)?
+        .to_vec2::<f32>()?;
+    // The largest normalised speed the shield lets through on each decoded scan.
+    let caps: Vec<f32> = scan
+        .iter()
+        .map(|row| vxs_runtime::shield::apply(row, [1.0, 0.0], arch)[0])
+        .collect();
+    let n = caps.len();
+    let cap = Tensor::from_vec(caps, (n, 1), feat.device())?;
+    let v = action.narrow(1, 0, 1)?.minimum(&cap)?;
+    let rest = action.narrow(1, 1, action.dim(1)? - 1)?;
+    Tensor::cat(&[v, rest], 1)
 }
 
 /// States and targets of the imitation term (`agent.imitation`).
@@ -193,10 +218,14 @@ impl Behaviour {
         for _ in 0..hor {
             // The actor sees a stop-gradient state; its action still carries gradients
             // into the dynamics, which is the Dreamer-v1 path.
-            let s = self
-                .actor
-                .sample(&feats.last().expect("non-empty").detach(), rng)?;
-            let (next, _) = wm.rssm().img_step(&state, &s.action, Some(rng))?;
+            let feat = feats.last().expect("non-empty").detach();
+            let s = self.actor.sample(&feat, rng)?;
+            let action = if wm.arch().shield {
+                shield_imagined(&wm, &feat, &s.action)?
+            } else {
+                s.action
+            };
+            let (next, _) = wm.rssm().img_step(&state, &action, Some(rng))?;
             log_probs.push(s.log_prob);
             feats.push(next.feat()?);
             state = next;

@@ -11,7 +11,7 @@ pub mod imagination_quality;
 pub mod train;
 
 pub use actor::{Actor, ActorSample};
-pub use behaviour::{lambda_return, Behaviour, BehaviourLosses, Imitation};
+pub use behaviour::{lambda_return, shield_imagined, Behaviour, BehaviourLosses, Imitation};
 pub use collect::{evaluate, ActMode, Collector, Runner};
 pub use critic::Critic;
 pub use train::{AgentTrainer, Progress};

@@ -278,12 +278,35 @@ impl AgentTrainer {
                 self.wm.model.device(),
             )?;
             let ext = batch.reward.mean_all()?.to_scalar::<f32>()? as f64;
+            let w = c.agent.imitation_wm;
+            let target = if w > 0.0 {
+                Some(follower_targets(&batch.obs, &c.arch)?)
+            } else {
+                None
+            };
+            let actor = &self.behaviour.actor;
+            // The imitation term on the world-model batch: the actor's mode at the
+            // posterior-mean states (what the robot's step computes) against the
+            // follower's commands.
+            let imitate = |o: &crate::wm::Observed| -> candle_core::Result<Tensor> {
+                let feat = Tensor::cat(&[&o.h, &o.post.mean], 2)?.flatten(0, 1)?;
+                let Some(t) = target.as_ref() else {
+                    candle_core::bail!("imitation_wm: no follower targets");
+                };
+                let mse = (actor.mode(&feat)? - t)?.sqr()?.mean_all()?;
+                mse * w
+            };
+            let extra: Option<&dyn Fn(&crate::wm::Observed) -> candle_core::Result<Tensor>> =
+                if w > 0.0 { Some(&imitate) } else { None };
             if let UpdateReport::Applied {
                 mut terms,
                 grad_norm,
                 ..
-            } = self.wm.update_on(&batch)?
+            } = self.wm.update_on_with(&batch, extra)?
             {
+                if let Some(v) = terms.remove("loss/extra") {
+                    terms.insert("loss/imitation_wm".into(), v);
+                }
                 terms.insert("grad/world_model".into(), grad_norm);
                 terms.insert("reward/extrinsic".into(), ext);
                 add(&terms);

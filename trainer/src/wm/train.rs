@@ -181,8 +181,24 @@ impl WmTrainer {
     /// One update on `batch`. A non-finite loss or gradient skips the update (counted); too
     /// many in a row is an error.
     pub fn update_on(&mut self, batch: &Batch) -> Result<UpdateReport, TrainError> {
-        let out = self.model.loss(batch, Some(&mut self.rng))?;
-        let total = out.terms["loss/total"];
+        self.update_on_with(batch, None)
+    }
+
+    /// [`Self::update_on`] with `extra`, a term of the observed states added to the loss
+    /// (reported as `loss/extra`); gradients from it step the world model's weights only.
+    pub fn update_on_with(
+        &mut self,
+        batch: &Batch,
+        extra: Option<&dyn Fn(&super::Observed) -> candle_core::Result<candle_core::Tensor>>,
+    ) -> Result<UpdateReport, TrainError> {
+        let mut out = self.model.loss(batch, Some(&mut self.rng))?;
+        if let Some(f) = extra {
+            let e = f(&out.observed)?;
+            out.terms
+                .insert("loss/extra".into(), e.to_scalar::<f32>()? as f64);
+            out.total = (&out.total + e)?;
+        }
+        let total = out.total.to_scalar::<f32>()? as f64;
         let outcome = if total.is_finite() {
             let grads = out.total.backward()?;
             self.adam.step(&grads)?
