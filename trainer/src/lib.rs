@@ -1,6 +1,7 @@
 //! vxs-trainer: LiDAR simulator, DREAMer-VXS world model and agent, baselines, evaluation.
 
 pub mod agent;
+pub mod bag;
 pub mod baselines;
 pub mod checkpoint;
 pub mod cli;

@@ -6,6 +6,7 @@ pub mod eval;
 pub mod experiment;
 pub mod imagination;
 pub mod render;
+pub mod replay;
 pub mod train;
 pub mod world_model;
 
@@ -67,6 +68,11 @@ pub enum Command {
     ///
     /// Example: vxs bench train --preset paper --reps 2
     Bench(bench::BenchArgs),
+    /// Run an exported model on a recorded ROS 2 bag (MCAP): DIR/actions.csv (time, v, w)
+    /// and DIR/replay.png (the mapper's map, the recorded path, the commands).
+    ///
+    /// Example: vxs replay --mcap robot.mcap --policy runtime:models/complex-quick-int8.vxs --out runs/replay
+    Replay(replay::ReplayArgs),
     /// Write N procedurally generated floor plans as map_server files (DIR/gen-0000.yaml +
     /// .pgm, ...), the same maps `vxs train --generated N --map-seed S` trains on. Without
     /// --generated: regenerate the built-in map files (developers only).
@@ -281,6 +287,9 @@ pub enum CliError {
     /// request, a failed run.
     #[error("experiment: {0}")]
     Experiment(String),
+    /// `vxs replay`: the bag, the policy or a flag.
+    #[error(transparent)]
+    Replay(#[from] replay::ReplayError),
     /// A benchmark failed.
     #[error("bench: {0}")]
     Bench(String),
@@ -328,6 +337,7 @@ pub fn run(cli: Cli) -> Result<(), CliError> {
         Command::WorldModel(a) => world_model::run(&a),
         Command::Imagination(a) => imagination::run(&a),
         Command::Bench(a) => bench::run(&a),
+        Command::Replay(a) => replay::run(&a),
         Command::MakeMaps {
             generated: Some(n),
             seed,
