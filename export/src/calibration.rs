@@ -1,7 +1,8 @@
 //! Calibration data: scan sequences the float model and the exported file are both run on.
 //!
 //! Fresh simulator rollouts (a behaviour policy drives the robot; the two models only
-//! observe) or the checkpoint's replay buffer (its longest episodes).
+//! observe), the checkpoint's replay buffer (its longest episodes), or the LaserScans of a
+//! recorded ROS 2 bag (MCAP), so the file is checked on the user's own sensor.
 
 use crate::error::ExportError;
 use std::path::Path;
@@ -83,5 +84,43 @@ pub fn from_replay(dir: &Path, n: usize, steps: usize) -> Result<Vec<Sequence>, 
                 .map(|k| e.scan_mm(k).iter().map(|&mm| mm as f32 / 1000.0).collect())
                 .collect()
         })
+        .collect())
+}
+
+/// Up to `n` sequences of `steps` consecutive LaserScans from the ROS 2 bag (MCAP) at
+/// `path`, topic `topic`, each resampled into `beams` one-bin-per-`360 / beams`-degree
+/// ranges as the runtime's `LaserScan::resample` does on the robot (a bin no valid beam
+/// falls in reads `+inf`, no return). Scans that do not decode or resample are skipped.
+/// Errors when the bag cannot be read or holds no usable scan on `topic`.
+pub fn from_mcap(
+    path: &Path,
+    topic: &str,
+    beams: usize,
+    n: usize,
+    steps: usize,
+) -> Result<Vec<Sequence>, ExportError> {
+    // Odometry is not needed: the check feeds map models a synthetic drive.
+    let bag = vxs_trainer::bag::read_bag(path, topic, "")
+        .map_err(|e| ExportError::Usage(e.to_string()))?;
+    let mut scans: Vec<Vec<f32>> = Vec::with_capacity(bag.scans.len());
+    for s in &bag.scans {
+        let Ok(view) = vxs_ros::convert::laser_scan(&s.msg, 0.0) else {
+            continue;
+        };
+        let mut bins = vec![0.0f32; beams.max(1)];
+        if view.resample(&mut bins).is_ok() {
+            scans.push(bins);
+        }
+    }
+    if scans.is_empty() {
+        return Err(ExportError::Usage(format!(
+            "{}: no usable LaserScan on {topic} for calibration",
+            path.display()
+        )));
+    }
+    Ok(scans
+        .chunks(steps.max(1))
+        .take(n)
+        .map(|c| c.to_vec())
         .collect())
 }

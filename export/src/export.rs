@@ -1,7 +1,7 @@
 //! One export: checkpoint -> model file bytes -> loaded back by vxs-runtime -> checked
 //! against the float policy on calibration sequences.
 
-use crate::calibration::{from_replay, rollouts, RolloutSpec, Sequence};
+use crate::calibration::{from_mcap, from_replay, rollouts, RolloutSpec, Sequence};
 use crate::convert::{read_checkpoint, writer, HeadSet};
 use crate::error::ExportError;
 use crate::inspect::mcu_lines;
@@ -23,6 +23,17 @@ pub enum CalibrationSource {
         /// Sequences.
         sequences: usize,
         /// Scans per sequence at most.
+        steps: usize,
+    },
+    /// The LaserScans of a ROS 2 bag (MCAP), cut into consecutive sequences.
+    Mcap {
+        /// The bag.
+        path: std::path::PathBuf,
+        /// Its LaserScan topic.
+        topic: String,
+        /// Sequences at most.
+        sequences: usize,
+        /// Scans per sequence.
         steps: usize,
     },
 }
@@ -65,6 +76,14 @@ pub fn export(
         CalibrationSource::Sim(spec) if spec.sequences > 0 => rollouts(spec)?,
         CalibrationSource::Replay { sequences, steps } if *sequences > 0 => {
             from_replay(&src.dir, *sequences, *steps)?
+        }
+        CalibrationSource::Mcap {
+            path,
+            topic,
+            sequences,
+            steps,
+        } if *sequences > 0 => {
+            from_mcap(path, topic, model.arch().beams as usize, *sequences, *steps)?
         }
         _ => Vec::new(),
     };

@@ -67,10 +67,13 @@ struct ExportArgs {
     /// Steps per calibration sequence (the drift figures need 100+).
     #[arg(long, default_value_t = 200)]
     calibration_steps: usize,
-    /// Where calibration scans come from: sim (fresh rollouts) or replay (the checkpoint's
-    /// replay buffer).
+    /// Where calibration scans come from: sim (fresh rollouts), replay (the checkpoint's
+    /// replay buffer) or mcap:FILE.mcap (the LaserScans of a recorded ROS 2 bag).
     #[arg(long, default_value = "sim")]
     calibration_source: String,
+    /// LaserScan topic of --calibration-source mcap:FILE.
+    #[arg(long, default_value = "/scan")]
+    calibration_topic: String,
     /// World of the calibration rollouts.
     #[arg(long, default_value = "complex")]
     calibration_env: BuiltinEnv,
@@ -166,7 +169,15 @@ fn run_export(a: &ExportArgs) -> Result<()> {
             sequences: a.calibration,
             steps: a.calibration_steps,
         },
-        s => bail!("--calibration-source {s}: expected sim or replay"),
+        s => match s.strip_prefix("mcap:") {
+            Some(path) => CalibrationSource::Mcap {
+                path: path.into(),
+                topic: a.calibration_topic.clone(),
+                sequences: a.calibration,
+                steps: a.calibration_steps,
+            },
+            None => bail!("--calibration-source {s}: expected sim, replay or mcap:FILE.mcap"),
+        },
     };
     let e = export(dir, &plan, a.heads, &calibration)?;
     std::fs::write(out, &e.bytes).map_err(io(out))?;

@@ -105,3 +105,50 @@ fn export_inspect_compare_and_clear_failures() {
     assert!(!o.status.success());
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+#[test]
+fn calibration_scans_from_a_ros2_bag() {
+    let dir = tmpdir("cli-mcap");
+    let ck = dir.join("ck");
+    tiny_checkpoint(&ck, 2, true, |_| {});
+    let out = dir.join("policy.vxs");
+    let bag = concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/../trainer/tests/data/room.mcap"
+    );
+    let source = format!("mcap:{bag}");
+    let (cks, outs) = (ck.to_str().unwrap(), out.to_str().unwrap());
+    let args = |src: &str| {
+        vec![
+            "--checkpoint".to_string(),
+            cks.into(),
+            "--out".into(),
+            outs.into(),
+            "--calibration".into(),
+            "3".into(),
+            "--calibration-steps".into(),
+            "20".into(),
+            "--calibration-source".into(),
+            src.into(),
+        ]
+    };
+    let a = args(&source);
+    let o = run(&a.iter().map(String::as_str).collect::<Vec<_>>());
+    assert!(o.status.success(), "{}", text(&o));
+    // The bag's 30 scans (360, 720 and 1081 beams) in sequences of 20: 20 + 10.
+    let t = text(&o);
+    assert!(
+        t.contains("on 2 sequences, 30 steps"),
+        "calibration from the bag:\n{t}"
+    );
+    let mut a = args(&source);
+    a.extend(["--calibration-topic".to_string(), "/odom".to_string()]);
+    let o = run(&a.iter().map(String::as_str).collect::<Vec<_>>());
+    assert!(!o.status.success());
+    assert!(text(&o).contains("/odom"), "{}", text(&o));
+    let a = args("mcap:/nonexistent.mcap");
+    let o = run(&a.iter().map(String::as_str).collect::<Vec<_>>());
+    assert!(!o.status.success());
+    assert!(text(&o).contains("/nonexistent.mcap"), "{}", text(&o));
+    let _ = std::fs::remove_dir_all(&dir);
+}
