@@ -13,7 +13,7 @@ sensor_msgs::msg::dds_::LaserScan_ and so on) and checks:
   3. garbage (bytes that are no LaserScan, an empty scan, a zero angle increment, a zero
      quaternion) is logged and skipped: the node keeps running and driving;
   4. when the scans stop, zero Twists come within the watchdog time (plus slack);
-  5. SIGINT: the node sends a zero Twist and exits 0.
+  5. SIGINT: the node exits 0 (its last zero Twist cannot be told from the watchdog's here).
 
 usage: dds_peer.py --node BIN --step-cdr BIN --model FILE.vxs --work DIR [--map]
 """
@@ -333,7 +333,7 @@ def main():
             fail(f"zero Twist after only {delay:.2f} s (watchdog {watchdog} s)")
         log(f"{time.monotonic() - t0:.2f} s: watchdog zero Twist {delay:.2f} s after the last scan")
 
-        # 5. SIGINT: a last zero Twist and exit 0.
+        # 5. SIGINT: exit 0.
         node.send_signal(signal.SIGINT)
         try:
             rc = node.wait(timeout=10)
