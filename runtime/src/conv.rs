@@ -45,7 +45,7 @@ impl Conv<'_> {
             Weights::F32(w) => {
                 for (j, y) in outs.enumerate() {
                     if let Some(x) = padded.get(j * step..j * step + win) {
-                        done += self.lin.forward_f32(w, x, y);
+                        done += self.lin.forward_f32(w, x, y, qs.k);
                     }
                 }
             }
@@ -53,17 +53,19 @@ impl Conv<'_> {
                 // Windows that do not start on (or do not span) whole groups of 8 inputs,
                 // i.e. `conv0`'s 5: each window is packed on its own, zero-padded to its
                 // last 8, so the SMLAD kernel still runs it.
+                let k = qs.k;
                 let (q, p, sx) = qs.load_unpacked(padded);
                 let p = p.get_mut(..win.div_ceil(8) * 4).unwrap_or(&mut []);
                 for (j, y) in outs.enumerate() {
                     if let Some(x) = q.get(j * step..j * step + win) {
                         crate::dsp::pack_i4(x, p);
-                        done += self.lin.forward_q(x, p, sx, y);
+                        done += self.lin.forward_q(x, p, sx, y, k);
                     }
                 }
             }
             _ => {
                 let packing = self.lin.packing();
+                let k = qs.k;
                 let (q, p, sx) = qs.load(padded, packing);
                 // The packed view needs windows starting on a whole packing group.
                 let unit = if packing == Packing::Quads { 8 } else { 4 };
@@ -76,7 +78,7 @@ impl Conv<'_> {
                         &[]
                     };
                     if let Some(x) = q.get(j * step..j * step + win) {
-                        done += self.lin.forward_q(x, xp, sx, y);
+                        done += self.lin.forward_q(x, xp, sx, y, k);
                     }
                 }
             }
@@ -171,6 +173,7 @@ mod tests {
                     &x,
                     &mut y1,
                     &mut QScratch {
+                        k: crate::kernels::Kernels::Portable,
                         q: &mut q1,
                         p: &mut p1,
                     },
@@ -179,6 +182,7 @@ mod tests {
                     &x,
                     &mut y2,
                     &mut QScratch {
+                        k: crate::kernels::Kernels::detect(),
                         q: &mut q2,
                         p: &mut p2,
                     },
@@ -201,6 +205,7 @@ mod tests {
                     &x[..cols - 2],
                     &mut y3,
                     &mut QScratch {
+                        k: crate::kernels::Kernels::Portable,
                         q: &mut q1,
                         p: &mut p1,
                     },
@@ -209,6 +214,7 @@ mod tests {
                     &x[..cols - 2],
                     &mut y4,
                     &mut QScratch {
+                        k: crate::kernels::Kernels::detect(),
                         q: &mut q2,
                         p: &mut p2,
                     },

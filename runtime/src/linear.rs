@@ -7,6 +7,7 @@ use faer::linalg::matmul::matmul;
 use faer::{Accum, ColMut, ColRef, MatRef, Par};
 
 use crate::dsp::{dot2_packed, I4_BLOCK};
+use crate::kernels::Kernels;
 use crate::quant::{Packing, QScratch};
 
 /// Per-group scales of an int4 matrix, as the file stores them.
@@ -40,7 +41,7 @@ impl<'a> Scales<'a> {
 
     /// Scale `i` as f32 (0 when out of range).
     #[inline(always)]
-    fn get(&self, i: usize) -> f32 {
+    pub(crate) fn get(&self, i: usize) -> f32 {
         match self {
             Scales::F32(s) => s.get(i).copied().unwrap_or(0.0),
             Scales::F16(s) => s.get(i).map_or(0.0, |&h| crate::half::f16_to_f32(h)),
@@ -99,17 +100,19 @@ impl<'a> Linear<'a> {
     /// Returns the multiply-accumulates done (for the fixed-work tests).
     pub fn forward(&self, x: &[f32], y: &mut [f32], qs: &mut QScratch<'_>) -> usize {
         match self.w {
-            Weights::F32(w) => self.forward_f32(w, x, y),
+            Weights::F32(w) => self.forward_f32(w, x, y, qs.k),
             _ => {
+                let k = qs.k;
                 let (q, p, sx) = qs.load(x, self.packing());
-                self.forward_q(q, p, sx, y)
+                self.forward_q(q, p, sx, y, k)
             }
         }
     }
 
-    /// f32 product through faer: row-major `W` times a contiguous column is faer's
-    /// `matvec_rowmajor` path (dot products, no allocation, sequential).
-    pub fn forward_f32(&self, w: &[f32], x: &[f32], y: &mut [f32]) -> usize {
+    /// f32 product: the SIMD kernels of `k` (AVX2 + FMA, NEON), else faer (row-major `W`
+    /// times a contiguous column is faer's `matvec_rowmajor` path: dot products, no
+    /// allocation, sequential).
+    pub fn forward_f32(&self, w: &[f32], x: &[f32], y: &mut [f32], k: Kernels) -> usize {
         if w.len() != self.rows * self.cols
             || x.len() != self.cols
             || y.len() != self.rows
@@ -118,6 +121,21 @@ impl<'a> Linear<'a> {
             debug_assert!(false, "linear shape mismatch");
             return 0;
         }
+        #[cfg(all(feature = "std", target_arch = "x86_64"))]
+        if let Kernels::Avx2 | Kernels::Avx512Vnni = k {
+            // SAFETY: these kernels are only chosen when the CPU has AVX2 and FMA
+            // (`QScratch::k` holds supported kernels only).
+            if unsafe { crate::avx2::matvec_f32(w, x, self.b, y) } {
+                return self.rows * self.cols;
+            }
+        }
+        #[cfg(target_arch = "aarch64")]
+        if let Kernels::Neon | Kernels::NeonDot = k {
+            if crate::neon::matvec_f32(w, x, self.b, y) {
+                return self.rows * self.cols;
+            }
+        }
+        let _ = k;
         y.copy_from_slice(self.b);
         let lhs = MatRef::from_row_major_slice(w, self.rows, self.cols);
         let rhs = ColRef::from_slice(x);
@@ -136,31 +154,73 @@ impl<'a> Linear<'a> {
     /// Integer product on an already quantised input `xq` (scale `sx`); `xp` is its SMLAD
     /// packing in this layer's [`Linear::packing`] (int8: used when it covers every whole
     /// group of four inputs; int4: every group of eight, the last zero-padded; else empty).
-    pub fn forward_q(&self, xq: &[i8], xp: &[u32], sx: f32, y: &mut [f32]) -> usize {
-        // Hosts built with `std` pick an AVX-512 VNNI or AVX2 kernel at run time (integer
-        // sums are exact, so the result is bit-identical).
+    /// `k` picks the SIMD kernels (integer sums are exact, so every choice gives the same
+    /// result).
+    pub fn forward_q(&self, xq: &[i8], xp: &[u32], sx: f32, y: &mut [f32], k: Kernels) -> usize {
+        if xq.len() == self.cols && y.len() == self.rows && self.simd_q(xq, y, k) {
+            self.finish_q(sx, y);
+            return self.rows * self.cols;
+        }
         #[cfg(all(feature = "std", target_arch = "x86_64"))]
-        if std::is_x86_feature_detected!("avx2") {
-            if let Weights::Int8 { q, scales } = self.w {
-                let done = xq.len() == self.cols
-                    && if crate::vnni::supported() {
-                        // SAFETY: the CPU supports AVX-512 F/BW/VNNI, checked just above.
-                        unsafe { crate::vnni::matvec_i8(q, xq, y) }
-                    } else {
-                        // SAFETY: the CPU supports AVX2, checked above.
-                        unsafe { crate::avx2::matvec_i8(q, xq, y) }
-                    };
-                if done {
-                    for ((yo, &s), &b) in y.iter_mut().zip(scales).zip(self.b) {
-                        *yo = *yo * (s * sx) + b;
-                    }
-                    return self.rows * self.cols;
-                }
-            }
-            // SAFETY: the CPU supports AVX2, checked just above.
+        if let Kernels::Avx2 | Kernels::Avx512Vnni = k {
+            // SAFETY: these kernels are only chosen when the CPU has AVX2.
             return unsafe { self.forward_q_avx2(xq, xp, sx, y) };
         }
         self.forward_q_impl(xq, xp, sx, y)
+    }
+
+    /// The integer dots (int8: `w_r . x`; int4: the scaled group sums) from the SIMD
+    /// kernels of `k` into `y`; `false` (and `y` untouched) where `k` has none for this
+    /// layer.
+    #[allow(unused_variables)]
+    fn simd_q(&self, xq: &[i8], y: &mut [f32], k: Kernels) -> bool {
+        #[cfg(all(feature = "std", target_arch = "x86_64"))]
+        match (k, self.w) {
+            // SAFETY: `Avx512Vnni` is only chosen when the CPU has AVX-512 F/BW/VNNI.
+            (Kernels::Avx512Vnni, Weights::Int8 { q, .. }) => unsafe {
+                crate::vnni::matvec_i8(q, xq, y)
+            },
+            // SAFETY: `Avx2` is only chosen when the CPU has AVX2 and FMA.
+            (Kernels::Avx2, Weights::Int8 { q, .. }) => unsafe { crate::avx2::matvec_i8(q, xq, y) },
+            // SAFETY: both are only chosen when the CPU has AVX2.
+            (Kernels::Avx2 | Kernels::Avx512Vnni, Weights::Int4 { q, scales, group }) => unsafe {
+                crate::avx2::matvec_i4(q, scales, group, xq, y)
+            },
+            _ => false,
+        }
+        #[cfg(target_arch = "aarch64")]
+        match (k, self.w) {
+            (Kernels::Neon, Weights::Int8 { q, .. }) => crate::neon::matvec_i8(q, xq, y),
+            // SAFETY: `NeonDot` is only chosen when the CPU has SDOT.
+            (Kernels::NeonDot, Weights::Int8 { q, .. }) => unsafe {
+                crate::neon::matvec_i8_dot(q, xq, y)
+            },
+            // SAFETY: as above for `NeonDot`; plain NEON is always present.
+            (Kernels::Neon | Kernels::NeonDot, Weights::Int4 { q, scales, group }) => unsafe {
+                crate::neon::matvec_i4(q, scales, group, xq, y, k == Kernels::NeonDot)
+            },
+            _ => false,
+        }
+        #[cfg(not(any(all(feature = "std", target_arch = "x86_64"), target_arch = "aarch64")))]
+        false
+    }
+
+    /// Scales the integer results of [`Linear::simd_q`] and adds the bias, with the same f32
+    /// operations as the portable loops.
+    fn finish_q(&self, sx: f32, y: &mut [f32]) {
+        match self.w {
+            Weights::Int8 { scales, .. } => {
+                for ((yo, &s), &b) in y.iter_mut().zip(scales).zip(self.b) {
+                    *yo = *yo * (s * sx) + b;
+                }
+            }
+            Weights::Int4 { .. } => {
+                for (yo, &b) in y.iter_mut().zip(self.b) {
+                    *yo = *yo * sx + b;
+                }
+            }
+            Weights::F32(_) => {}
+        }
     }
 
     #[cfg(all(feature = "std", target_arch = "x86_64"))]
@@ -433,6 +493,7 @@ mod tests {
                     &x,
                     &mut y1,
                     &mut QScratch {
+                        k: crate::kernels::Kernels::Portable,
                         q: &mut q1,
                         p: &mut p1,
                     },
@@ -441,6 +502,7 @@ mod tests {
                     &x,
                     &mut y2,
                     &mut QScratch {
+                        k: crate::kernels::Kernels::detect(),
                         q: &mut q2,
                         p: &mut p2,
                     },
@@ -449,6 +511,7 @@ mod tests {
                 assert_eq!((m1, m2), (rows * cols, rows * cols));
                 // And against a plain dequantised dot product (loose: activation rounding).
                 let (_, _, sx) = QScratch {
+                    k: Kernels::Portable,
                     q: &mut q1,
                     p: &mut p1,
                 }

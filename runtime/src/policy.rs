@@ -3,6 +3,7 @@
 use crate::activation::{elu_inplace, sigmoid, softplus, tanh};
 use crate::conv::{wrap_pad, Conv};
 use crate::error::Error;
+use crate::kernels::Kernels;
 use crate::layout::Layout;
 use crate::mapper::{Mapper, Pose2};
 use crate::mlp::{prefix, prefix_mut};
@@ -89,8 +90,25 @@ fn take<'a>(rest: &mut &'a mut [f32], n: usize) -> Result<&'a mut [f32], Error> 
 
 impl<'a> Policy<'a> {
     /// Splits `workspace` (at least [`Model::workspace_len`] values) into the step's buffers
-    /// and starts an episode (`h = 0`).
+    /// and starts an episode (`h = 0`). The kernels are the fastest this CPU runs
+    /// ([`Kernels::detect`]), chosen here once for every step.
     pub fn new(model: &'a Model<'a>, workspace: &'a mut [f32]) -> Result<Self, Error> {
+        Self::with_kernels(model, workspace, Kernels::detect())
+    }
+
+    /// [`Policy::new`] with the given kernels, or [`Kernels::Portable`] if this CPU cannot
+    /// run them (see [`Policy::kernels`]). The integer precisions step bit-identically with
+    /// every choice; f32 sums in a different order with [`Kernels::Portable`].
+    pub fn with_kernels(
+        model: &'a Model<'a>,
+        workspace: &'a mut [f32],
+        kernels: Kernels,
+    ) -> Result<Self, Error> {
+        let k = if kernels.supported() {
+            kernels
+        } else {
+            Kernels::Portable
+        };
         let l = Layout::new(model.arch());
         if workspace.len() < l.total {
             return Err(Error::WorkspaceTooSmall);
@@ -124,7 +142,7 @@ impl<'a> Policy<'a> {
         // for both, and the exclusive borrow moves to the new slice.
         let pw =
             unsafe { core::slice::from_raw_parts_mut(pf.as_mut_ptr().cast::<u32>(), pf.len()) };
-        let qs = QScratch { q, p: pw };
+        let qs = QScratch { k, q, p: pw };
         let beams = model.arch().beams as usize;
         let (feat, scan) = take(r, l.map_obs)?.split_at_mut(l.map_obs.min(2 * beams));
         let map = if l.map_slots > 0 {
@@ -182,6 +200,11 @@ impl<'a> Policy<'a> {
     /// The robot's map (models that read it, [`crate::arch::Inputs::ScanMap`]).
     pub fn map(&self) -> Option<&Mapper<&'a mut [u8]>> {
         self.map.as_ref()
+    }
+
+    /// The kernels this policy's steps run.
+    pub fn kernels(&self) -> Kernels {
+        self.qs.k
     }
 
     /// The model this policy runs.

@@ -127,6 +127,6 @@ mod tests {
             (6, 127),
         ];
         // SAFETY: support checked above.
-        unsafe { crate::avx2::check_matvec_i8(super::matvec_i8, &shapes) };
+        unsafe { crate::kernels::check_matvec_i8(super::matvec_i8, &shapes) };
     }
 }

@@ -1,0 +1,280 @@
+//! Which matrix-vector kernels a [`crate::Policy`] runs, chosen once when it is created.
+//!
+//! Every choice computes the same integer sums (int8, int4), so the integer precisions give
+//! bit-identical steps whatever the CPU. The f32 SIMD kernels ([`Kernels::Avx2`],
+//! [`Kernels::Neon`] and up) share one fixed summation order (16 lanes per row, fused
+//! multiply-adds, one reduction tree: [`dot_f32_lanes`]), so x86-64 and AArch64 hosts agree
+//! with each other bit for bit; [`Kernels::Portable`] sums f32 through faer.
+
+/// A family of matrix-vector kernels.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+#[non_exhaustive]
+pub enum Kernels {
+    /// Plain Rust loops (on 32-bit ARM: the Cortex-M DSP assembly), f32 through faer.
+    Portable,
+    /// x86-64 AVX2 and FMA: f32, int8 (`VPMADDUBSW`) and int4 (nibble unpack).
+    Avx2,
+    /// x86-64 AVX-512 VNNI for int8 (`VPDPBUSD`), AVX2 and FMA for the rest.
+    Avx512Vnni,
+    /// AArch64 Advanced SIMD (NEON) without the dot-product instructions (Cortex-A72 class
+    /// cores such as the Raspberry Pi 4): int8 through `SMULL` / `SMLAL2` / `SADALP`.
+    Neon,
+    /// AArch64 NEON with `SDOT` (FEAT_DotProd: Cortex-A55 / A76 and later, Neoverse).
+    NeonDot,
+}
+
+impl Kernels {
+    /// The fastest kernels this CPU runs. x86-64 needs the `std` feature to ask the CPU
+    /// (else [`Kernels::Portable`]); AArch64 always has NEON, and `SDOT` is detected at run
+    /// time with `std`, or assumed when the build enables the `dotprod` target feature.
+    pub fn detect() -> Kernels {
+        let all = [
+            Kernels::Avx512Vnni,
+            Kernels::Avx2,
+            Kernels::NeonDot,
+            Kernels::Neon,
+        ];
+        all.into_iter()
+            .find(|k| k.supported())
+            .unwrap_or(Kernels::Portable)
+    }
+
+    /// Whether this CPU (and this build) can run these kernels.
+    pub fn supported(self) -> bool {
+        match self {
+            Kernels::Portable => true,
+            Kernels::Avx2 => avx2_fma(),
+            Kernels::Avx512Vnni => avx2_fma() && vnni(),
+            Kernels::Neon => cfg!(target_arch = "aarch64"),
+            Kernels::NeonDot => dotprod(),
+        }
+    }
+}
+
+#[cfg(all(feature = "std", target_arch = "x86_64"))]
+fn avx2_fma() -> bool {
+    std::is_x86_feature_detected!("avx2") && std::is_x86_feature_detected!("fma")
+}
+
+#[cfg(not(all(feature = "std", target_arch = "x86_64")))]
+fn avx2_fma() -> bool {
+    false
+}
+
+#[cfg(all(feature = "std", target_arch = "x86_64"))]
+fn vnni() -> bool {
+    crate::vnni::supported()
+}
+
+#[cfg(not(all(feature = "std", target_arch = "x86_64")))]
+fn vnni() -> bool {
+    false
+}
+
+#[cfg(all(feature = "std", target_arch = "aarch64"))]
+fn dotprod() -> bool {
+    std::arch::is_aarch64_feature_detected!("dotprod")
+}
+
+#[cfg(not(all(feature = "std", target_arch = "aarch64")))]
+fn dotprod() -> bool {
+    cfg!(all(target_arch = "aarch64", target_feature = "dotprod"))
+}
+
+/// The f32 row dot product of the SIMD kernels, in their order: lane `l` of 16 accumulates
+/// `fma(w[c], x[c], acc)` over the columns `c = l (mod 16)` of the whole blocks of 16, the
+/// lanes are added `l + 8`, then `l + 4`, then `l + 2`, then `l + 1`, and the last
+/// `cols % 16` columns are fused-multiply-added onto that sum in order. The kernels must
+/// equal it bit for bit (the tests hold them to it).
+#[cfg(test)]
+pub(crate) fn dot_f32_lanes(w: &[f32], x: &[f32]) -> f32 {
+    let n = w.len().min(x.len());
+    let n16 = n / 16 * 16;
+    let mut a = [0.0f32; 16];
+    for c in 0..n16 {
+        a[c % 16] = libm::fmaf(w[c], x[c], a[c % 16]);
+    }
+    let s: [f32; 8] = core::array::from_fn(|i| a[i] + a[i + 8]);
+    let t: [f32; 4] = core::array::from_fn(|i| s[i] + s[i + 4]);
+    let mut acc = (t[0] + t[2]) + (t[1] + t[3]);
+    for c in n16..n {
+        acc = libm::fmaf(w[c], x[c], acc);
+    }
+    acc
+}
+
+/// Checks an f32 matrix-vector kernel (`y = W x + b`) against [`dot_f32_lanes`] plus the
+/// bias, exactly, on random shapes (rows not a multiple of 4, columns not of 16, 5-column
+/// conv windows, the paper's widest layer).
+#[cfg(test)]
+pub(crate) fn check_matvec_f32(kernel: &dyn Fn(&[f32], &[f32], &[f32], &mut [f32]) -> bool) {
+    let mut s = 23u32;
+    let mut r = || {
+        s = s.wrapping_mul(1_664_525).wrapping_add(1_013_904_223);
+        (s >> 8) as f32 / (1u32 << 23) as f32 - 1.0
+    };
+    let shapes = [
+        (1, 5),
+        (32, 5),
+        (4, 16),
+        (5, 34),
+        (7, 160),
+        (8, 11520),
+        (3, 0),
+        (6, 17),
+    ];
+    for (rows, cols) in shapes {
+        let w: Vec<f32> = (0..rows * cols).map(|_| r()).collect();
+        let x: Vec<f32> = (0..cols).map(|_| r()).collect();
+        let b: Vec<f32> = (0..rows).map(|_| r()).collect();
+        let mut y = vec![f32::NAN; rows];
+        assert!(kernel(&w, &x, &b, &mut y), "{rows} x {cols}");
+        for (i, yv) in y.iter().enumerate() {
+            let want = dot_f32_lanes(&w[i * cols..(i + 1) * cols], &x) + b[i];
+            assert_eq!(yv.to_bits(), want.to_bits(), "{rows} x {cols} row {i}");
+        }
+        // Too few weights: refused, output untouched.
+        if rows * cols > 0 {
+            let mut y = vec![7.0f32; rows];
+            assert!(!kernel(&w[1..], &x, &b, &mut y));
+            assert!(y.iter().all(|&v| v == 7.0));
+        }
+    }
+}
+
+/// Checks an int8 matrix-vector kernel against the plain integer dot product, exactly, on
+/// random matrices of the given shapes: once with inputs in [-127, 127] (what
+/// `quant::quantize` produces, the AVX2 kernel's `VPMADDUBSW` path) and once with -128 as
+/// the first input and weight (its fallback, and the value `VPDPBUSD`'s offset must cover).
+///
+/// # Safety
+/// The CPU must support what `kernel` needs.
+#[cfg(test)]
+pub(crate) unsafe fn check_matvec_i8(
+    kernel: unsafe fn(&[i8], &[i8], &mut [f32]) -> bool,
+    shapes: &[(usize, usize)],
+) {
+    let mut s = 17u32;
+    let mut r = || {
+        s = s.wrapping_mul(1_664_525).wrapping_add(1_013_904_223);
+        ((s >> 24) as u8 as i8).max(-127)
+    };
+    for extremes in [false, true] {
+        for &(rows, cols) in shapes {
+            let mut w: Vec<i8> = (0..rows * cols).map(|_| r()).collect();
+            let mut x: Vec<i8> = (0..cols).map(|_| r()).collect();
+            if extremes {
+                for v in [x.first_mut(), w.first_mut()].into_iter().flatten() {
+                    *v = -128;
+                }
+            }
+            let mut y = vec![0.0f32; rows];
+            // SAFETY: the caller vouches for the CPU.
+            assert!(unsafe { kernel(&w, &x, &mut y) }, "{rows} x {cols}");
+            for (i, yv) in y.iter().enumerate() {
+                let want: i32 = (0..cols)
+                    .map(|c| w[i * cols + c] as i32 * x[c] as i32)
+                    .sum();
+                assert_eq!(
+                    *yv, want as f32,
+                    "{rows} x {cols} row {i}, -128: {extremes}"
+                );
+            }
+        }
+    }
+}
+
+/// Checks a grouped int4 matrix-vector kernel against a plain per-element loop (integer
+/// sum per group, then `y += sum as f32 * scale` in group order), exactly: odd and even row
+/// counts, groups of 32, 64 and 128, partial last groups and blocks, every nibble value,
+/// inputs of -128 and 127, f32 and f16 scales, and refusals of short weights or scales.
+#[cfg(test)]
+pub(crate) fn check_matvec_i4(
+    kernel: &dyn Fn(&[u8], crate::linear::Scales<'_>, usize, &[i8], &mut [f32]) -> bool,
+) {
+    use crate::linear::Scales;
+    let mut s = 5u32;
+    let mut r = || {
+        s = s.wrapping_mul(1_664_525).wrapping_add(1_013_904_223);
+        s >> 8
+    };
+    let shapes = [
+        (1usize, 32usize, 32usize),
+        (2, 32, 64),
+        (3, 96, 64),
+        (4, 288, 64),
+        (5, 64, 32),
+        (6, 160, 64),
+        (7, 192, 32),
+        (3, 5, 32),
+        (4, 34, 64),
+        (5, 100, 64),
+        (2, 47, 32),
+        (9, 11520, 64),
+        (4, 300, 128),
+    ];
+    for (rows, cols, group) in shapes {
+        let groups = cols.div_ceil(group);
+        let row_bytes = groups * group / 2;
+        let w: Vec<u8> = (0..rows * row_bytes).map(|_| r() as u8).collect();
+        let mut x: Vec<i8> = (0..cols).map(|_| (r() % 256) as u8 as i8).collect();
+        x[0] = -128;
+        x[cols - 1] = 127;
+        let s32: Vec<f32> = (0..rows * groups)
+            .map(|_| 0.01 + (r() % 100) as f32 * 1e-3)
+            .collect();
+        let s16: Vec<u16> = s32.iter().map(|&v| crate::half::f32_to_f16(v)).collect();
+        for scales in [Scales::F32(&s32), Scales::F16(&s16)] {
+            let nib = |b: u8, hi: bool| -> i32 {
+                let v = if hi { b >> 4 } else { b & 0xF };
+                ((v << 4) as i8 >> 4) as i32
+            };
+            let mut want = vec![0.0f32; rows];
+            for (ro, yw) in want.iter_mut().enumerate() {
+                for g in 0..groups {
+                    let mut acc = 0i32;
+                    for c in g * group..((g + 1) * group).min(cols) {
+                        acc += nib(w[ro * row_bytes + c / 2], c % 2 == 1) * x[c] as i32;
+                    }
+                    *yw += acc as f32 * scales.get(ro * groups + g);
+                }
+            }
+            let mut got = vec![f32::NAN; rows];
+            assert!(
+                kernel(&w, scales, group, &x, &mut got),
+                "{rows} x {cols} / {group}"
+            );
+            assert_eq!(got, want, "{rows} x {cols}, groups of {group}, {scales:?}");
+            let mut none = vec![7.0f32; rows];
+            assert!(!kernel(&w[1..], scales, group, &x, &mut none));
+            assert!(!kernel(&w, scales, 48, &x, &mut none));
+            assert!(none.iter().all(|&v| v == 7.0));
+        }
+        let mut none = vec![7.0f32; rows];
+        assert!(!kernel(&w, Scales::F32(&s32[1..]), group, &x, &mut none));
+        assert!(none.iter().all(|&v| v == 7.0));
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn detected_kernels_are_supported() {
+        let k = Kernels::detect();
+        assert!(k.supported());
+        // scripts/aarch64-test names what each emulated CPU model must get.
+        if let Ok(want) = std::env::var("VXS_EXPECT_KERNELS") {
+            assert_eq!(format!("{k:?}"), want);
+        }
+        assert!(Kernels::Portable.supported());
+        // A build for one architecture never claims the other's kernels.
+        if cfg!(target_arch = "aarch64") {
+            assert!(matches!(k, Kernels::Neon | Kernels::NeonDot));
+            assert!(!Kernels::Avx2.supported());
+        } else {
+            assert!(!Kernels::Neon.supported() && !Kernels::NeonDot.supported());
+        }
+    }
+}
