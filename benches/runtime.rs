@@ -5,24 +5,23 @@
 //! bandwidth measured here (streaming a buffer of the same size as the weights, i.e. what
 //! a step loop sees, and a 256 MiB buffer for DRAM).
 //!
-//! Run: `cargo bench -p dreamer-vxs --bench runtime`
+//! Run: `cargo bench -p dreamer-vxs --bench runtime` (`VXS_BENCH_PRECISION=int8` runs one
+//! precision; `VXS_BENCH_KERNELS=avx2` / `portable` runs those kernels instead of the ones
+//! the CPU is detected to run best, e.g. the AVX2 int8 kernel on an AVX-512 VNNI host).
 
 use std::hint::black_box;
 use std::time::Instant;
 
 use criterion::{criterion_group, Criterion};
-use vxs_runtime::{Arch, Heads, Model, ModelWriter, Policy, Precision};
+use vxs_runtime::{Arch, Heads, Kernels, Model, ModelWriter, Policy, Precision};
 
-/// Peak MACs per cycle assumed for this host's core: f32 with AVX2 + FMA, 2 x 8 FMA per
-/// cycle; integer with AVX-512 VNNI (the kernel the runtime then uses), 2 x 64 `VPDPBUSD`
-/// MACs per cycle (two 512-bit ports, the most any such core has, so the floor is not
-/// flattering), else AVX2's 16-bit multiply-add, 2 x 16 per cycle.
-fn peak_macs_per_cycle(p: Precision) -> f64 {
-    #[cfg(target_arch = "x86_64")]
-    let vnni =
-        std::is_x86_feature_detected!("avx512vnni") && std::is_x86_feature_detected!("avx512bw");
-    #[cfg(not(target_arch = "x86_64"))]
-    let vnni = false;
+/// Peak MACs per cycle assumed for this host's core and the kernels the policy runs: f32
+/// with AVX2 + FMA, 2 x 8 FMA per cycle; int8 through the AVX-512 VNNI kernel, 2 x 64
+/// `VPDPBUSD` MACs per cycle (two 512-bit ports, the most any such core has, so the floor is
+/// not flattering); other integer kernels (AVX2 int8 and int4), AVX2's 16-bit
+/// multiply-add, 2 x 16 per cycle.
+fn peak_macs_per_cycle(p: Precision, k: Kernels) -> f64 {
+    let vnni = k == Kernels::Avx512Vnni && p == Precision::Int8;
     match p {
         Precision::F32 => 16.0,
         _ if vnni => 128.0,
@@ -88,11 +87,12 @@ fn bench(c: &mut Criterion) {
         let macs = model.macs_per_step();
         let wbytes = model.weight_bytes_per_step();
         let bw = bandwidth(wbytes);
-        let t_compute = macs as f64 / (peak_macs_per_cycle(p) * hz);
+        let kernels = bench_kernels();
+        let t_compute = macs as f64 / (peak_macs_per_cycle(p, kernels) * hz);
         let t_mem = wbytes as f64 / bw;
         let floor = t_compute.max(t_mem);
         let mut ws = vec![0.0f32; model.workspace_len()];
-        let mut policy = Policy::new(&model, &mut ws).expect("policy");
+        let mut policy = Policy::with_kernels(&model, &mut ws, kernels).expect("policy");
         let name = format!("step_paper_{p:?}").to_lowercase();
         let mut i = 0;
         c.bench_function(&name, |b| {
@@ -114,10 +114,11 @@ fn bench(c: &mut Criterion) {
         }
         let step = t.elapsed().as_secs_f64() / n as f64;
         println!(
-            "{name}: file_bytes={} macs_per_step={macs} weight_bytes_per_step={wbytes} \
+            "{name}: kernels={:?} file_bytes={} macs_per_step={macs} weight_bytes_per_step={wbytes} \
              bw_at_weight_size={:.1}GB/s compute_floor={:.1}us memory_floor={:.1}us \
              roofline_floor={:.1}us step={:.1}us ratio_to_floor={:.2} \
              step_min={:.1}us min_ratio_to_compute_floor={:.2}",
+            policy.kernels(),
             bytes.len(),
             bw / 1e9,
             t_compute * 1e6,
@@ -156,5 +157,18 @@ fn bench_precisions() -> Vec<Precision> {
             .filter(|x| format!("{x:?}").eq_ignore_ascii_case(&p))
             .collect(),
         Err(_) => all.to_vec(),
+    }
+}
+
+/// The kernels to run: `VXS_BENCH_KERNELS` (`portable`, `avx2`, `avx512vnni`, `neon`,
+/// `neondot`), else the detected ones.
+fn bench_kernels() -> Kernels {
+    match std::env::var("VXS_BENCH_KERNELS").as_deref() {
+        Ok("portable") => Kernels::Portable,
+        Ok("avx2") => Kernels::Avx2,
+        Ok("avx512vnni") => Kernels::Avx512Vnni,
+        Ok("neon") => Kernels::Neon,
+        Ok("neondot") => Kernels::NeonDot,
+        _ => Kernels::detect(),
     }
 }

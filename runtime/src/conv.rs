@@ -173,7 +173,7 @@ mod tests {
                     &x,
                     &mut y1,
                     &mut QScratch {
-                        k: crate::kernels::Kernels::Portable,
+                        k: crate::kernels::Choice::new(crate::kernels::Kernels::Portable),
                         q: &mut q1,
                         p: &mut p1,
                     },
@@ -182,7 +182,7 @@ mod tests {
                     &x,
                     &mut y2,
                     &mut QScratch {
-                        k: crate::kernels::Kernels::detect(),
+                        k: crate::kernels::Choice::new(crate::kernels::Kernels::detect()),
                         q: &mut q2,
                         p: &mut p2,
                     },
@@ -205,7 +205,7 @@ mod tests {
                     &x[..cols - 2],
                     &mut y3,
                     &mut QScratch {
-                        k: crate::kernels::Kernels::Portable,
+                        k: crate::kernels::Choice::new(crate::kernels::Kernels::Portable),
                         q: &mut q1,
                         p: &mut p1,
                     },
@@ -214,7 +214,7 @@ mod tests {
                     &x[..cols - 2],
                     &mut y4,
                     &mut QScratch {
-                        k: crate::kernels::Kernels::detect(),
+                        k: crate::kernels::Choice::new(crate::kernels::Kernels::detect()),
                         q: &mut q2,
                         p: &mut p2,
                     },

@@ -51,6 +51,38 @@ impl Kernels {
     }
 }
 
+/// A policy's kernels as its layers receive them (checked [`Kernels::supported`] when made).
+/// Zero-sized on targets without SIMD kernels (the Cortex-M), so threading it through every
+/// layer call costs no instruction there.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub(crate) struct Choice {
+    #[cfg(any(all(feature = "std", target_arch = "x86_64"), target_arch = "aarch64"))]
+    k: Kernels,
+}
+
+impl Choice {
+    /// `k` if this CPU runs it, else [`Kernels::Portable`].
+    pub(crate) fn new(k: Kernels) -> Choice {
+        let k = if k.supported() { k } else { Kernels::Portable };
+        #[cfg(any(all(feature = "std", target_arch = "x86_64"), target_arch = "aarch64"))]
+        return Choice { k };
+        #[cfg(not(any(all(feature = "std", target_arch = "x86_64"), target_arch = "aarch64")))]
+        {
+            let _ = k;
+            Choice {}
+        }
+    }
+
+    /// The kernels (always supported on this CPU).
+    #[inline(always)]
+    pub(crate) fn get(self) -> Kernels {
+        #[cfg(any(all(feature = "std", target_arch = "x86_64"), target_arch = "aarch64"))]
+        return self.k;
+        #[cfg(not(any(all(feature = "std", target_arch = "x86_64"), target_arch = "aarch64")))]
+        Kernels::Portable
+    }
+}
+
 #[cfg(all(feature = "std", target_arch = "x86_64"))]
 fn avx2_fma() -> bool {
     std::is_x86_feature_detected!("avx2") && std::is_x86_feature_detected!("fma")

@@ -7,6 +7,12 @@ use faer::linalg::matmul::matmul;
 use faer::{Accum, ColMut, ColRef, MatRef, Par};
 
 use crate::dsp::{dot2_packed, I4_BLOCK};
+use crate::kernels::Choice;
+#[cfg(any(
+    all(feature = "std", target_arch = "x86_64"),
+    target_arch = "aarch64",
+    test
+))]
 use crate::kernels::Kernels;
 use crate::quant::{Packing, QScratch};
 
@@ -112,7 +118,7 @@ impl<'a> Linear<'a> {
     /// f32 product: the SIMD kernels of `k` (AVX2 + FMA, NEON), else faer (row-major `W`
     /// times a contiguous column is faer's `matvec_rowmajor` path: dot products, no
     /// allocation, sequential).
-    pub fn forward_f32(&self, w: &[f32], x: &[f32], y: &mut [f32], k: Kernels) -> usize {
+    pub fn forward_f32(&self, w: &[f32], x: &[f32], y: &mut [f32], k: Choice) -> usize {
         if w.len() != self.rows * self.cols
             || x.len() != self.cols
             || y.len() != self.rows
@@ -122,15 +128,15 @@ impl<'a> Linear<'a> {
             return 0;
         }
         #[cfg(all(feature = "std", target_arch = "x86_64"))]
-        if let Kernels::Avx2 | Kernels::Avx512Vnni = k {
+        if let Kernels::Avx2 | Kernels::Avx512Vnni = k.get() {
             // SAFETY: these kernels are only chosen when the CPU has AVX2 and FMA
-            // (`QScratch::k` holds supported kernels only).
+            // (`Choice` holds supported kernels only).
             if unsafe { crate::avx2::matvec_f32(w, x, self.b, y) } {
                 return self.rows * self.cols;
             }
         }
         #[cfg(target_arch = "aarch64")]
-        if let Kernels::Neon | Kernels::NeonDot = k {
+        if let Kernels::Neon | Kernels::NeonDot = k.get() {
             if crate::neon::matvec_f32(w, x, self.b, y) {
                 return self.rows * self.cols;
             }
@@ -156,13 +162,13 @@ impl<'a> Linear<'a> {
     /// group of four inputs; int4: every group of eight, the last zero-padded; else empty).
     /// `k` picks the SIMD kernels (integer sums are exact, so every choice gives the same
     /// result).
-    pub fn forward_q(&self, xq: &[i8], xp: &[u32], sx: f32, y: &mut [f32], k: Kernels) -> usize {
+    pub fn forward_q(&self, xq: &[i8], xp: &[u32], sx: f32, y: &mut [f32], k: Choice) -> usize {
         if xq.len() == self.cols && y.len() == self.rows && self.simd_q(xq, y, k) {
             self.finish_q(sx, y);
             return self.rows * self.cols;
         }
         #[cfg(all(feature = "std", target_arch = "x86_64"))]
-        if let Kernels::Avx2 | Kernels::Avx512Vnni = k {
+        if let Kernels::Avx2 | Kernels::Avx512Vnni = k.get() {
             // SAFETY: these kernels are only chosen when the CPU has AVX2.
             return unsafe { self.forward_q_avx2(xq, xp, sx, y) };
         }
@@ -173,7 +179,8 @@ impl<'a> Linear<'a> {
     /// kernels of `k` into `y`; `false` (and `y` untouched) where `k` has none for this
     /// layer.
     #[allow(unused_variables)]
-    fn simd_q(&self, xq: &[i8], y: &mut [f32], k: Kernels) -> bool {
+    fn simd_q(&self, xq: &[i8], y: &mut [f32], k: Choice) -> bool {
+        let k = k.get();
         #[cfg(all(feature = "std", target_arch = "x86_64"))]
         match (k, self.w) {
             // SAFETY: `Avx512Vnni` is only chosen when the CPU has AVX-512 F/BW/VNNI.
@@ -493,7 +500,7 @@ mod tests {
                     &x,
                     &mut y1,
                     &mut QScratch {
-                        k: crate::kernels::Kernels::Portable,
+                        k: Choice::new(Kernels::Portable),
                         q: &mut q1,
                         p: &mut p1,
                     },
@@ -502,7 +509,7 @@ mod tests {
                     &x,
                     &mut y2,
                     &mut QScratch {
-                        k: crate::kernels::Kernels::detect(),
+                        k: Choice::new(Kernels::detect()),
                         q: &mut q2,
                         p: &mut p2,
                     },
@@ -511,7 +518,7 @@ mod tests {
                 assert_eq!((m1, m2), (rows * cols, rows * cols));
                 // And against a plain dequantised dot product (loose: activation rounding).
                 let (_, _, sx) = QScratch {
-                    k: Kernels::Portable,
+                    k: Choice::new(Kernels::Portable),
                     q: &mut q1,
                     p: &mut p1,
                 }

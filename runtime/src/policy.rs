@@ -3,7 +3,7 @@
 use crate::activation::{elu_inplace, sigmoid, softplus, tanh};
 use crate::conv::{wrap_pad, Conv};
 use crate::error::Error;
-use crate::kernels::Kernels;
+use crate::kernels::{Choice, Kernels};
 use crate::layout::Layout;
 use crate::mapper::{Mapper, Pose2};
 use crate::mlp::{prefix, prefix_mut};
@@ -104,11 +104,7 @@ impl<'a> Policy<'a> {
         workspace: &'a mut [f32],
         kernels: Kernels,
     ) -> Result<Self, Error> {
-        let k = if kernels.supported() {
-            kernels
-        } else {
-            Kernels::Portable
-        };
+        let k = Choice::new(kernels);
         let l = Layout::new(model.arch());
         if workspace.len() < l.total {
             return Err(Error::WorkspaceTooSmall);
@@ -204,7 +200,7 @@ impl<'a> Policy<'a> {
 
     /// The kernels this policy's steps run.
     pub fn kernels(&self) -> Kernels {
-        self.qs.k
+        self.qs.k.get()
     }
 
     /// The model this policy runs.

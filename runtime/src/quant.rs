@@ -24,7 +24,7 @@ pub fn quantize(x: &[f32], q: &mut [i8]) -> f32 {
     scale
 }
 
-use crate::kernels::Kernels;
+use crate::kernels::Choice;
 
 /// How a layer's integer kernel wants its quantised input packed (see `crate::dsp`).
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -41,9 +41,8 @@ pub enum Packing {
 /// Scratch for quantised activations: int8 values and, on ARM, their SMLAD packing; also
 /// carries the policy's kernel choice to every layer.
 pub struct QScratch<'s> {
-    /// The kernels every layer runs; always [`Kernels::supported`] on this CPU (the SIMD
-    /// kernels rely on it).
-    pub k: Kernels,
+    /// The kernels every layer runs (supported on this CPU: the SIMD kernels rely on it).
+    pub k: Choice,
     /// One int8 per input value.
     pub q: &'s mut [i8],
     /// Two 16-bit values per word (see `dsp::pack_pairs`); half as many words as `q` values.

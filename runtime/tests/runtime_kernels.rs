@@ -1,0 +1,74 @@
+//! Every kernel family this CPU runs steps the integer precisions bit-identically with the
+//! portable loops (the choice made once per `Policy`), on the paper-size network and a scan
+//! sequence, and f32 within rounding of them (the SIMD kernels sum in another order).
+
+use vxs_runtime::{Arch, Heads, Kernels, Model, ModelWriter, Policy, Precision};
+
+fn scans(n: usize) -> Vec<Vec<f32>> {
+    let mut s = 0x2468_ace1u32;
+    (0..n)
+        .map(|_| {
+            (0..360)
+                .map(|_| {
+                    s = s.wrapping_mul(1_664_525).wrapping_add(1_013_904_223);
+                    (s >> 8) as f32 / (1u32 << 24) as f32 * 6.0
+                })
+                .collect()
+        })
+        .collect()
+}
+
+fn run(model: &Model<'_>, k: Kernels, inputs: &[Vec<f32>]) -> (Kernels, Vec<[f32; 2]>, Vec<f32>) {
+    let mut ws = vec![0.0f32; model.workspace_len()];
+    let mut p = Policy::with_kernels(model, &mut ws, k).expect("policy");
+    let got = p.kernels();
+    let acts = inputs
+        .iter()
+        .map(|s| p.step(s, None).expect("step").normalized)
+        .collect();
+    (got, acts, p.deter().to_vec())
+}
+
+#[test]
+fn kernels_step_like_the_portable_loops() {
+    let inputs = scans(3);
+    let all = [
+        Kernels::Avx2,
+        Kernels::Avx512Vnni,
+        Kernels::Neon,
+        Kernels::NeonDot,
+    ];
+    for precision in [
+        Precision::Int8,
+        Precision::Int4,
+        Precision::Int4G64,
+        Precision::F32,
+    ] {
+        let mut w = ModelWriter::random(Arch::PAPER, Heads::NONE, 3).expect("writer");
+        w.set_precision(precision);
+        let bytes = w.to_aligned().expect("bytes");
+        let model = Model::from_bytes(&bytes).expect("model");
+        let (_, want, want_h) = run(&model, Kernels::Portable, &inputs);
+        for k in all.into_iter().filter(|k| k.supported()) {
+            let (got_k, acts, h) = run(&model, k, &inputs);
+            assert_eq!(got_k, k);
+            if precision == Precision::F32 {
+                for (a, b) in h.iter().zip(&want_h) {
+                    assert!((a - b).abs() <= 1e-4 * (1.0 + b.abs()), "{k:?}: {a} vs {b}");
+                }
+            } else {
+                assert_eq!(acts, want, "{k:?} {precision:?}");
+                assert_eq!(h, want_h, "{k:?} {precision:?}");
+            }
+        }
+    }
+    // An unsupported choice falls back to the portable loops.
+    let model_bytes = ModelWriter::random(Arch::TINY, Heads::NONE, 1)
+        .expect("writer")
+        .to_aligned()
+        .expect("bytes");
+    let model = Model::from_bytes(&model_bytes).expect("model");
+    for k in all.into_iter().filter(|k| !k.supported()) {
+        assert_eq!(run(&model, k, &inputs[..1]).0, Kernels::Portable);
+    }
+}
