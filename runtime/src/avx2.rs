@@ -11,15 +11,17 @@
 //! are exact, so the result is bit-identical to the portable kernel whatever the order.
 
 use core::arch::x86_64::{
-    __m128i, __m256i, _mm256_abs_epi8, _mm256_add_epi16, _mm256_add_epi32, _mm256_add_ps,
+    __m128, __m128i, __m256i, _mm256_abs_epi8, _mm256_add_epi16, _mm256_add_epi32, _mm256_add_ps,
     _mm256_and_si256, _mm256_broadcastsi128_si256, _mm256_castps256_ps128, _mm256_castsi256_si128,
     _mm256_cvtepi8_epi16, _mm256_extractf128_ps, _mm256_extracti128_si256, _mm256_fmadd_ps,
     _mm256_hadd_epi32, _mm256_loadu_ps, _mm256_loadu_si256, _mm256_madd_epi16,
     _mm256_maddubs_epi16, _mm256_permute4x64_epi64, _mm256_set1_epi16, _mm256_set1_epi8,
     _mm256_setr_epi32, _mm256_setr_epi8, _mm256_setzero_ps, _mm256_setzero_si256,
     _mm256_shuffle_epi8, _mm256_sign_epi8, _mm256_srlv_epi32, _mm256_sub_epi16, _mm256_xor_si256,
-    _mm_add_epi32, _mm_add_ps, _mm_add_ss, _mm_cvtsi128_si32, _mm_cvtss_f32, _mm_loadu_si128,
-    _mm_movehl_ps, _mm_shuffle_epi32, _mm_shuffle_ps, _mm_storeu_si128,
+    _mm_add_epi32, _mm_add_ps, _mm_add_ss, _mm_and_si128, _mm_castsi128_ps, _mm_cvtepi32_ps,
+    _mm_cvtsi128_si32, _mm_cvtss_f32, _mm_loadu_si128, _mm_movehl_ps, _mm_mul_ps, _mm_or_si128,
+    _mm_set1_epi32, _mm_set1_ps, _mm_setr_epi32, _mm_setr_ps, _mm_setzero_ps, _mm_shuffle_epi32,
+    _mm_shuffle_ps, _mm_slli_epi32, _mm_storeu_ps,
 };
 
 use crate::linear::Scales;
@@ -287,6 +289,7 @@ unsafe fn rows_i4<const R: usize>(
     let eight = _mm256_set1_epi8(8);
     let ones = _mm256_set1_epi16(1);
     let shifts = _mm256_setr_epi32(0, 0, 0, 0, 4, 4, 4, 4);
+    let mut tot4 = _mm_setzero_ps();
     for g in 0..s.groups {
         let mut acc = [_mm256_setzero_si256(); R];
         let mut acc16 = [_mm256_setzero_si256(); R];
@@ -331,34 +334,70 @@ unsafe fn rows_i4<const R: usize>(
                 n = 0;
             }
         }
-        let sums = reduce::<R>(acc);
-        for (r, (o, sum)) in out.iter_mut().zip(sums).enumerate() {
-            *o += sum as f32 * scales.get((first + r) * s.groups + g);
+        if let Ok(a4) = <[__m256i; 4]>::try_from(&acc[..]) {
+            // Four rows at once: the same convert, multiply and add per lane as below.
+            let sums = _mm_cvtepi32_ps(reduce4(a4));
+            let sc = scales4(scales, first * s.groups + g, s.groups);
+            tot4 = _mm_add_ps(tot4, _mm_mul_ps(sums, sc));
+        } else {
+            let sums = reduce::<R>(acc);
+            for (r, (o, sum)) in out.iter_mut().zip(sums).enumerate() {
+                *o += sum as f32 * scales.get((first + r) * s.groups + g);
+            }
+        }
+    }
+    if R == 4 {
+        let mut v = [0.0f32; 4];
+        // SAFETY: `v` holds 16 writable bytes.
+        unsafe { _mm_storeu_ps(v.as_mut_ptr(), tot4) };
+        for (o, vv) in out.iter_mut().zip(v) {
+            *o = vv;
         }
     }
     out
 }
 
-/// The lane sums of `R` accumulators (four through one `VPHADDD` tree).
+/// The lane sums of four accumulators, through one `VPHADDD` tree.
+#[inline]
+#[target_feature(enable = "avx2")]
+fn reduce4([a0, a1, a2, a3]: [__m256i; 4]) -> __m128i {
+    let h = _mm256_hadd_epi32(_mm256_hadd_epi32(a0, a1), _mm256_hadd_epi32(a2, a3));
+    _mm_add_epi32(_mm256_castsi256_si128(h), _mm256_extracti128_si256::<1>(h))
+}
+
+/// The lane sums of `R` accumulators, one by one.
 #[inline]
 #[target_feature(enable = "avx2")]
 fn reduce<const R: usize>(acc: [__m256i; R]) -> [i32; R] {
     let mut out = [0i32; R];
-    if let Ok([a0, a1, a2, a3]) = <[__m256i; 4]>::try_from(&acc[..]) {
-        let h = _mm256_hadd_epi32(_mm256_hadd_epi32(a0, a1), _mm256_hadd_epi32(a2, a3));
-        let s = _mm_add_epi32(_mm256_castsi256_si128(h), _mm256_extracti128_si256::<1>(h));
-        let mut v = [0i32; 4];
-        // SAFETY: `v` holds 16 writable bytes.
-        unsafe { _mm_storeu_si128(v.as_mut_ptr().cast::<__m128i>(), s) };
-        for (o, vv) in out.iter_mut().zip(v) {
-            *o = vv;
-        }
-    } else {
-        for (o, a) in out.iter_mut().zip(acc) {
-            *o = hsum(a);
-        }
+    for (o, a) in out.iter_mut().zip(acc) {
+        *o = hsum(a);
     }
     out
+}
+
+/// Scales `i`, `i + stride`, `i + 2 stride`, `i + 3 stride` as f32 lanes (0 when out of
+/// range, as `Scales::get`); f16 through the same bit operations and exact multiply as
+/// `half::f16_to_f32`.
+#[inline]
+#[target_feature(enable = "avx2")]
+fn scales4(s: Scales<'_>, i: usize, stride: usize) -> __m128 {
+    let at = |k: usize| i + k * stride;
+    match s {
+        Scales::F32(v) => {
+            let g = |k: usize| v.get(at(k)).copied().unwrap_or(0.0);
+            _mm_setr_ps(g(0), g(1), g(2), g(3))
+        }
+        Scales::F16(v) => {
+            let g = |k: usize| v.get(at(k)).copied().unwrap_or(0) as i32;
+            let h = _mm_setr_epi32(g(0), g(1), g(2), g(3));
+            let sign = _mm_slli_epi32::<16>(_mm_and_si128(h, _mm_set1_epi32(0x8000)));
+            let rest = _mm_slli_epi32::<13>(_mm_and_si128(h, _mm_set1_epi32(0x7fff)));
+            // 2^112, exactly.
+            let scale = _mm_set1_ps(f32::from_bits((127 + 112) << 23));
+            _mm_mul_ps(_mm_castsi128_ps(_mm_or_si128(sign, rest)), scale)
+        }
+    }
 }
 
 /// Sum of the eight i32 lanes.
