@@ -75,7 +75,7 @@ pub fn matvec_f32(w: &[f32], x: &[f32], b: &[f32], y: &mut [f32]) -> bool {
     for (i, o) in quads.chunks_exact_mut(ROWS).enumerate() {
         // SAFETY: rows ROWS * i .. ROWS * (i + 1) are inside `w` (checked above).
         let d = unsafe { rows_f32::<ROWS>(w.as_ptr().add(ROWS * i * cols), x) };
-        for ((yo, dv), &bv) in o.iter_mut().zip(d).zip(&b[ROWS * i..]) {
+        for ((yo, dv), &bv) in o.iter_mut().zip(d).zip(b.get(ROWS * i..).unwrap_or(&[])) {
             *yo = dv + bv;
         }
     }
