@@ -296,7 +296,7 @@ impl AgentTrainer {
                 let mse = (actor.mode(&feat)? - t)?.sqr()?.mean_all()?;
                 mse * w
             };
-            let extra: Option<&dyn Fn(&crate::wm::Observed) -> candle_core::Result<Tensor>> =
+            let extra: Option<&crate::wm::train::ExtraLoss> =
                 if w > 0.0 { Some(&imitate) } else { None };
             if let UpdateReport::Applied {
                 mut terms,

@@ -17,6 +17,9 @@ use std::collections::BTreeMap;
 use std::io::Write;
 use std::path::Path;
 
+/// A term of the observed states added to the world-model loss ([`WmTrainer::update_on_with`]).
+pub type ExtraLoss<'a> = dyn Fn(&super::Observed) -> candle_core::Result<candle_core::Tensor> + 'a;
+
 /// Why training stopped.
 #[derive(Debug, thiserror::Error)]
 pub enum TrainError {
@@ -189,7 +192,7 @@ impl WmTrainer {
     pub fn update_on_with(
         &mut self,
         batch: &Batch,
-        extra: Option<&dyn Fn(&super::Observed) -> candle_core::Result<candle_core::Tensor>>,
+        extra: Option<&ExtraLoss>,
     ) -> Result<UpdateReport, TrainError> {
         let mut out = self.model.loss(batch, Some(&mut self.rng))?;
         if let Some(f) = extra {
