@@ -165,6 +165,12 @@ pub struct TrainConfig {
     pub checkpoint_every: usize,
     /// Stop with an error after this many consecutive non-finite losses.
     pub max_nonfinite: usize,
+    /// Carry the recurrent state across consecutive replayed chunks: each batch row walks
+    /// on through its episode and starts from the state its previous chunk ended in, so
+    /// the model (and the actor on its states) trains on states as old as the robot's,
+    /// not at most `seq_len` steps. Off: every sequence starts from h = 0. A resumed run
+    /// starts new streams.
+    pub carry_state: bool,
 }
 
 impl Default for TrainConfig {
@@ -179,6 +185,7 @@ impl Default for TrainConfig {
             total_steps: 1_000_000,
             checkpoint_every: 50_000,
             max_nonfinite: 10,
+            carry_state: false,
         }
     }
 }

@@ -188,6 +188,36 @@ impl Episode {
     }
 }
 
+/// Where one row of [`Replay::sample_streams`] reads next: an episode by the number of
+/// episodes added before it, and a step in it.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+struct StreamPos {
+    episode: u64,
+    step: usize,
+}
+
+/// A fixed number of sequence streams over a replay buffer (`train.carry_state`): each
+/// batch row walks on through its episode chunk by chunk, so the model trains on the
+/// recurrent state it has after many steps, as on the robot, instead of restarting it
+/// every `seq_len` steps.
+#[derive(Clone, Debug)]
+pub struct Streams {
+    rows: usize,
+    next: Vec<Option<StreamPos>>,
+}
+
+impl Streams {
+    /// `rows` new streams (each starts at a random episode's first step).
+    pub fn new(rows: usize) -> Self {
+        Self { rows, next: vec![] }
+    }
+
+    /// Number of streams (rows of every batch).
+    pub fn rows(&self) -> usize {
+        self.rows
+    }
+}
+
 /// A replay buffer of whole episodes with a capacity in transitions.
 #[derive(Clone, Debug)]
 pub struct Replay {
@@ -329,6 +359,43 @@ impl Replay {
         rng: &mut Rng,
         device: &Device,
     ) -> Result<Batch, ReplayError> {
+        self.sample_rows(None, batch, len, max_range, rng, device)
+    }
+
+    /// [`Replay::sample`] for `streams`: row `b` continues where row `b` of the previous
+    /// call ended, so a recurrent state carried from that call's last step is the right
+    /// start for this one. A row whose stream is new, whose episode has been evicted, or
+    /// that reaches an episode's end goes on from the first step of a random stored
+    /// episode (`is_first` marks the step; nothing is carried across it).
+    pub fn sample_streams(
+        &self,
+        streams: &mut Streams,
+        len: usize,
+        max_range: f32,
+        rng: &mut Rng,
+        device: &Device,
+    ) -> Result<Batch, ReplayError> {
+        let batch = streams.rows;
+        self.sample_rows(Some(streams), batch, len, max_range, rng, device)
+    }
+
+    /// The stored position of `c`: (episode index, step), `None` once evicted.
+    fn locate(&self, c: StreamPos) -> Option<(usize, usize)> {
+        let oldest = self.added.saturating_sub(self.episodes.len() as u64);
+        let e = usize::try_from(c.episode.checked_sub(oldest)?).ok()?;
+        let ep = self.episodes.get(e)?;
+        (c.step < ep.steps()).then_some((e, c.step))
+    }
+
+    fn sample_rows(
+        &self,
+        mut streams: Option<&mut Streams>,
+        batch: usize,
+        len: usize,
+        max_range: f32,
+        rng: &mut Rng,
+        device: &Device,
+    ) -> Result<Batch, ReplayError> {
         if self.steps == 0 {
             return Err(ReplayError::Empty);
         }
@@ -344,11 +411,27 @@ impl Replay {
         let lut: Vec<f32> = (0..=u16::MAX)
             .map(|mm| preprocess_range(mm as f32 / 1000.0, max_range))
             .collect();
-        for _ in 0..batch {
-            let g = rng.random_range(0..self.steps);
-            let mut e = self.starts.partition_point(|&s| s <= g) - 1;
-            let mut k = g - self.starts[e];
-            for _ in 0..len {
+        for row in 0..batch {
+            let (mut e, mut k, fresh) = match streams.as_deref_mut() {
+                None => {
+                    let g = rng.random_range(0..self.steps);
+                    let e = self.starts.partition_point(|&s| s <= g) - 1;
+                    (e, g - self.starts[e], false)
+                }
+                Some(st) => match st
+                    .next
+                    .get(row)
+                    .copied()
+                    .flatten()
+                    .and_then(|c| self.locate(c))
+                {
+                    Some((e, k)) => (e, k, false),
+                    // A new stream, or its episode was evicted: start at a random episode's
+                    // first step, where the robot's own state starts too.
+                    None => (rng.random_range(0..self.episodes.len()), 0, true),
+                },
+            };
+            for i in 0..len {
                 let ep = &self.episodes[e];
                 obs.extend(ep.scan_mm(k).iter().map(|&mm| lut[mm as usize]));
                 obs.extend(ep.features_q(k).iter().map(|&q| q as f32 / 65535.0));
@@ -356,12 +439,26 @@ impl Replay {
                 rew.push(ep.reward[k]);
                 let last = k + 1 == ep.steps();
                 cont.push(if last && ep.terminated { 0.0f32 } else { 1.0 });
-                first.push(if k == 0 { 1.0f32 } else { 0.0 });
+                first.push(if k == 0 || (fresh && i == 0) {
+                    1.0f32
+                } else {
+                    0.0
+                });
                 k += 1;
                 if k == ep.steps() {
                     k = 0;
-                    e = (e + 1) % self.episodes.len();
+                    e = match streams {
+                        None => (e + 1) % self.episodes.len(),
+                        Some(_) => rng.random_range(0..self.episodes.len()),
+                    };
                 }
+            }
+            if let Some(st) = streams.as_deref_mut() {
+                st.next.resize(batch, None);
+                st.next[row] = Some(StreamPos {
+                    episode: self.added.saturating_sub(self.episodes.len() as u64) + e as u64,
+                    step: k,
+                });
             }
         }
         Ok(Batch {
@@ -570,6 +667,60 @@ mod tests {
         r.set_capacity(5);
         assert_eq!((r.transitions(), r.episodes(), r.steps()), (4, 1, 5));
         assert_eq!(r.iter().next().unwrap().scan_mm(0)[0], 3000);
+    }
+
+    #[test]
+    fn streams_continue_each_row_where_its_last_chunk_ended() {
+        // Episode `tag` stores scans of tag + 0.01 k m at step k, so an observation names
+        // its episode and step.
+        let where_ = |o: f32| {
+            let m = (o * 5.0 * 100.0).round() as i64;
+            (m / 100, (m % 100) as usize)
+        };
+        let mut r = Replay::new(1, 1000);
+        for tag in 1..=3 {
+            r.add(episode(12, 1, tag as f32, true)).unwrap();
+        }
+        let mut st = Streams::new(4);
+        let mut rng = seeded(9);
+        let mut last: Vec<Option<(i64, usize)>> = vec![None; 4];
+        for round in 0..12 {
+            if round == 6 {
+                // Evicts episodes 1 and 2; rows reading them start afresh.
+                r.set_capacity(24);
+                r.add(episode(12, 1, 4.0, true)).unwrap();
+            }
+            let b = r
+                .sample_streams(&mut st, 5, 5.0, &mut rng, &Device::Cpu)
+                .unwrap();
+            let obs: Vec<Vec<f32>> = b.obs.squeeze(2).unwrap().to_vec2().unwrap();
+            let first: Vec<Vec<f32>> = b.is_first.to_vec2().unwrap();
+            assert_eq!(obs.len(), 4);
+            for row in 0..4 {
+                let (ep, k) = where_(obs[row][0]);
+                match last[row] {
+                    Some((e0, k0)) if k0 < 12 && (round != 6 || e0 >= 3) => {
+                        assert_eq!((ep, k), (e0, k0 + 1), "round {round} row {row}");
+                        assert_eq!(first[row][0], 0.0);
+                    }
+                    _ => {
+                        assert_eq!(k, 0, "a new stream starts an episode");
+                        assert_eq!(first[row][0], 1.0);
+                    }
+                }
+                for t in 1..5 {
+                    let (e, k) = where_(obs[row][t]);
+                    assert_eq!(first[row][t] == 1.0, k == 0);
+                    if k > 0 {
+                        assert_eq!(
+                            (e, k),
+                            (where_(obs[row][t - 1]).0, where_(obs[row][t - 1]).1 + 1)
+                        );
+                    }
+                }
+                last[row] = Some(where_(obs[row][4]));
+            }
+        }
     }
 
     #[test]

@@ -17,7 +17,8 @@ use crate::nn::{he_init, Adam};
 use crate::replay::Replay;
 use crate::rng::{seeded, Rng};
 use crate::sim::{episode_seed, EnvConfig, MapPool};
-use crate::wm::train::is_wm;
+use crate::wm::carry::Carry;
+use crate::wm::train::{is_wm, Extra};
 use crate::wm::{RssmState, TrainError, UpdateReport, WmTrainer, WorldModel};
 use candle_core::{DType, Device, Tensor};
 use candle_nn::{VarBuilder, VarMap};
@@ -78,6 +79,18 @@ pub struct AgentTrainer {
     pub wm: WmTrainer,
     /// Actor, critic, slow critic, their optimisers and the return scale.
     pub behaviour: Behaviour,
+    /// `train.carry_state`: the streams the imagination start batches come from (the
+    /// world model's batches have their own, in `wm`).
+    carry: Option<Carry>,
+}
+
+/// The imagination batches' streams under `train.carry_state`.
+fn imag_carry(c: &Config) -> Option<Carry> {
+    let rows = match c.agent.imag_batch {
+        0 => c.train.batch,
+        n => n,
+    };
+    c.train.carry_state.then(|| Carry::new(rows))
 }
 
 /// Imagination start states: the posterior states (sampled z) of every step of `batch`,
@@ -100,19 +113,31 @@ pub fn posterior_states(
     embed: &Tensor,
     rng: Option<&mut Rng>,
 ) -> candle_core::Result<RssmState> {
-    let reset = model.reset_mask(batch)?;
-    let obs = model.rssm().observe(
-        &model.initial(batch.batch())?,
-        embed,
-        &batch.prev_action,
-        &reset,
-        rng,
-    )?;
-    Ok(RssmState {
+    Ok(posterior_states_from(model, batch, embed, None, rng)?.0)
+}
+
+/// [`posterior_states`] from `start` (the state carried from the previous chunk of each
+/// row, see [`crate::wm::carry`]; `None`: h = 0 at every row's first step), and the
+/// state after the last step.
+pub fn posterior_states_from(
+    model: &WorldModel,
+    batch: &crate::wm::Batch,
+    embed: &Tensor,
+    start: Option<&RssmState>,
+    rng: Option<&mut Rng>,
+) -> candle_core::Result<(RssmState, RssmState)> {
+    let (start, reset) = match start {
+        Some(s) => (s.clone(), batch.is_first.clone()),
+        None => (model.initial(batch.batch())?, model.reset_mask(batch)?),
+    };
+    let obs = model
+        .rssm()
+        .observe(&start, embed, &batch.prev_action, &reset, rng)?;
+    let states = RssmState {
         h: obs.h.flatten(0, 1)?,
         z: obs.z.flatten(0, 1)?,
-    }
-    .detach())
+    };
+    Ok((states.detach(), obs.last.detach()))
 }
 
 /// The map follower's normalised command for every observation of `obs [B, T, obs_len]`,
@@ -155,7 +180,12 @@ impl AgentTrainer {
             rng,
             Counters::default(),
         );
-        Ok(Self { wm, behaviour })
+        let carry = imag_carry(&wm.config);
+        Ok(Self {
+            wm,
+            behaviour,
+            carry,
+        })
     }
 
     /// Continues the run saved in `dir` exactly where it stopped.
@@ -183,7 +213,12 @@ impl AgentTrainer {
         };
         let rng = ck.rng()?;
         let wm = WmTrainer::from_parts(config, varmap, model, adam, replay, rng, ck.meta.counters);
-        Ok(Self { wm, behaviour })
+        let carry = imag_carry(&wm.config);
+        Ok(Self {
+            wm,
+            behaviour,
+            carry,
+        })
     }
 
     /// Writes a checkpoint of the whole run into `dir`.
@@ -235,24 +270,47 @@ impl AgentTrainer {
             0 => c.train.batch,
             n => n,
         };
-        let batch = self.wm.replay.sample(
-            b,
-            c.train.seq_len,
-            c.arch.max_range,
-            &mut self.wm.rng,
-            self.wm.model.device(),
-        )?;
+        let (len, max_range) = (c.train.seq_len, c.arch.max_range);
+        let dev = self.wm.model.device().clone();
+        let (batch, carried) = match self.carry.as_mut() {
+            Some(carry) => {
+                let (batch, s) = carry.sample(
+                    &self.wm.replay,
+                    &self.wm.model,
+                    len,
+                    max_range,
+                    &mut self.wm.rng,
+                    &dev,
+                )?;
+                (batch, Some(s))
+            }
+            None => (
+                self.wm
+                    .replay
+                    .sample(b, len, max_range, &mut self.wm.rng, &dev)?,
+                None,
+            ),
+        };
         let model = &self.wm.model;
         let embed = model.encode(&batch.obs)?;
         let imitation = if c.agent.imitation > 0.0 {
             Some(Imitation {
-                states: posterior_states(model, &batch, &embed, None)?,
+                states: posterior_states_from(model, &batch, &embed, carried.as_ref(), None)?.0,
                 target: follower_targets(&batch.obs, &c.arch)?,
             })
         } else {
             None
         };
-        let start = posterior_states(model, &batch, &embed, Some(&mut self.wm.rng))?;
+        let (start, last) = posterior_states_from(
+            model,
+            &batch,
+            &embed,
+            carried.as_ref(),
+            Some(&mut self.wm.rng),
+        )?;
+        if let Some(carry) = self.carry.as_mut() {
+            carry.advance(&last);
+        }
         Ok((start, imitation))
     }
 
@@ -269,14 +327,8 @@ impl AgentTrainer {
         };
         let t0 = std::time::Instant::now();
         for _ in 0..self.wm.config.train.updates_per_train {
+            let (batch, carried) = self.wm.sample_batch()?;
             let c = &self.wm.config;
-            let batch = self.wm.replay.sample(
-                c.train.batch,
-                c.train.seq_len,
-                c.arch.max_range,
-                &mut self.wm.rng,
-                self.wm.model.device(),
-            )?;
             let ext = batch.reward.mean_all()?.to_scalar::<f32>()? as f64;
             let w = c.agent.imitation_wm;
             let target = if w > 0.0 {
@@ -296,17 +348,16 @@ impl AgentTrainer {
                 let mse = (actor.mode(&feat)? - t)?.sqr()?.mean_all()?;
                 mse * w
             };
-            let extra: Option<&crate::wm::train::ExtraLoss> =
-                if w > 0.0 { Some(&imitate) } else { None };
+            let extra = target.is_some().then_some(Extra {
+                name: "loss/imitation_wm",
+                loss: &imitate,
+            });
             if let UpdateReport::Applied {
                 mut terms,
                 grad_norm,
                 ..
-            } = self.wm.update_on_with(&batch, extra)?
+            } = self.wm.update_from(&batch, carried.as_ref(), extra)?
             {
-                if let Some(v) = terms.remove("loss/extra") {
-                    terms.insert("loss/imitation_wm".into(), v);
-                }
                 terms.insert("grad/world_model".into(), grad_norm);
                 terms.insert("reward/extrinsic".into(), ext);
                 add(&terms);

@@ -3,6 +3,7 @@
 //! recurrent state passed in and out explicitly.
 
 pub mod batch;
+pub mod carry;
 pub mod collect;
 pub mod decoder;
 pub mod dist;

@@ -4,8 +4,9 @@
 //! Data comes from any [`TransitionSource`] (the simulator's vector of environments driven by
 //! a policy, or synthetic data in tests), so the loop does not depend on the simulator.
 
+use super::carry::Carry;
 use super::world_model::{WorldModel, WM_PREFIXES};
-use super::Batch;
+use super::{Batch, RssmState};
 use crate::checkpoint::{Checkpoint, CheckpointError, CheckpointMeta, Counters, SaveRequest};
 use crate::config::Config;
 use crate::nn::{Adam, StepOutcome};
@@ -17,8 +18,17 @@ use std::collections::BTreeMap;
 use std::io::Write;
 use std::path::Path;
 
-/// A term of the observed states added to the world-model loss ([`WmTrainer::update_on_with`]).
+/// A term of the observed states added to the world-model loss ([`WmTrainer::update_from`]).
 pub type ExtraLoss<'a> = dyn Fn(&super::Observed) -> candle_core::Result<candle_core::Tensor> + 'a;
+
+/// A named [`ExtraLoss`]: its value is reported as the loss term `name` (e.g.
+/// `loss/imitation_wm`).
+pub struct Extra<'a> {
+    /// Name of the reported term.
+    pub name: &'a str,
+    /// The term.
+    pub loss: &'a ExtraLoss<'a>,
+}
 
 /// Why training stopped.
 #[derive(Debug, thiserror::Error)]
@@ -84,6 +94,17 @@ pub struct WmTrainer {
     /// Progress counters.
     pub counters: Counters,
     streak: usize,
+    /// `train.carry_state`: the streams the world-model batches come from.
+    carry: Option<Carry>,
+}
+
+/// The streams of `train.carry_state` (none when it is off). A resumed run starts new
+/// streams: the carried states are not part of the checkpoint.
+fn carry_for(config: &Config) -> Option<Carry> {
+    config
+        .train
+        .carry_state
+        .then(|| Carry::new(config.train.batch))
 }
 
 /// Whether a parameter belongs to the world model (see [`WM_PREFIXES`]).
@@ -100,6 +121,7 @@ impl WmTrainer {
         let adam = Adam::new_filtered(&varmap, config.world_model.adam, is_wm)?;
         let replay = Replay::for_arch(&config.arch, config.replay.capacity);
         Ok(Self {
+            carry: carry_for(&config),
             config,
             varmap,
             model,
@@ -123,6 +145,7 @@ impl WmTrainer {
         counters: Counters,
     ) -> Self {
         Self {
+            carry: carry_for(&config),
             config,
             varmap,
             model,
@@ -150,6 +173,7 @@ impl WmTrainer {
         };
         let rng = ck.rng()?;
         Ok(Self {
+            carry: carry_for(&config),
             config,
             varmap,
             model,
@@ -184,21 +208,52 @@ impl WmTrainer {
     /// One update on `batch`. A non-finite loss or gradient skips the update (counted); too
     /// many in a row is an error.
     pub fn update_on(&mut self, batch: &Batch) -> Result<UpdateReport, TrainError> {
-        self.update_on_with(batch, None)
+        self.update_from(batch, None, None)
     }
 
-    /// [`Self::update_on`] with `extra`, a term of the observed states added to the loss
-    /// (reported as `loss/extra`); gradients from it step the world model's weights only.
-    pub fn update_on_with(
+    /// The next training batch: from the carry's streams with the state to start it from
+    /// when `train.carry_state` is on, else sampled afresh (and `None`).
+    pub fn sample_batch(&mut self) -> Result<(Batch, Option<RssmState>), TrainError> {
+        let t = &self.config.train;
+        let (len, max_range) = (t.seq_len, self.config.arch.max_range);
+        let dev = self.model.device().clone();
+        Ok(match self.carry.as_mut() {
+            Some(c) => {
+                let (b, s) = c.sample(
+                    &self.replay,
+                    &self.model,
+                    len,
+                    max_range,
+                    &mut self.rng,
+                    &dev,
+                )?;
+                (b, Some(s))
+            }
+            None => (
+                self.replay
+                    .sample(t.batch, len, max_range, &mut self.rng, &dev)?,
+                None,
+            ),
+        })
+    }
+
+    /// [`Self::update_on`] on a batch of [`Self::sample_batch`] from its `start` state, with
+    /// `extra` added to the loss (gradients from it step the world model's weights only).
+    /// With a start the carry keeps the state after the batch's last step for the next one.
+    pub fn update_from(
         &mut self,
         batch: &Batch,
-        extra: Option<&ExtraLoss>,
+        start: Option<&RssmState>,
+        extra: Option<Extra<'_>>,
     ) -> Result<UpdateReport, TrainError> {
-        let mut out = self.model.loss(batch, Some(&mut self.rng))?;
-        if let Some(f) = extra {
-            let e = f(&out.observed)?;
+        let mut out = self.model.loss_from(batch, start, Some(&mut self.rng))?;
+        if let (Some(_), Some(c)) = (start, self.carry.as_mut()) {
+            c.advance(&out.observed.last);
+        }
+        if let Some(x) = extra {
+            let e = (x.loss)(&out.observed)?;
             out.terms
-                .insert("loss/extra".into(), e.to_scalar::<f32>()? as f64);
+                .insert(x.name.to_string(), e.to_scalar::<f32>()? as f64);
             out.total = (&out.total + e)?;
         }
         let total = out.total.to_scalar::<f32>()? as f64;
@@ -231,15 +286,8 @@ impl WmTrainer {
 
     /// One update on a batch sampled from the replay buffer.
     pub fn update(&mut self) -> Result<UpdateReport, TrainError> {
-        let t = &self.config.train;
-        let batch = self.replay.sample(
-            t.batch,
-            t.seq_len,
-            self.config.arch.max_range,
-            &mut self.rng,
-            self.model.device(),
-        )?;
-        self.update_on(&batch)
+        let (batch, start) = self.sample_batch()?;
+        self.update_from(&batch, start.as_ref(), None)
     }
 
     /// Adds finished episodes to the replay buffer.

@@ -245,6 +245,26 @@ impl WorldModel {
         }
     }
 
+    /// The posterior over `batch` from `start` (see [`WorldModel::loss_from`]), or from
+    /// h = 0 at every row's first step without one.
+    pub fn observe_from(
+        &self,
+        batch: &Batch,
+        start: Option<&RssmState>,
+        rng: Option<&mut Rng>,
+    ) -> Result<Observed> {
+        match start {
+            Some(s) => self.observe(s, batch, rng),
+            None => {
+                let b = Batch {
+                    is_first: self.reset_mask(batch)?,
+                    ..batch.clone()
+                };
+                self.observe(&self.initial(batch.batch())?, &b, rng)
+            }
+        }
+    }
+
     /// `is_first` with the first step of every sequence set: a replayed sequence starts from
     /// h = 0 like an episode does.
     pub fn reset_mask(&self, batch: &Batch) -> Result<Tensor> {
@@ -258,13 +278,21 @@ impl WorldModel {
 
     /// The world-model loss of a batch; `rng` draws the z samples (`None`: means).
     pub fn loss(&self, batch: &Batch, rng: Option<&mut Rng>) -> Result<LossOutput> {
+        self.loss_from(batch, None, rng)
+    }
+
+    /// [`WorldModel::loss`] from `start`, the state before each row's first step (carried
+    /// from the previous chunk of the row's stream, `train.carry_state`); rows whose first
+    /// step has `is_first` set start from h = 0 as always. `None`: every row starts from
+    /// h = 0.
+    pub fn loss_from(
+        &self,
+        batch: &Batch,
+        start: Option<&RssmState>,
+        rng: Option<&mut Rng>,
+    ) -> Result<LossOutput> {
         let cfg = &self.cfg;
-        let reset = self.reset_mask(batch)?;
-        let b = Batch {
-            is_first: reset,
-            ..batch.clone()
-        };
-        let observed = self.observe(&self.initial(batch.batch())?, &b, rng)?;
+        let observed = self.observe_from(batch, start, rng)?;
         let feat = observed.feat()?;
 
         let recon = self.decode(&feat)?;
