@@ -487,7 +487,13 @@ impl AgentTrainer {
             progress.behaviour_updates = self.behaviour.actor_adam.steps();
             on_progress(&progress);
             if crate::interrupt::requested() {
-                break;
+                if !crate::interrupt::at_checkpoint() {
+                    break;
+                }
+                if crossed(t.checkpoint_every, prev, steps) {
+                    // Stopped at the scheduled checkpoint just written.
+                    return Ok(());
+                }
             }
         }
         self.checkpoint(&mut collector, &ckdir)?;

@@ -368,10 +368,11 @@ impl OffPolicyTrainer {
                 }))?;
                 plot_curves(out).map_err(src)?;
             }
-            let stop = crate::interrupt::requested();
-            let end = stop || self.counters.env_steps as usize >= o.total_steps;
             let ck_due = o.checkpoint_every > 0
                 && self.counters.env_steps - last_ck >= o.checkpoint_every as u64;
+            let stop = crate::interrupt::requested()
+                && (ck_due || !crate::interrupt::at_checkpoint());
+            let end = stop || self.counters.env_steps as usize >= o.total_steps;
             if end || ck_due {
                 for (i, ep) in open.iter_mut().enumerate() {
                     let piece = std::mem::replace(ep, Episode::from_env(&venv.envs()[i]));
