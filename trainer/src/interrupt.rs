@@ -27,7 +27,9 @@ pub fn install() -> Result<(), String> {
             std::process::exit(130);
         }
         if deferred {
-            eprintln!("\ninterrupt: stopping at the next scheduled checkpoint (again to quit at once)");
+            eprintln!(
+                "\ninterrupt: stopping at the next scheduled checkpoint (again to quit at once)"
+            );
         } else {
             eprintln!("\ninterrupt: checkpointing after this round (again to quit at once)");
         }

@@ -370,8 +370,8 @@ impl OffPolicyTrainer {
             }
             let ck_due = o.checkpoint_every > 0
                 && self.counters.env_steps - last_ck >= o.checkpoint_every as u64;
-            let stop = crate::interrupt::requested()
-                && (ck_due || !crate::interrupt::at_checkpoint());
+            let stop =
+                crate::interrupt::requested() && (ck_due || !crate::interrupt::at_checkpoint());
             let end = stop || self.counters.env_steps as usize >= o.total_steps;
             if end || ck_due {
                 for (i, ep) in open.iter_mut().enumerate() {

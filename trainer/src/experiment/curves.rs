@@ -280,7 +280,6 @@ pub fn efficiency_png(
     crate::figure::save_charts(&charts, 1, 800, 420, path)
 }
 
-
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -358,5 +357,4 @@ mod tests {
             assert!(efficiency_markdown(&[c], 6.5).contains("| - | - |"));
         }
     }
-
 }

@@ -183,7 +183,6 @@ pub fn robustness_markdown(rows: &[RobustRow]) -> String {
     s
 }
 
-
 #[cfg(test)]
 mod tests {
     use super::super::*;
@@ -231,5 +230,4 @@ mod tests {
         assert_eq!(r.drop_pct, Some(25.0));
         assert!(robustness_markdown(&[r]).contains("| 50.0 | 25.0% |"));
     }
-
 }

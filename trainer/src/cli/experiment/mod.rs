@@ -50,7 +50,13 @@ pub struct ExperimentArgs {
     #[arg(long, default_value_t = 1, value_parser = clap::value_parser!(u64).range(1..))]
     pub seeds: u64,
     /// Output directory (runs/, eval/, jobs/, the tables).
-    #[arg(long, value_name = "DIR", required_unless_present = "status", default_value = ".", hide_default_value = true)]
+    #[arg(
+        long,
+        value_name = "DIR",
+        required_unless_present = "status",
+        default_value = ".",
+        hide_default_value = true
+    )]
     pub out: PathBuf,
     /// DREAMer-VXS preset (SAC and TD3 use the matching off_policy/ overlay, as `vxs train`).
     #[arg(long, default_value = "quick")]

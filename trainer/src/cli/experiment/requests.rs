@@ -123,7 +123,11 @@ impl EvalRequest {
 
     /// Name of its job and files under `DIR/jobs/`.
     pub fn task(&self) -> String {
-        format!("eval-{}-{}", self.subject, Self::leaf(self.env, self.pert.as_ref()))
+        format!(
+            "eval-{}-{}",
+            self.subject,
+            Self::leaf(self.env, self.pert.as_ref())
+        )
     }
 
     /// The `vxs eval` arguments.

@@ -159,13 +159,21 @@ impl Runner<'_> {
             budget: self.a.budget,
             preset: self.a.preset.clone(),
             config: self.a.config.clone(),
-            dir: self.a.out.join("runs").join(format!("{}-s{seed}", spec.name)),
+            dir: self
+                .a
+                .out
+                .join("runs")
+                .join(format!("{}-s{seed}", spec.name)),
         }
     }
 
     /// Makes sure run `spec`/`seed` is trained to the budget (adopting, resuming, starting
     /// or submitting it).
-    pub fn ensure_run(&mut self, spec: &'static AgentSpec, seed: u64) -> Result<RunState, CliError> {
+    pub fn ensure_run(
+        &mut self,
+        spec: &'static AgentSpec,
+        seed: u64,
+    ) -> Result<RunState, CliError> {
         let key = (spec.name.to_string(), seed);
         self.used_runs.push(key.clone());
         if let Some(r) = self.runs.get(&key) {

@@ -134,7 +134,13 @@ pub fn parse_squeue(text: &str) -> BTreeMap<String, Live> {
             let state = f.next()?.trim();
             (!id.is_empty()).then(|| {
                 let reason = f.next().unwrap_or("").trim().to_string();
-                (id.to_string(), Live { state: state.into(), reason })
+                (
+                    id.to_string(),
+                    Live {
+                        state: state.into(),
+                        reason,
+                    },
+                )
             })
         })
         .collect()
@@ -159,8 +165,17 @@ pub fn parse_sacct(text: &str) -> BTreeMap<String, (String, String)> {
 pub fn is_live(l: &Live) -> bool {
     let ended = matches!(
         l.state.as_str(),
-        "COMPLETED" | "FAILED" | "CANCELLED" | "TIMEOUT" | "OUT_OF_MEMORY" | "NODE_FAIL"
-            | "BOOT_FAIL" | "DEADLINE" | "PREEMPTED" | "SPECIAL_EXIT" | "REVOKED"
+        "COMPLETED"
+            | "FAILED"
+            | "CANCELLED"
+            | "TIMEOUT"
+            | "OUT_OF_MEMORY"
+            | "NODE_FAIL"
+            | "BOOT_FAIL"
+            | "DEADLINE"
+            | "PREEMPTED"
+            | "SPECIAL_EXIT"
+            | "REVOKED"
     );
     !ended && l.reason != "DependencyNeverSatisfied"
 }
@@ -304,8 +319,7 @@ impl Jobs {
             budget,
         };
         let p = self.dir.join(format!("{task}.json"));
-        std::fs::write(&p, serde_json::to_string_pretty(&e).unwrap_or_default())
-            .map_err(io(&p))?;
+        std::fs::write(&p, serde_json::to_string_pretty(&e).unwrap_or_default()).map_err(io(&p))?;
         let _ = self.queue();
         if let Some(q) = self.queue.as_mut() {
             q.insert(

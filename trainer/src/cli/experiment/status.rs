@@ -265,7 +265,10 @@ pub fn report(out: &Path, mut jobs: Option<Jobs>) -> String {
 /// Prints the report of `dir`.
 pub fn run(dir: &Path) -> Result<(), CliError> {
     if !dir.is_dir() {
-        return Err(err(format!("--status {}: no such directory", dir.display())));
+        return Err(err(format!(
+            "--status {}: no such directory",
+            dir.display()
+        )));
     }
     let jobs = if dir.join("jobs").is_dir() {
         let mut j = Jobs::open(dir, Box::new(Sbatch))?;

@@ -269,7 +269,10 @@ impl Runner<'_> {
     }
 
     /// Trains (or adopts, or submits) every run of `suite`; its agents.
-    pub(super) fn train_suite(&mut self, suite: Suite) -> Result<Vec<&'static AgentSpec>, CliError> {
+    pub(super) fn train_suite(
+        &mut self,
+        suite: Suite,
+    ) -> Result<Vec<&'static AgentSpec>, CliError> {
         self.suite_waiting.clear();
         let specs = self.suite_agents(suite);
         for s in &specs {

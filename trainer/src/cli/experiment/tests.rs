@@ -87,10 +87,7 @@ mod slurm_tests {
     }
 
     fn tmp(name: &str) -> PathBuf {
-        let d = std::env::temp_dir().join(format!(
-            "vxs-experiment-{name}-{}",
-            std::process::id()
-        ));
+        let d = std::env::temp_dir().join(format!("vxs-experiment-{name}-{}", std::process::id()));
         let _ = std::fs::remove_dir_all(&d);
         std::fs::create_dir_all(&d).unwrap();
         d
@@ -123,7 +120,10 @@ mod slurm_tests {
     fn eval(out: &Path, seed: u64) -> EvalRequest {
         EvalRequest {
             subject: format!("sac-s{seed}"),
-            policy: format!("checkpoint:{}", out.join(format!("runs/sac-s{seed}")).display()),
+            policy: format!(
+                "checkpoint:{}",
+                out.join(format!("runs/sac-s{seed}")).display()
+            ),
             env: BuiltinEnv::Complex,
             pert: None,
             episodes: 3,
@@ -136,8 +136,16 @@ mod slurm_tests {
     fn bash_syntax_ok(script: &str, dir: &Path) {
         let p = dir.join("check.sh");
         std::fs::write(&p, script).unwrap();
-        if let Ok(o) = std::process::Command::new("bash").arg("-n").arg(&p).output() {
-            assert!(o.status.success(), "{}\n{script}", String::from_utf8_lossy(&o.stderr));
+        if let Ok(o) = std::process::Command::new("bash")
+            .arg("-n")
+            .arg(&p)
+            .output()
+        {
+            assert!(
+                o.status.success(),
+                "{}\n{script}",
+                String::from_utf8_lossy(&o.stderr)
+            );
         }
     }
 
@@ -174,15 +182,15 @@ mod slurm_tests {
         }
         // Every #SBATCH line comes before the first command (sbatch stops reading there).
         let first_cmd = t.lines().position(|l| l.starts_with("trap")).unwrap();
-        assert!(t
-            .lines()
-            .skip(first_cmd)
-            .all(|l| !l.starts_with("#SBATCH")));
+        assert!(t.lines().skip(first_cmd).all(|l| !l.starts_with("#SBATCH")));
         bash_syntax_ok(&t, &d);
         let mut bare = options();
         (bare.mem, bare.time, bare.partition, bare.account) = (None, None, None, None);
         let e = eval_script(&bare, &eval(&out, 1), &jobs);
-        assert!(!e.contains("--signal") && !e.contains("--mem") && !e.contains("--time"), "{e}");
+        assert!(
+            !e.contains("--signal") && !e.contains("--mem") && !e.contains("--time"),
+            "{e}"
+        );
         assert!(
             e.contains("\"$vxs\" eval --env complex --policy checkpoint:suite/runs/sac-s1 \
                         --episodes 3 --seed 100000 --max-steps 200 --out suite/eval/sac-s1/complex\n"),
@@ -203,7 +211,9 @@ mod slurm_tests {
 
     #[test]
     fn scheduler_output_parses() {
-        let q = parse_squeue("12|RUNNING|None\n13|PENDING|Dependency\n\n14|PENDING|DependencyNeverSatisfied\n");
+        let q = parse_squeue(
+            "12|RUNNING|None\n13|PENDING|Dependency\n\n14|PENDING|DependencyNeverSatisfied\n",
+        );
         assert_eq!(q.len(), 3);
         assert_eq!(q["12"].state, "RUNNING");
         assert!(is_live(&q["12"]) && is_live(&q["13"]));
@@ -254,7 +264,10 @@ mod slurm_tests {
         {
             let f = fake.0.borrow();
             assert_eq!(f.submitted.len(), 5);
-            assert_eq!(f.submitted[3], ("eval-sac-s0-complex.sh".into(), vec!["1".into()]));
+            assert_eq!(
+                f.submitted[3],
+                ("eval-sac-s0-complex.sh".into(), vec!["1".into()])
+            );
             assert_eq!(f.submitted[4].0, "tables.sh");
             assert_eq!(f.submitted[4].1.len(), 4);
         }
@@ -267,7 +280,11 @@ mod slurm_tests {
             f.queue.get_mut("3").unwrap().state = "RUNNING".into();
         }
         let jobs = out.join("jobs");
-        std::fs::write(jobs.join("train-sac-s1.rc"), "exit status 1 at 0 env steps\n").unwrap();
+        std::fs::write(
+            jobs.join("train-sac-s1.rc"),
+            "exit status 1 at 0 env steps\n",
+        )
+        .unwrap();
         std::fs::write(jobs.join("train-sac-s1.out"), "start\nError: boom\n").unwrap();
         // The runner asks again only about the unfinished runs (seed 0 is done).
         let mut s = mk(&fake);
@@ -287,11 +304,13 @@ mod slurm_tests {
         assert_eq!(fails.len(), 1);
         assert_eq!(fails[0].0, "train-sac-s1");
         assert!(fails[0].1.contains("exit status 1") && fails[0].1.contains("Error: boom"));
-        let e: Entry = serde_json::from_str(
-            &std::fs::read_to_string(jobs.join("train-sac-s1.json")).unwrap(),
-        )
-        .unwrap();
-        assert_eq!((e.job_id.as_str(), e.attempt, e.budget), ("6", 2, Some(500)));
+        let e: Entry =
+            serde_json::from_str(&std::fs::read_to_string(jobs.join("train-sac-s1.json")).unwrap())
+                .unwrap();
+        assert_eq!(
+            (e.job_id.as_str(), e.attempt, e.budget),
+            ("6", 2, Some(500))
+        );
         // The old rc file went with the resubmission.
         assert!(!jobs.join("train-sac-s1.rc").exists());
         // The tables job (5) waits for a job that was replaced: a new one replaces it.
@@ -300,7 +319,10 @@ mod slurm_tests {
             let f = fake.0.borrow();
             assert_eq!(f.cancelled, ["5"]);
             assert_eq!(f.submitted.len(), 7);
-            assert_eq!(f.submitted[6], ("tables.sh".into(), vec!["3".into(), "6".into()]));
+            assert_eq!(
+                f.submitted[6],
+                ("tables.sh".into(), vec!["3".into(), "6".into()])
+            );
         }
         // A third call with nothing new keeps that tables job; a job whose dependency can
         // never be met is cancelled and resubmitted.
@@ -340,12 +362,18 @@ mod slurm_tests {
             job: Some(("7".into(), live("RUNNING", "None"))),
             ..Default::default()
         };
-        assert_eq!(classify(&f), State::Running("job 7, env step 340 of 600".into()));
+        assert_eq!(
+            classify(&f),
+            State::Running("job 7, env step 340 of 600".into())
+        );
         let f = Facts {
             job: Some(("8".into(), live("PENDING", "Dependency"))),
             ..Default::default()
         };
-        assert_eq!(classify(&f), State::Pending("job 8, PENDING Dependency".into()));
+        assert_eq!(
+            classify(&f),
+            State::Pending("job 8, PENDING Dependency".into())
+        );
         let f = Facts {
             done: true,
             job: Some(("8".into(), live("RUNNING", ""))),
@@ -401,8 +429,16 @@ mod slurm_tests {
             f.queue.remove("3");
             f.queue.get_mut("2").unwrap().state = "RUNNING".into();
         }
-        std::fs::write(out.join("jobs/train-sac-s2.rc"), "exit status 101 at 0 env steps").unwrap();
-        std::fs::write(out.join("jobs/train-sac-s2.out"), "thread 'main' panicked\n").unwrap();
+        std::fs::write(
+            out.join("jobs/train-sac-s2.rc"),
+            "exit status 101 at 0 env steps",
+        )
+        .unwrap();
+        std::fs::write(
+            out.join("jobs/train-sac-s2.out"),
+            "thread 'main' panicked\n",
+        )
+        .unwrap();
         let before = std::fs::read_dir(out.join("jobs")).unwrap().count();
         let jobs = Jobs::open(&out, Box::new(fake.clone())).unwrap();
         let r = report(&out, Some(jobs));
@@ -417,9 +453,15 @@ mod slurm_tests {
             line("sac-s1").contains("running (job 2, env step 340 of 500, checkpoint at 200)"),
             "{r}"
         );
-        assert!(line("sac-s2").contains("failed: job 3 ended, exit status 101"), "{r}");
+        assert!(
+            line("sac-s2").contains("failed: job 3 ended, exit status 101"),
+            "{r}"
+        );
         assert!(r.contains("thread 'main' panicked"), "{r}");
-        assert!(line("sac-s1/complex").contains("pending (job 4, PENDING Dependency)"), "{r}");
+        assert!(
+            line("sac-s1/complex").contains("pending (job 4, PENDING Dependency)"),
+            "{r}"
+        );
         assert!(r.contains("1 done, 1 failed, 1 pending, 1 running"), "{r}");
         // Nothing was written.
         assert_eq!(std::fs::read_dir(out.join("jobs")).unwrap().count(), before);
