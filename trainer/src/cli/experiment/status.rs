@@ -131,7 +131,10 @@ pub fn run_facts(out: &Path, name: &str, jobs: Option<&mut Jobs>) -> Facts {
         done: matches!((ck, budget), (Some(c), Some(b)) if c >= b),
         resumable: ck.is_some(),
         progress: now.map(|s| match budget {
-            Some(b) => format!("env step {s} of {b}, checkpoint at {}", ck.unwrap_or(0)),
+            Some(b) => match ck {
+                Some(c) => format!("env step {s} of {b}, checkpoint at {c}"),
+                None => format!("env step {s} of {b}, no checkpoint yet"),
+            },
             None => format!("env step {s}"),
         }),
         local: out.join("runs").join(format!("{name}.lock")).is_file()
