@@ -2,7 +2,7 @@
 //! emulated Cortex-M7 (docs/mcu.md): the firmware besides the model takes up to ~72 KB of
 //! flash, the step's peak stack is ~15 KB, and the paper-size step runs 1.816 instructions
 //! per MAC in int8, 1.836 in int4 (groups of 32) and 1.774 in int4g64 (`scripts/mcu-run`,
-//! QEMU icount, 2026-12-14). f32 was not run on the MCU; its figure is the faer matvec kernel's 3.77
+//! QEMU icount). f32 was not run on the MCU; its figure is the faer matvec kernel's 3.77
 //! instructions per MAC.
 
 use vxs_runtime::{Model, Precision};
