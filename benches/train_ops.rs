@@ -13,7 +13,7 @@ use std::time::Instant;
 
 use candle_core::{Device, Tensor, Var};
 use criterion::{BenchmarkId, Criterion};
-use vxs_trainer::cli::bench::WmBench;
+use vxs_trainer::bench::WmBench;
 use vxs_trainer::ops::conv_vae::{conv_vae_macs, synthetic_scans, ConvVae, OpsBackend};
 use vxs_trainer::ops::{
     conv1d_circular, conv1d_circular_plain, elu, elu_plain, upsample_conv1d_circular,

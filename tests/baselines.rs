@@ -8,7 +8,7 @@ use std::path::PathBuf;
 use std::sync::Arc;
 use vxs_runtime::Arch;
 use vxs_trainer::baselines::{
-    cli::resolve_config, detect, Algo, OffPolicyTrainer, Sac, Td3, Transitions,
+    detect, resolve_config, Algo, OffPolicyTrainer, Sac, Td3, Transitions,
 };
 use vxs_trainer::config::{SacConfig, Td3Config};
 use vxs_trainer::nn::ConvOps;

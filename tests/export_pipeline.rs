@@ -21,8 +21,7 @@ use vxs_export::calibration::RolloutSpec;
 use vxs_export::compare::{compare, table, CompareSpec};
 use vxs_export::{export, inspect, report, CalibrationSource, HeadSet, PrecisionPlan};
 use vxs_runtime::{crc32, tensor_specs, Precision};
-use vxs_trainer::cli::eval::run_episode;
-use vxs_trainer::cli::EnvArgs;
+use vxs_trainer::episode::{run_episode, EnvSpec};
 use vxs_trainer::policy::policy_from_spec;
 use vxs_trainer::sim::BuiltinEnv;
 
@@ -129,7 +128,7 @@ fn export_at_each_precision_matches_the_float_policy_and_inspects_back() {
 
     // `--policy runtime:FILE` drives the simulator like the float policy does.
     let f32_file = dir.join("model-F32.vxs");
-    let args = EnvArgs::builtin(BuiltinEnv::Complex, 100);
+    let args = EnvSpec::builtin(BuiltinEnv::Complex, 100);
     let mut env = args.build().unwrap();
     let mut float = policy_from_spec(&format!("checkpoint:{}", dir.display())).unwrap();
     let mut file = policy_from_spec(&format!("runtime:{}", f32_file.display())).unwrap();

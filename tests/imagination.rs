@@ -6,13 +6,12 @@ mod export_support;
 
 use export_support::{tiny_checkpoint, tmpdir};
 use vxs_trainer::agent::imagination_quality::evaluate;
-use vxs_trainer::cli::eval::run_episode;
-use vxs_trainer::cli::EnvArgs;
+use vxs_trainer::episode::{run_episode, EnvSpec};
 use vxs_trainer::policy::LearnedPolicy;
 use vxs_trainer::sim::BuiltinEnv;
 
 fn env() -> vxs_trainer::sim::Env {
-    EnvArgs::builtin(BuiltinEnv::Complex, 60).build().unwrap()
+    EnvSpec::builtin(BuiltinEnv::Complex, 60).build().unwrap()
 }
 
 #[test]

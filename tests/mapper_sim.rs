@@ -5,7 +5,7 @@
 
 use std::sync::Arc;
 use vxs_runtime::mapper::{self, CellState, Mapper, Pose2, MEM_BYTES};
-use vxs_trainer::cli::eval::run_episode;
+use vxs_trainer::episode::run_episode;
 use vxs_trainer::policy::{policy_from_spec, Policy, PolicyContext};
 use vxs_trainer::sim::{BuiltinEnv, Env, EnvConfig, Pose, MAX_RANGE};
 

@@ -2,14 +2,13 @@
 //! change that broke a committed model file would fail here, not on a user's robot.
 
 use std::path::Path;
-use vxs_trainer::cli::eval::run_episode;
-use vxs_trainer::cli::EnvArgs;
+use vxs_trainer::episode::{run_episode, EnvSpec};
 use vxs_trainer::policy::{policy_from_spec, Policy, RuntimePolicy};
 use vxs_trainer::sim::{BuiltinEnv, Env};
 
 /// A built-in env as `vxs eval --env ENV --max-steps STEPS` builds it.
 fn env(which: BuiltinEnv, steps: usize) -> Env {
-    EnvArgs::builtin(which, steps).build().unwrap()
+    EnvSpec::builtin(which, steps).build().unwrap()
 }
 
 /// Mean coverage over episodes from `seeds`, and whether any of them ended in a collision.

@@ -1,7 +1,7 @@
 //! Policies: spec parsing, a short run of each, and the coverage ordering that makes the
 //! metrics meaningful (frontier > random).
 
-use vxs_trainer::cli::eval::run_episode;
+use vxs_trainer::episode::run_episode;
 use vxs_trainer::policy::{policy_from_spec, PolicyError};
 use vxs_trainer::render::render_png;
 use vxs_trainer::sim::{BuiltinEnv, Env, EnvConfig};

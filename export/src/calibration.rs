@@ -7,7 +7,7 @@
 use crate::error::ExportError;
 use std::path::Path;
 use vxs_trainer::checkpoint::Checkpoint;
-use vxs_trainer::cli::EnvArgs;
+use vxs_trainer::episode::{EnvSpec, EpisodeError};
 use vxs_trainer::policy::{policy_from_spec, PolicyContext};
 use vxs_trainer::sim::BuiltinEnv;
 
@@ -32,28 +32,18 @@ pub struct RolloutSpec {
 
 /// Runs the behaviour policy and records what the LiDAR saw.
 pub fn rollouts(spec: &RolloutSpec) -> Result<Vec<Sequence>, ExportError> {
-    let args = EnvArgs {
-        env: spec.env,
-        map: None,
-        max_steps: spec.steps.max(1),
-        sensor_noise: 0.0,
-        actuator_noise: 0.0,
-        occlusion: 0.0,
-        obstacles: None,
-        odom_drift: 0.0,
-    };
-    let mut env = args.build()?;
+    let mut env = EnvSpec::builtin(spec.env, spec.steps.max(1)).build()?;
     let mut policy = policy_from_spec(&spec.drive)?;
     let mut out = Vec::with_capacity(spec.sequences);
     for i in 0..spec.sequences {
         let seed = spec.seed.wrapping_add(i as u64);
-        let mut obs = env.reset(seed).map_err(vxs_trainer::cli::CliError::from)?;
+        let mut obs = env.reset(seed).map_err(EpisodeError::from)?;
         policy.reset(seed);
         let mut seq = Vec::with_capacity(spec.steps);
         while seq.len() < spec.steps {
             seq.push(obs.to_vec());
             let a = policy.act(&obs, &PolicyContext::from_env(&env))?;
-            let s = env.step(a).map_err(vxs_trainer::cli::CliError::from)?;
+            let s = env.step(a).map_err(EpisodeError::from)?;
             if s.terminated || s.truncated {
                 break;
             }

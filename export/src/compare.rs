@@ -14,7 +14,7 @@ use std::fmt::Write as _;
 use std::path::Path;
 use vxs_runtime::Precision;
 use vxs_trainer::checkpoint::checkpoint_dir;
-use vxs_trainer::cli::{CliError, EnvArgs};
+use vxs_trainer::episode::{EnvSpec, EpisodeError};
 use vxs_trainer::metrics::{mean_ci95, EpisodeRecorder, Summary};
 use vxs_trainer::policy::{LearnedPolicy, Policy as _, RuntimePolicy};
 use vxs_trainer::sim::BuiltinEnv;
@@ -54,17 +54,7 @@ pub fn compare(dir: &Path, spec: &CompareSpec) -> Result<Vec<CompareRow>, Export
     if !cdir.join("checkpoint.json").is_file() {
         return Err(ExportError::MissingCheckpoint(dir.to_path_buf()));
     }
-    let args = EnvArgs {
-        env: spec.env,
-        map: None,
-        max_steps: spec.max_steps,
-        sensor_noise: 0.0,
-        actuator_noise: 0.0,
-        occlusion: 0.0,
-        obstacles: None,
-        odom_drift: 0.0,
-    };
-    let mut env = args.build()?;
+    let mut env = EnvSpec::builtin(spec.env, spec.max_steps).build()?;
     let src = read_checkpoint(&cdir, HeadSet::Policy)?;
     let mut rows = Vec::new();
     let mut float = LearnedPolicy::load(&cdir)?;
@@ -102,7 +92,7 @@ fn run_variant(
     let mut differs = Vec::new();
     for i in 0..spec.episodes {
         let seed = spec.seed.wrapping_add(i as u64);
-        let mut obs = env.reset(seed).map_err(CliError::from)?;
+        let mut obs = env.reset(seed).map_err(EpisodeError::from)?;
         float.reset(seed);
         if let Some(f) = file.as_mut() {
             f.reset(seed);
@@ -122,7 +112,7 @@ fn run_variant(
                 }
                 None => vxs_trainer::policy::learned::command(&fa, float.arch()),
             };
-            let s = env.step(cmd).map_err(CliError::from)?;
+            let s = env.step(cmd).map_err(EpisodeError::from)?;
             rec.record(&s);
             steps += 1;
             obs = s.obs;

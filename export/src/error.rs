@@ -31,9 +31,9 @@ pub enum ExportError {
     /// The float reference policy failed.
     #[error(transparent)]
     Policy(#[from] vxs_trainer::policy::PolicyError),
-    /// The simulator failed.
+    /// The simulator failed (building the environment or running an episode).
     #[error(transparent)]
-    Cli(#[from] vxs_trainer::cli::CliError),
+    Episode(#[from] vxs_trainer::episode::EpisodeError),
     /// A tensor operation failed.
     #[error(transparent)]
     Candle(#[from] candle_core::Error),

@@ -12,8 +12,8 @@ use candle_nn::{VarBuilder, VarMap};
 use std::path::{Path, PathBuf};
 use vxs_trainer::agent::{Actor, Critic};
 use vxs_trainer::checkpoint::{Checkpoint, SaveRequest};
-use vxs_trainer::cli::EnvArgs;
 use vxs_trainer::config::Config;
+use vxs_trainer::episode::EnvSpec;
 use vxs_trainer::nn::he_init;
 use vxs_trainer::policy::{policy_from_spec, PolicyContext};
 use vxs_trainer::replay::Episode;
@@ -31,7 +31,7 @@ pub fn tmpdir(tag: &str) -> PathBuf {
 
 /// Random-walk episodes on `env`: `episodes` of at most `steps` transitions.
 pub fn random_walk_episodes(env: BuiltinEnv, episodes: usize, steps: usize) -> Vec<Episode> {
-    let args = EnvArgs::builtin(env, steps);
+    let args = EnvSpec::builtin(env, steps);
     let mut sim = args.build().unwrap();
     let mut walk = policy_from_spec("random").unwrap();
     // Every preset has the same action limits, so the debug arch normalises actions for all.

@@ -1,16 +1,13 @@
-//! SAC / TD3 from the command line until `vxs train --agent {sac,td3}` is wired up, and a
-//! throughput measurement.
+//! Throughput of the SAC / TD3 baselines (training them: `vxs train --agent {sac,td3}`).
 //!
 //! ```text
-//! cargo run --release -p vxs-trainer --example baselines -- train --algo sac --env simple --preset quick --steps 20000 --out runs/sac
 //! cargo run --release -p vxs-trainer --example baselines -- bench --algo sac --preset cpu
 //! ```
 
 use clap::{Parser, Subcommand};
-use std::path::PathBuf;
 use std::time::Instant;
-use vxs_trainer::baselines::{cli::resolve_config, train_cli, Algo, OffPolicyTrainer};
-use vxs_trainer::cli::EnvArgs;
+use vxs_trainer::baselines::{resolve_config, Algo, OffPolicyTrainer};
+use vxs_trainer::episode::EnvSpec;
 use vxs_trainer::policy::learned::command;
 use vxs_trainer::rng::seeded;
 use vxs_trainer::sim::VecEnv;
@@ -23,25 +20,6 @@ struct Args {
 
 #[derive(Subcommand)]
 enum Cmd {
-    /// Train (same as the future `vxs train --agent ALGO`).
-    Train {
-        #[arg(long)]
-        algo: Algo,
-        #[command(flatten)]
-        env: EnvArgs,
-        #[arg(long, default_value = "cpu")]
-        preset: String,
-        #[arg(long)]
-        config: Option<PathBuf>,
-        #[arg(long, default_value_t = 0)]
-        seed: u64,
-        #[arg(long)]
-        out: PathBuf,
-        #[arg(long)]
-        steps: Option<usize>,
-        #[arg(long)]
-        resume: bool,
-    },
     /// Print updates/s and env steps/s (acting with the actor) for a preset.
     Bench {
         #[arg(long)]
@@ -65,25 +43,6 @@ static GLOBAL: mimalloc::MiMalloc = mimalloc::MiMalloc;
 fn main() -> anyhow::Result<()> {
     vxs_trainer::tuning::configure_threads();
     match Args::parse().cmd {
-        Cmd::Train {
-            algo,
-            env,
-            preset,
-            config,
-            seed,
-            out,
-            steps,
-            resume,
-        } => train_cli(
-            algo,
-            &env,
-            &preset,
-            config.as_deref(),
-            seed,
-            &out,
-            steps,
-            resume,
-        )?,
         Cmd::Bench {
             algo,
             preset,
@@ -98,17 +57,7 @@ fn main() -> anyhow::Result<()> {
             let n = cfg.off_policy.envs;
             let arch = cfg.arch;
             let t = OffPolicyTrainer::new(cfg.clone(), algo)?;
-            let one = EnvArgs {
-                env: vxs_trainer::sim::BuiltinEnv::Simple,
-                map: None,
-                max_steps: 1000,
-                sensor_noise: 0.0,
-                actuator_noise: 0.0,
-                occlusion: 0.0,
-                obstacles: None,
-                odom_drift: 0.0,
-            }
-            .build()?;
+            let one = EnvSpec::builtin(vxs_trainer::sim::BuiltinEnv::Simple, 1000).build()?;
             let mut venv = VecEnv::new(one.world().clone(), *one.config(), n)?;
             venv.reset(1)?;
             let mut rng = seeded(3);

@@ -3,9 +3,11 @@
 pub mod agent;
 pub mod bag;
 pub mod baselines;
+pub mod bench;
 pub mod checkpoint;
 pub mod cli;
 pub mod config;
+pub mod episode;
 pub mod experiment;
 pub mod figure;
 pub mod interrupt;

@@ -197,11 +197,11 @@ fn replay_actions_equal_the_runtime_step_scan_and_map_models() {
 fn replay_map_shows_the_room() {
     let bag = read_bag(Path::new(BAG), "/scan", "/odom").unwrap();
     let mut policy = vxs_trainer::policy::RuntimePolicy::load(Path::new(MAP_MODEL)).unwrap();
-    let r = vxs_trainer::cli::replay::replay_bag(&bag, &mut policy, 0.0, 0.0);
+    let r = vxs_trainer::bag::replay::replay_bag(&bag, &mut policy, 0.0, 0.0);
     assert_eq!(r.steps.len(), 30);
     let arch = *policy.arch();
     let map =
-        vxs_trainer::cli::replay::build_map(&bag, &r, arch.beams as usize, arch.max_range, 0.0)
+        vxs_trainer::bag::replay::build_map(&bag, &r, arch.beams as usize, arch.max_range, 0.0)
             .unwrap();
     use vxs_runtime::mapper::CellState;
     let cell = |x: f64, y: f64| map.cell((x / 0.1).floor() as i32, (y / 0.1).floor() as i32);

@@ -7,13 +7,11 @@
 //! embedding detached (SAC-AE, Yarats et al. 2019; DrQ), because an actor gradient through a
 //! shared encoder destabilises pixel-based SAC.
 
-pub mod cli;
 pub mod qnet;
 pub mod sac;
 pub mod td3;
 pub mod train;
 
-pub use cli::{train_cli, BaselineError};
 pub use qnet::QNet;
 pub use sac::{Sac, SacActor};
 pub use td3::{Td3, Td3Actor};
@@ -70,6 +68,22 @@ pub fn preset_overlay(name: &str) -> Option<&'static str> {
         "debug" => include_str!("../../presets/off_policy/debug.toml"),
         _ => return None,
     })
+}
+
+/// Resolves preset `preset` (paper, cpu, quick, debug) plus its off-policy overlay
+/// (`trainer/presets/off_policy/PRESET.toml`) plus an optional user TOML overlay.
+pub fn resolve_config(
+    preset: &str,
+    user: Option<&str>,
+) -> std::result::Result<crate::config::Config, crate::config::ConfigError> {
+    let mut overlays = vec![];
+    if let Some(o) = preset_overlay(preset) {
+        overlays.push(("off-policy preset", o));
+    }
+    if let Some(u) = user {
+        overlays.push(("--config", u));
+    }
+    crate::config::Config::resolve(preset, &overlays)
 }
 
 /// Which baseline saved the checkpoint in `dir` (or `dir/checkpoint`), from its

@@ -7,8 +7,10 @@ use clap::Args;
 use indicatif::{ProgressBar, ProgressStyle};
 
 use super::{CliError, EnvArgs, HygieneArgs, PoolArgs};
-use crate::metrics::{EpisodeMetrics, EpisodeRecorder, Summary};
-use crate::policy::{policy_from_spec, Policy, PolicyContext};
+// Also reached as `super::eval::run_episode` from `experiment`.
+pub(super) use crate::episode::run_episode;
+use crate::metrics::{EpisodeMetrics, Summary};
+use crate::policy::{policy_from_spec, Policy};
 use crate::render::{render_png, EpisodeTrace};
 use crate::sim::Env;
 
@@ -75,33 +77,6 @@ pub fn real_map_files() -> Result<Vec<PathBuf>, CliError> {
     }
     out.sort();
     Ok(out)
-}
-
-/// Runs one episode of `policy` in `env` from `seed`.
-pub fn run_episode(
-    env: &mut Env,
-    policy: &mut dyn Policy,
-    seed: u64,
-) -> Result<(EpisodeMetrics, EpisodeTrace), CliError> {
-    let mut obs = env.reset(seed)?;
-    policy.reset(seed);
-    let mut rec = EpisodeRecorder::default();
-    rec.start(env);
-    let mut trace = EpisodeTrace::default();
-    trace.path.push([env.pose().x, env.pose().y]);
-    loop {
-        let a = policy.act(&obs, &PolicyContext::from_env(env))?;
-        let s = env.step(a)?;
-        rec.record(&s);
-        trace.path.push([s.info.pose.x, s.info.pose.y]);
-        obs = s.obs;
-        if s.terminated || s.truncated {
-            trace.collision = s.info.collision;
-            trace.finished_at = policy.finished_at();
-            trace.obstacles = env.obstacles().to_vec();
-            return Ok((rec.metrics(), trace));
-        }
-    }
 }
 
 /// `vxs eval` over a map pool.

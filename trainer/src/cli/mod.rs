@@ -1,5 +1,6 @@
 //! The `vxs` command line (clap derive). The binary only parses and calls [`run`].
 
+pub mod baseline;
 pub mod bench;
 pub mod compare;
 pub mod eval;
@@ -11,16 +12,13 @@ pub mod train;
 pub mod world_model;
 
 use std::path::PathBuf;
-use std::sync::Arc;
 
 use clap::{Args, Parser, Subcommand};
 
+use crate::episode::{EnvSpec, EpisodeError};
 use crate::policy::PolicyError;
 use crate::render::RenderError;
-use crate::sim::{
-    BuiltinEnv, Env, EnvConfig, EnvError, MapError, ObstacleConfig, OccupancyMap, World,
-    WorldError, START_CLEARANCE,
-};
+use crate::sim::{BuiltinEnv, Env, EnvConfig, EnvError, MapError, WorldError};
 
 /// DREAMer-VXS: LiDAR exploration simulator, world-model agent and baselines.
 #[derive(Debug, Parser)]
@@ -91,7 +89,8 @@ pub enum Command {
     },
 }
 
-/// Which world and which perturbations (shared by `eval` and `render`).
+/// Which world and which perturbations (shared by `eval` and `render`); the flags of
+/// [`EnvSpec`].
 #[derive(Debug, Clone, Args)]
 pub struct EnvArgs {
     /// Built-in environment: simple, complex, maze or dynamic.
@@ -153,61 +152,63 @@ impl EnvArgs {
     /// A built-in env with no perturbation, as `vxs eval --env ENV --max-steps STEPS` with
     /// no other flags builds it.
     pub fn builtin(env: BuiltinEnv, max_steps: usize) -> Self {
-        Self {
-            env,
-            map: None,
-            max_steps,
-            sensor_noise: 0.0,
-            actuator_noise: 0.0,
-            occlusion: 0.0,
-            obstacles: None,
-            odom_drift: 0.0,
-        }
+        Self::from(EnvSpec::builtin(env, max_steps))
+    }
+
+    /// The library's description of the world these flags ask for.
+    pub fn spec(&self) -> EnvSpec {
+        EnvSpec::from(self)
     }
 
     /// Short label of the world (`complex` or the map file).
     pub fn label(&self) -> String {
-        match &self.map {
-            Some(p) => p.display().to_string(),
-            None => self.env.name().to_string(),
-        }
+        self.spec().label()
     }
+
     /// Loads the map and builds one environment.
     pub fn build(&self) -> Result<Env, CliError> {
-        self.build_with(&crate::sim::MapHygiene::default())
+        Ok(self.spec().build()?)
     }
 
     /// [`EnvArgs::build`] with map hygiene applied to a `--map` file (built-in maps are
     /// used as they are).
     pub fn build_with(&self, hygiene: &crate::sim::MapHygiene) -> Result<Env, CliError> {
-        let map = match &self.map {
-            Some(p) => OccupancyMap::load_with(p, hygiene)?,
-            None => self.env.load_map()?,
-        };
-        let cfg = self.env_config();
-        let world = World::new(Arc::new(map), START_CLEARANCE)?;
-        Ok(Env::new(Arc::new(world), cfg)?)
+        Ok(self.spec().build_with(hygiene)?)
     }
 
     /// The episode settings these flags give (obstacles: `--obstacles`, else the built-in
     /// env's, else none).
     pub fn env_config(&self) -> EnvConfig {
-        let count = self.obstacles.unwrap_or(if self.map.is_some() {
-            0
-        } else {
-            self.env.obstacles()
-        });
-        EnvConfig {
-            max_steps: self.max_steps,
-            sensor_noise: self.sensor_noise,
-            actuator_noise: self.actuator_noise,
-            occlusion: self.occlusion,
-            odom_drift: self.odom_drift,
-            obstacles: ObstacleConfig {
-                count,
-                ..ObstacleConfig::default()
-            },
-            ..EnvConfig::default()
+        self.spec().env_config()
+    }
+}
+
+impl From<&EnvArgs> for EnvSpec {
+    fn from(a: &EnvArgs) -> Self {
+        Self {
+            env: a.env,
+            map: a.map.clone(),
+            max_steps: a.max_steps,
+            sensor_noise: a.sensor_noise,
+            actuator_noise: a.actuator_noise,
+            occlusion: a.occlusion,
+            obstacles: a.obstacles,
+            odom_drift: a.odom_drift,
+        }
+    }
+}
+
+impl From<EnvSpec> for EnvArgs {
+    fn from(s: EnvSpec) -> Self {
+        Self {
+            env: s.env,
+            map: s.map,
+            max_steps: s.max_steps,
+            sensor_noise: s.sensor_noise,
+            actuator_noise: s.actuator_noise,
+            occlusion: s.occlusion,
+            obstacles: s.obstacles,
+            odom_drift: s.odom_drift,
         }
     }
 }
@@ -277,6 +278,9 @@ pub enum CliError {
     /// Policy.
     #[error(transparent)]
     Policy(#[from] PolicyError),
+    /// Building an environment or running an episode.
+    #[error(transparent)]
+    Episode(#[from] EpisodeError),
     /// Picture.
     #[error(transparent)]
     Render(#[from] RenderError),

@@ -4,8 +4,8 @@ use std::path::PathBuf;
 
 use clap::Args;
 
-use super::eval::run_episode;
 use super::{CliError, EnvArgs, HygieneArgs};
+use crate::episode::run_episode;
 use crate::metrics::Summary;
 use crate::policy::policy_from_spec;
 use crate::render::render_png;

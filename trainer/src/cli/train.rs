@@ -12,8 +12,8 @@ use super::{CliError, EnvArgs, PoolArgs};
 use crate::agent::curves::Curves;
 use crate::agent::train::eval_seed;
 use crate::agent::AgentTrainer;
-use crate::cli::eval::run_episode;
 use crate::config::Config;
+use crate::episode::run_episode;
 use crate::policy::policy_from_spec;
 use crate::sim::{Env, EnvConfig, MapPool, PoolSpec};
 
@@ -85,9 +85,8 @@ pub fn fresh_config(a: &TrainArgs) -> Result<Config, CliError> {
         name => {
             check_baseline_flags(a)?;
             let algo = parse_algo(name)?;
-            let mut cfg =
-                crate::baselines::cli::run_config(algo, &a.preset, a.config.as_deref(), a.seed)
-                    .map_err(other)?;
+            let mut cfg = super::baseline::run_config(algo, &a.preset, a.config.as_deref(), a.seed)
+                .map_err(other)?;
             if let Some(s) = a.steps {
                 cfg.off_policy.total_steps = s;
             }
@@ -301,7 +300,7 @@ pub fn run(a: &TrainArgs) -> Result<(), CliError> {
             let algo = parse_algo(name)?;
             check_baseline_flags(a)?;
             let (pool, env_cfg) = run_maps(a)?;
-            return crate::baselines::cli::train_cli_pool(
+            return super::baseline::train(
                 algo,
                 pool,
                 env_cfg,

@@ -5,7 +5,10 @@
 //! channels must carry CDR (`message_encoding: cdr`) with the expected schema name
 //! (`sensor_msgs/msg/LaserScan`, `nav_msgs/msg/Odometry`). A message whose bytes do not
 //! decode is counted in [`Bag::malformed`] and skipped; a bag that cannot be read at all
-//! (not MCAP, truncated chunk, CRC error) is an error.
+//! (not MCAP, truncated chunk, CRC error) is an error. [`replay`] runs an exported model
+//! over a bag's scans.
+
+pub mod replay;
 
 use std::path::{Path, PathBuf};
 

@@ -1,8 +1,8 @@
-//! The entry point `vxs train --agent {sac,td3}` calls: resolve the config, build the
-//! world, run [`OffPolicyTrainer`] under a progress bar.
+//! `vxs train --agent {sac,td3}`: resolve the config, build the world, run
+//! [`OffPolicyTrainer`] under a progress bar.
 
-use super::{preset_overlay, Algo, OffPolicyTrainer};
-use crate::cli::{CliError, EnvArgs};
+use super::CliError;
+use crate::baselines::{resolve_config, Algo, OffPolicyTrainer};
 use crate::config::{Config, ConfigError};
 use crate::sim::{EnvConfig, MapPool};
 use crate::wm::TrainError;
@@ -23,19 +23,6 @@ pub enum BaselineError {
     Train(#[from] TrainError),
 }
 
-/// Resolves preset `preset` (paper, cpu, quick, debug) plus its off-policy overlay
-/// (`trainer/presets/off_policy/PRESET.toml`) plus an optional user TOML overlay.
-pub fn resolve_config(preset: &str, user: Option<&str>) -> Result<Config, ConfigError> {
-    let mut overlays = vec![];
-    if let Some(o) = preset_overlay(preset) {
-        overlays.push(("off-policy preset", o));
-    }
-    if let Some(u) = user {
-        overlays.push(("--config", u));
-    }
-    Config::resolve(preset, &overlays)
-}
-
 /// The configuration a fresh `vxs train --agent {sac,td3}` run starts from: preset `preset`,
 /// its off-policy overlay, the TOML file `config` (if any), master seed `seed` and
 /// `off_policy.algo` set to `algo` (`off_policy.total_steps` is the preset's; `--steps`
@@ -46,47 +33,20 @@ pub fn run_config(
     config: Option<&Path>,
     seed: u64,
 ) -> Result<Config, BaselineError> {
-    let user = crate::cli::read_overlay(config)?;
+    let user = super::read_overlay(config)?;
     let mut cfg = resolve_config(preset, user.as_deref())?;
     cfg.seed = seed;
     cfg.off_policy.algo = algo.name().into();
     Ok(cfg)
 }
 
-/// Trains `algo` on `env` into `out` (`out/checkpoint/`, `out/log.jsonl`, `out/curves.png`,
-/// `out/config.toml`). `steps` overrides `off_policy.total_steps` (also on `resume`);
-/// `config` is a TOML overlay file; with `resume` the saved config is used and `preset`,
-/// `seed` and `config` are ignored.
+/// Trains `algo` into `out` (`out/checkpoint/`, `out/log.jsonl`, `out/curves.png`,
+/// `out/config.toml`): every episode (training and evaluation) draws its map from `pool`;
+/// `env` is the episode setting. `steps` overrides `off_policy.total_steps` (also on
+/// `resume`); `config` is a TOML overlay file; with `resume` the saved config is used and
+/// `preset`, `seed` and `config` are ignored.
 #[allow(clippy::too_many_arguments)]
-pub fn train_cli(
-    algo: Algo,
-    env: &EnvArgs,
-    preset: &str,
-    config: Option<&Path>,
-    seed: u64,
-    out: &Path,
-    steps: Option<usize>,
-    resume: bool,
-) -> Result<(), BaselineError> {
-    let one = env.build()?;
-    let pool = MapPool::single(one.world().clone());
-    train_cli_pool(
-        algo,
-        pool,
-        *one.config(),
-        preset,
-        config,
-        seed,
-        out,
-        steps,
-        resume,
-    )
-}
-
-/// [`train_cli`] on a pool of maps: every episode (training and evaluation) draws its map
-/// from `pool`; `env` is the episode setting.
-#[allow(clippy::too_many_arguments)]
-pub fn train_cli_pool(
+pub fn train(
     algo: Algo,
     pool: MapPool,
     env: EnvConfig,
