@@ -118,9 +118,68 @@ impl std::str::FromStr for ConvOp {
     type Err = String;
     /// The spelling of the config file (serde's names), for command-line flags.
     fn from_str(s: &str) -> Result<Self, String> {
-        use serde::de::{value::StrDeserializer, IntoDeserializer};
-        let d: StrDeserializer<'_, serde::de::value::Error> = s.into_deserializer();
-        Self::deserialize(d).map_err(|e| format!("conv_op: {e}"))
+        from_spelling(s).map_err(|e| format!("conv_op: {e}"))
+    }
+}
+
+/// Parses `s` as the config file spells a closed choice; the error lists the valid ones.
+fn from_spelling<'de, T: Deserialize<'de>>(s: &'de str) -> Result<T, serde::de::value::Error> {
+    use serde::de::{value::StrDeserializer, IntoDeserializer};
+    let d: StrDeserializer<'_, serde::de::value::Error> = s.into_deserializer();
+    T::deserialize(d)
+}
+
+/// Which off-policy baseline a run trains (`off_policy.algo`).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Algo {
+    /// Soft actor-critic with twin Q and automatic temperature.
+    Sac,
+    /// Twin delayed DDPG.
+    Td3,
+}
+
+impl Algo {
+    /// `sac` or `td3`: the config value and the parameter-name prefix.
+    pub fn name(self) -> &'static str {
+        match self {
+            Algo::Sac => "sac",
+            Algo::Td3 => "td3",
+        }
+    }
+
+    /// Parses `sac` / `td3`.
+    pub fn parse(s: &str) -> Option<Self> {
+        s.parse().ok()
+    }
+}
+
+impl std::str::FromStr for Algo {
+    type Err = String;
+    /// The spelling of the config file, for command-line flags.
+    fn from_str(s: &str) -> Result<Self, String> {
+        from_spelling(s).map_err(|e| format!("baseline: {e}"))
+    }
+}
+
+/// `off_policy.algo` as the config file spells it: `sac`, `td3`, or `""` (no baseline: a
+/// DREAMer-VXS run).
+mod algo_or_empty {
+    use super::Algo;
+    use serde::{de::Error, Deserialize, Deserializer, Serializer};
+
+    pub fn serialize<S: Serializer>(a: &Option<Algo>, s: S) -> Result<S::Ok, S::Error> {
+        s.serialize_str(a.map_or("", Algo::name))
+    }
+
+    pub fn deserialize<'de, D: Deserializer<'de>>(d: D) -> Result<Option<Algo>, D::Error> {
+        let s = String::deserialize(d)?;
+        if s.is_empty() {
+            return Ok(None);
+        }
+        super::from_spelling::<Algo>(&s)
+            .map(Some)
+            .map_err(|e| D::Error::custom(format!("{e}, or \"\" (a DREAMer-VXS run)")))
     }
 }
 
@@ -188,8 +247,9 @@ impl Default for TrainConfig {
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct OffPolicyConfig {
-    /// Which agent the run trains: `sac` or `td3` (empty for DREAMer-VXS runs).
-    pub algo: String,
+    /// Which agent the run trains: `sac` or `td3` (`None`, spelt `""`, for DREAMer-VXS runs).
+    #[serde(with = "algo_or_empty")]
+    pub algo: Option<Algo>,
     /// Transitions per update batch (SAC paper: 256).
     pub batch: usize,
     /// Parallel environments used for collection.
@@ -217,7 +277,7 @@ pub struct OffPolicyConfig {
 impl Default for OffPolicyConfig {
     fn default() -> Self {
         Self {
-            algo: String::new(),
+            algo: None,
             batch: 256,
             envs: 1,
             warmup: 5000,

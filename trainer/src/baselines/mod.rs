@@ -12,6 +12,7 @@ pub mod sac;
 pub mod td3;
 pub mod train;
 
+pub use crate::config::Algo;
 pub use qnet::QNet;
 pub use sac::{Sac, SacActor};
 pub use td3::{Td3, Td3Actor};
@@ -22,41 +23,6 @@ use candle_core::{IndexOp, Result, Tensor};
 use candle_nn::VarMap;
 use std::collections::BTreeMap;
 use std::path::Path;
-
-/// Which baseline.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
-pub enum Algo {
-    /// Soft actor-critic with twin Q and automatic temperature.
-    Sac,
-    /// Twin delayed DDPG.
-    Td3,
-}
-
-impl Algo {
-    /// `sac` or `td3`: the config value and the parameter-name prefix.
-    pub fn name(self) -> &'static str {
-        match self {
-            Algo::Sac => "sac",
-            Algo::Td3 => "td3",
-        }
-    }
-
-    /// Parses `sac` / `td3`.
-    pub fn parse(s: &str) -> Option<Self> {
-        match s {
-            "sac" => Some(Algo::Sac),
-            "td3" => Some(Algo::Td3),
-            _ => None,
-        }
-    }
-}
-
-impl std::str::FromStr for Algo {
-    type Err = String;
-    fn from_str(s: &str) -> std::result::Result<Self, String> {
-        Algo::parse(s).ok_or_else(|| format!("unknown baseline `{s}` (known: sac, td3)"))
-    }
-}
 
 /// The off-policy overlay applied on top of preset `name` (`trainer/presets/off_policy/`).
 pub fn preset_overlay(name: &str) -> Option<&'static str> {
@@ -93,7 +59,7 @@ pub fn detect(dir: &Path) -> Option<Algo> {
     let cdir = crate::checkpoint::checkpoint_dir(dir);
     let text = std::fs::read_to_string(cdir.join("config.toml")).ok()?;
     let cfg = crate::config::Config::from_toml(&text).ok()?;
-    Algo::parse(&cfg.off_policy.algo)
+    cfg.off_policy.algo
 }
 
 /// One batch of transitions `o -> o'` cut from a replayed batch of length-2 sequences.

@@ -97,7 +97,7 @@ impl OffPolicyTrainer {
                 "arch.shield: the collision shield is implemented for DREAMer-VXS only".into(),
             ));
         }
-        config.off_policy.algo = algo.name().into();
+        config.off_policy.algo = Some(algo);
         let mut rng = seeded(config.seed);
         let (varmap, agent) = build(&config, algo, &mut rng)?;
         Ok(Self {
@@ -116,11 +116,10 @@ impl OffPolicyTrainer {
     pub fn resume(out: &Path) -> Result<Self, TrainError> {
         let ck = Checkpoint::load(&out.join("checkpoint"), &Device::Cpu)?;
         let config = ck.config.clone();
-        let algo = Algo::parse(&config.off_policy.algo).ok_or_else(|| {
-            crate::checkpoint::CheckpointError::Mismatch(format!(
-                "off_policy.algo is `{}`, not sac or td3 (a DREAMer-VXS run?)",
-                config.off_policy.algo
-            ))
+        let algo = config.off_policy.algo.ok_or_else(|| {
+            crate::checkpoint::CheckpointError::Mismatch(
+                "off_policy.algo is empty, not sac or td3 (a DREAMer-VXS run?)".into(),
+            )
         })?;
         let mut scratch = seeded(0);
         let (varmap, mut agent) = build(&config, algo, &mut scratch)?;

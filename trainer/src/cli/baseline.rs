@@ -36,7 +36,7 @@ pub fn run_config(
     let user = super::read_overlay(config)?;
     let mut cfg = resolve_config(preset, user.as_deref())?;
     cfg.seed = seed;
-    cfg.off_policy.algo = algo.name().into();
+    cfg.off_policy.algo = Some(algo);
     Ok(cfg)
 }
 
