@@ -10,9 +10,9 @@ use vxs_trainer::agent::AgentTrainer;
 use vxs_trainer::checkpoint::Checkpoint;
 use vxs_trainer::config::Config;
 use vxs_trainer::episode::run_episode;
-use vxs_trainer::policy::LearnedPolicy;
 use vxs_trainer::rng::RngState;
 use vxs_trainer::sim::{BuiltinEnv, Env, EnvConfig, World, START_CLEARANCE};
+use vxs_trainer::trained::LearnedPolicy;
 
 fn tmpdir(tag: &str) -> PathBuf {
     let d = std::env::temp_dir().join(format!("vxs-agent-{tag}-{}", std::process::id()));

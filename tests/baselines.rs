@@ -12,9 +12,10 @@ use vxs_trainer::baselines::{
 };
 use vxs_trainer::config::{SacConfig, Td3Config};
 use vxs_trainer::nn::ConvOps;
-use vxs_trainer::policy::{policy_from_spec, PolicyContext};
+use vxs_trainer::policy::PolicyContext;
 use vxs_trainer::rng::{normal, seeded};
 use vxs_trainer::sim::{BuiltinEnv, Env, EnvConfig, World, START_CLEARANCE};
+use vxs_trainer::trained::policy_from_spec;
 
 const B: usize = 16;
 

@@ -22,8 +22,8 @@ use vxs_export::compare::{compare, table, CompareSpec};
 use vxs_export::{export, inspect, report, CalibrationSource, HeadSet, PrecisionPlan};
 use vxs_runtime::{crc32, tensor_specs, Precision};
 use vxs_trainer::episode::{run_episode, EnvSpec};
-use vxs_trainer::policy::policy_from_spec;
 use vxs_trainer::sim::BuiltinEnv;
+use vxs_trainer::trained::policy_from_spec;
 
 fn calibration(sequences: usize, steps: usize) -> CalibrationSource {
     CalibrationSource::Sim(RolloutSpec {

@@ -7,8 +7,8 @@ mod export_support;
 use export_support::{tiny_checkpoint, tmpdir};
 use vxs_trainer::agent::imagination_quality::evaluate;
 use vxs_trainer::episode::{run_episode, EnvSpec};
-use vxs_trainer::policy::LearnedPolicy;
 use vxs_trainer::sim::BuiltinEnv;
+use vxs_trainer::trained::LearnedPolicy;
 
 fn env() -> vxs_trainer::sim::Env {
     EnvSpec::builtin(BuiltinEnv::Complex, 60).build().unwrap()

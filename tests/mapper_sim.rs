@@ -6,8 +6,9 @@
 use std::sync::Arc;
 use vxs_runtime::mapper::{self, CellState, Mapper, Pose2, MEM_BYTES};
 use vxs_trainer::episode::run_episode;
-use vxs_trainer::policy::{policy_from_spec, Policy, PolicyContext};
+use vxs_trainer::policy::{Policy, PolicyContext};
 use vxs_trainer::sim::{BuiltinEnv, Env, EnvConfig, Pose, MAX_RANGE};
+use vxs_trainer::trained::policy_from_spec;
 
 fn env(b: BuiltinEnv, cfg: EnvConfig) -> Env {
     Env::from_map(Arc::new(b.load_map().unwrap()), cfg).unwrap()

@@ -3,8 +3,9 @@
 
 use std::path::Path;
 use vxs_trainer::episode::{run_episode, EnvSpec};
-use vxs_trainer::policy::{policy_from_spec, Policy, RuntimePolicy};
+use vxs_trainer::policy::{Policy, RuntimePolicy};
 use vxs_trainer::sim::{BuiltinEnv, Env};
+use vxs_trainer::trained::policy_from_spec;
 
 /// A built-in env as `vxs eval --env ENV --max-steps STEPS` builds it.
 fn env(which: BuiltinEnv, steps: usize) -> Env {

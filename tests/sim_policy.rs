@@ -2,9 +2,10 @@
 //! metrics meaningful (frontier > random).
 
 use vxs_trainer::episode::run_episode;
-use vxs_trainer::policy::{policy_from_spec, PolicyError};
+use vxs_trainer::policy::PolicyError;
 use vxs_trainer::render::render_png;
 use vxs_trainer::sim::{BuiltinEnv, Env, EnvConfig};
+use vxs_trainer::trained::policy_from_spec;
 
 fn env(b: BuiltinEnv, steps: usize) -> Env {
     let map = std::sync::Arc::new(b.load_map().unwrap());

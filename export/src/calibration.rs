@@ -8,8 +8,9 @@ use crate::error::ExportError;
 use std::path::Path;
 use vxs_trainer::checkpoint::Checkpoint;
 use vxs_trainer::episode::{EnvSpec, EpisodeError};
-use vxs_trainer::policy::{policy_from_spec, PolicyContext};
+use vxs_trainer::policy::PolicyContext;
 use vxs_trainer::sim::BuiltinEnv;
+use vxs_trainer::trained::policy_from_spec;
 
 /// One sequence: scans in metres, the first one right after an episode reset.
 pub type Sequence = Vec<Vec<f32>>;

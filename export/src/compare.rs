@@ -16,8 +16,9 @@ use vxs_runtime::Precision;
 use vxs_trainer::checkpoint::checkpoint_dir;
 use vxs_trainer::episode::{EnvSpec, EpisodeError};
 use vxs_trainer::metrics::{mean_ci95, EpisodeRecorder, Summary};
-use vxs_trainer::policy::{LearnedPolicy, Policy as _, RuntimePolicy};
+use vxs_trainer::policy::{Policy as _, RuntimePolicy};
 use vxs_trainer::sim::BuiltinEnv;
+use vxs_trainer::trained::LearnedPolicy;
 
 /// What to compare.
 #[derive(Clone, Debug)]

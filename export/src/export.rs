@@ -11,7 +11,7 @@ use crate::verify::{verify, Verification};
 use std::fmt::Write as _;
 use std::path::Path;
 use vxs_runtime::{AlignedBytes, Model};
-use vxs_trainer::policy::LearnedPolicy;
+use vxs_trainer::trained::LearnedPolicy;
 
 /// Where the calibration sequences come from.
 #[derive(Clone, Debug)]

@@ -14,7 +14,8 @@ use crate::calibration::Sequence;
 use crate::error::ExportError;
 use vxs_runtime::{AlignedBytes, Arch, Model, Policy};
 use vxs_trainer::policy::runtime::pose2;
-use vxs_trainer::policy::{LearnedPolicy, Policy as _};
+use vxs_trainer::policy::Policy as _;
+use vxs_trainer::trained::LearnedPolicy;
 
 /// Error statistics of one layer output.
 #[derive(Clone, Debug, Default, PartialEq)]

@@ -15,10 +15,11 @@ use vxs_trainer::checkpoint::{Checkpoint, SaveRequest};
 use vxs_trainer::config::Config;
 use vxs_trainer::episode::EnvSpec;
 use vxs_trainer::nn::he_init;
-use vxs_trainer::policy::{policy_from_spec, PolicyContext};
+use vxs_trainer::policy::PolicyContext;
 use vxs_trainer::replay::Episode;
 use vxs_trainer::rng::seeded;
 use vxs_trainer::sim::BuiltinEnv;
+use vxs_trainer::trained::policy_from_spec;
 use vxs_trainer::wm::{normalise_action, UpdateReport, WmTrainer};
 
 /// A fresh, empty temporary directory for `tag`.

@@ -20,5 +20,6 @@ pub mod replay;
 pub mod rng;
 pub mod run_log;
 pub mod sim;
+pub mod trained;
 pub mod tuning;
 pub mod wm;

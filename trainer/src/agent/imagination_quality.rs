@@ -20,8 +20,8 @@ use candle_core::{DType, Result, Tensor};
 use super::Actor;
 use crate::metrics::mean_ci95;
 use crate::policy::learned::{command, observation, robot_map_for};
-use crate::policy::LearnedPolicy;
 use crate::sim::Env;
+use crate::trained::LearnedPolicy;
 use crate::wm::{Batch, RssmState, WorldModel};
 
 /// One window's returns.

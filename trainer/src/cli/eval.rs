@@ -10,9 +10,10 @@ use super::{CliError, EnvArgs, HygieneArgs, PoolArgs};
 // Also reached as `super::eval::run_episode` from `experiment`.
 pub(super) use crate::episode::run_episode;
 use crate::metrics::{EpisodeMetrics, Summary};
-use crate::policy::{policy_from_spec, Policy};
+use crate::policy::Policy;
 use crate::render::{render_png, EpisodeTrace};
 use crate::sim::Env;
+use crate::trained::policy_from_spec;
 
 /// Arguments of `vxs eval`.
 #[derive(Debug, Clone, Args)]

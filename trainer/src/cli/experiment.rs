@@ -1037,7 +1037,7 @@ impl<'a> Runner<'a> {
             crate::baselines::train::eval_episode_seeds(cfg.off_policy.eval_episodes)
         };
         let mut env = targs.env.build()?;
-        let mut walk = crate::policy::policy_from_spec("random")?;
+        let mut walk = crate::trained::policy_from_spec("random")?;
         let mut sum = 0.0;
         for &s in &seeds {
             sum += super::eval::run_episode(&mut env, walk.as_mut(), s)?.0.ret;

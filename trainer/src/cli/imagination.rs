@@ -9,7 +9,7 @@ use super::world_model::WmCliError;
 use super::{CliError, EnvArgs};
 use crate::agent::imagination_quality::{self, Agreement};
 use crate::figure::save_charts;
-use crate::policy::LearnedPolicy;
+use crate::trained::LearnedPolicy;
 
 /// Arguments of `vxs imagination`.
 #[derive(Debug, Clone, Args)]

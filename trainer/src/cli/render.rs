@@ -7,8 +7,8 @@ use clap::Args;
 use super::{CliError, EnvArgs, HygieneArgs};
 use crate::episode::run_episode;
 use crate::metrics::Summary;
-use crate::policy::policy_from_spec;
 use crate::render::render_png;
+use crate::trained::policy_from_spec;
 
 /// Arguments of `vxs render`.
 #[derive(Debug, Clone, Args)]

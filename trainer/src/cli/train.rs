@@ -14,8 +14,8 @@ use crate::agent::train::eval_seed;
 use crate::agent::AgentTrainer;
 use crate::config::Config;
 use crate::episode::run_episode;
-use crate::policy::policy_from_spec;
 use crate::sim::{Env, EnvConfig, MapPool, PoolSpec};
+use crate::trained::policy_from_spec;
 
 /// Arguments of `vxs train`.
 #[derive(Debug, Clone, Args)]

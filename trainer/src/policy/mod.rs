@@ -1,7 +1,7 @@
 //! Policies: anything that maps a scan (plus, for classical planners, privileged state) to
 //! an action `[v, w]`. Object safe, so the CLI holds a `Box<dyn Policy>`.
+//! Policies that run trained checkpoints, and `policy_from_spec`, are in [`crate::trained`].
 
-pub mod baseline;
 pub mod frontier;
 pub mod learned;
 pub mod map_follower;
@@ -10,7 +10,6 @@ pub mod runtime;
 pub mod wall_follower;
 
 pub use frontier::FrontierExplorer;
-pub use learned::LearnedPolicy;
 pub use map_follower::MapFollower;
 pub use random_walk::RandomWalk;
 pub use runtime::RuntimePolicy;
@@ -79,30 +78,6 @@ pub trait Policy: Send {
     /// exploration: no reachable frontier), if it has come to that. `None` for most policies.
     fn finished_at(&self) -> Option<usize> {
         None
-    }
-}
-
-/// Parses `--policy`: `random`, `wall`, `frontier`, `map-follower` (scripted, steers by
-/// the robot map's frontier feature), `checkpoint:DIR` (a trained actor, run
-/// deterministically in candle), `runtime:FILE` (an exported model file run by vxs-runtime).
-pub fn policy_from_spec(spec: &str) -> Result<Box<dyn Policy>, PolicyError> {
-    let (kind, arg) = spec.split_once(':').unwrap_or((spec, ""));
-    match kind {
-        "random" => Ok(Box::new(RandomWalk::default())),
-        "wall" => Ok(Box::new(WallFollower::default())),
-        "frontier" => Ok(Box::new(FrontierExplorer::default())),
-        "map-follower" => Ok(Box::new(MapFollower::default())),
-        "checkpoint" if !arg.is_empty() => {
-            let dir = std::path::Path::new(arg);
-            if crate::baselines::detect(dir).is_some() {
-                return baseline::load_policy(dir);
-            }
-            Ok(Box::new(LearnedPolicy::load(dir)?))
-        }
-        "runtime" if !arg.is_empty() => {
-            Ok(Box::new(RuntimePolicy::load(std::path::Path::new(arg))?))
-        }
-        _ => Err(PolicyError::Unknown(spec.to_string())),
     }
 }
 

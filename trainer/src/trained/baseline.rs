@@ -2,11 +2,11 @@
 //! deterministically (`tanh(mean)` for SAC, `tanh(mu)` for TD3) on one scan at a time. The
 //! critics and targets in the checkpoint are not loaded.
 
-use super::learned::{command, observation, robot_map_for};
-use super::{Policy, PolicyContext, PolicyError};
 use crate::baselines::{detect, Algo, SacActor, Td3Actor};
 use crate::checkpoint::checkpoint_dir;
 use crate::checkpoint::Checkpoint;
+use crate::policy::learned::{command, observation, robot_map_for};
+use crate::policy::{Policy, PolicyContext, PolicyError};
 use crate::sim::{Pose, RobotMap, Scan};
 use crate::wm::{conv_op, Encoder};
 use candle_core::{DType, Device, Tensor};
