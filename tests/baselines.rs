@@ -8,13 +8,14 @@ use std::path::PathBuf;
 use std::sync::Arc;
 use vxs_runtime::Arch;
 use vxs_trainer::baselines::{
-    cli::resolve_config, detect, Algo, OffPolicyTrainer, Sac, Td3, Transitions,
+    detect, resolve_config, Algo, OffPolicyTrainer, Sac, Td3, Transitions,
 };
 use vxs_trainer::config::{SacConfig, Td3Config};
 use vxs_trainer::nn::ConvOps;
-use vxs_trainer::policy::{policy_from_spec, PolicyContext};
+use vxs_trainer::policy::PolicyContext;
 use vxs_trainer::rng::{normal, seeded};
 use vxs_trainer::sim::{BuiltinEnv, Env, EnvConfig, World, START_CLEARANCE};
+use vxs_trainer::trained::policy_from_spec;
 
 const B: usize = 16;
 

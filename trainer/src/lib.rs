@@ -3,9 +3,11 @@
 pub mod agent;
 pub mod bag;
 pub mod baselines;
+pub mod bench;
 pub mod checkpoint;
 pub mod cli;
 pub mod config;
+pub mod episode;
 pub mod experiment;
 pub mod figure;
 pub mod interrupt;
@@ -18,5 +20,6 @@ pub mod replay;
 pub mod rng;
 pub mod run_log;
 pub mod sim;
+pub mod trained;
 pub mod tuning;
 pub mod wm;

@@ -7,13 +7,12 @@
 //! embedding detached (SAC-AE, Yarats et al. 2019; DrQ), because an actor gradient through a
 //! shared encoder destabilises pixel-based SAC.
 
-pub mod cli;
 pub mod qnet;
 pub mod sac;
 pub mod td3;
 pub mod train;
 
-pub use cli::{train_cli, BaselineError};
+pub use crate::config::Algo;
 pub use qnet::QNet;
 pub use sac::{Sac, SacActor};
 pub use td3::{Td3, Td3Actor};
@@ -24,41 +23,6 @@ use candle_core::{IndexOp, Result, Tensor};
 use candle_nn::VarMap;
 use std::collections::BTreeMap;
 use std::path::Path;
-
-/// Which baseline.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
-pub enum Algo {
-    /// Soft actor-critic with twin Q and automatic temperature.
-    Sac,
-    /// Twin delayed DDPG.
-    Td3,
-}
-
-impl Algo {
-    /// `sac` or `td3`: the config value and the parameter-name prefix.
-    pub fn name(self) -> &'static str {
-        match self {
-            Algo::Sac => "sac",
-            Algo::Td3 => "td3",
-        }
-    }
-
-    /// Parses `sac` / `td3`.
-    pub fn parse(s: &str) -> Option<Self> {
-        match s {
-            "sac" => Some(Algo::Sac),
-            "td3" => Some(Algo::Td3),
-            _ => None,
-        }
-    }
-}
-
-impl std::str::FromStr for Algo {
-    type Err = String;
-    fn from_str(s: &str) -> std::result::Result<Self, String> {
-        Algo::parse(s).ok_or_else(|| format!("unknown baseline `{s}` (known: sac, td3)"))
-    }
-}
 
 /// The off-policy overlay applied on top of preset `name` (`trainer/presets/off_policy/`).
 pub fn preset_overlay(name: &str) -> Option<&'static str> {
@@ -72,6 +36,22 @@ pub fn preset_overlay(name: &str) -> Option<&'static str> {
     })
 }
 
+/// Resolves preset `preset` (paper, cpu, quick, debug) plus its off-policy overlay
+/// (`trainer/presets/off_policy/PRESET.toml`) plus an optional user TOML overlay.
+pub fn resolve_config(
+    preset: &str,
+    user: Option<&str>,
+) -> std::result::Result<crate::config::Config, crate::config::ConfigError> {
+    let mut overlays = vec![];
+    if let Some(o) = preset_overlay(preset) {
+        overlays.push(("off-policy preset", o));
+    }
+    if let Some(u) = user {
+        overlays.push(("--config", u));
+    }
+    crate::config::Config::resolve(preset, &overlays)
+}
+
 /// Which baseline saved the checkpoint in `dir` (or `dir/checkpoint`), from its
 /// `config.toml` (`off_policy.algo`); `None` for a DREAMer-VXS checkpoint or no checkpoint.
 /// Cheap: reads one small text file.
@@ -79,7 +59,7 @@ pub fn detect(dir: &Path) -> Option<Algo> {
     let cdir = crate::checkpoint::checkpoint_dir(dir);
     let text = std::fs::read_to_string(cdir.join("config.toml")).ok()?;
     let cfg = crate::config::Config::from_toml(&text).ok()?;
-    Algo::parse(&cfg.off_policy.algo)
+    cfg.off_policy.algo
 }
 
 /// One batch of transitions `o -> o'` cut from a replayed batch of length-2 sequences.

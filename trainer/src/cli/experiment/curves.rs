@@ -26,7 +26,7 @@ impl Runner<'_> {
             crate::baselines::train::eval_episode_seeds(cfg.off_policy.eval_episodes)
         };
         let mut env = targs.env.build()?;
-        let mut walk = crate::policy::policy_from_spec("random")?;
+        let mut walk = crate::trained::policy_from_spec("random")?;
         let mut sum = 0.0;
         for &s in &seeds {
             sum += crate::cli::eval::run_episode(&mut env, walk.as_mut(), s)?
