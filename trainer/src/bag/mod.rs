@@ -114,6 +114,25 @@ pub fn read_bag(path: &Path, scan_topic: &str, odom_topic: &str) -> Result<Bag, 
     read_bag_bytes(path, &bytes, scan_topic, odom_topic)
 }
 
+/// A decoded message kept in `out` with its log time, or, when it did not decode, recorded
+/// in `malformed` (the bag is read on).
+fn keep<T>(
+    decoded: Result<T, CdrError>,
+    topic: &str,
+    log_time: u64,
+    out: &mut Vec<Stamped<T>>,
+    malformed: &mut Vec<Malformed>,
+) {
+    match decoded {
+        Ok(msg) => out.push(Stamped { log_time, msg }),
+        Err(error) => malformed.push(Malformed {
+            topic: topic.to_string(),
+            log_time,
+            error,
+        }),
+    }
+}
+
 /// [`read_bag`] on a file already in memory (`path` only labels errors).
 pub fn read_bag_bytes(
     path: &Path,
@@ -133,30 +152,24 @@ pub fn read_bag_bytes(
         let topic = m.channel.topic.as_str();
         if topic == scan_topic {
             check_channel(path, &m.channel, &scan_type)?;
-            match cdr::decode_laser_scan(&m.data) {
-                Ok(msg) => bag.scans.push(Stamped {
-                    log_time: m.log_time,
-                    msg,
-                }),
-                Err(error) => bag.malformed.push(Malformed {
-                    topic: topic.to_string(),
-                    log_time: m.log_time,
-                    error,
-                }),
-            }
+            let decoded = cdr::decode_laser_scan(&m.data);
+            keep(
+                decoded,
+                topic,
+                m.log_time,
+                &mut bag.scans,
+                &mut bag.malformed,
+            );
         } else if topic == odom_topic {
             check_channel(path, &m.channel, &odom_type)?;
-            match cdr::decode_odometry(&m.data) {
-                Ok(msg) => bag.odoms.push(Stamped {
-                    log_time: m.log_time,
-                    msg,
-                }),
-                Err(error) => bag.malformed.push(Malformed {
-                    topic: topic.to_string(),
-                    log_time: m.log_time,
-                    error,
-                }),
-            }
+            let decoded = cdr::decode_odometry(&m.data);
+            keep(
+                decoded,
+                topic,
+                m.log_time,
+                &mut bag.odoms,
+                &mut bag.malformed,
+            );
         } else {
             bag.other += 1;
         }

@@ -361,10 +361,11 @@ pub fn aggregate(per_seed: &[Vec<EpisodeValues>]) -> Result<Stats, String> {
 }
 
 #[cfg(test)]
-mod tests {
+pub(super) mod tests {
     use super::*;
 
-    fn ep(ret: f64, collision: bool) -> EpisodeValues {
+    /// An episode's values for tests of the aggregation and the tables.
+    pub(in crate::experiment) fn ep(ret: f64, collision: bool) -> EpisodeValues {
         EpisodeValues {
             ret,
             eqs: ret / 10.0,

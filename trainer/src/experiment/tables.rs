@@ -185,17 +185,8 @@ pub fn robustness_markdown(rows: &[RobustRow]) -> String {
 
 #[cfg(test)]
 mod tests {
+    use super::super::tests::ep;
     use super::super::*;
-
-    fn ep(ret: f64, collision: bool) -> EpisodeValues {
-        EpisodeValues {
-            ret,
-            eqs: ret / 10.0,
-            ees: 1.0,
-            collision: collision as u8 as f64,
-            coverage: 0.5,
-        }
-    }
 
     #[test]
     fn tables_show_the_cells_and_the_ablation_relative_return() {

@@ -98,26 +98,15 @@ mod tests {
             "new streams start episodes"
         );
         let ow = model.observe_from(&whole, Some(&s1), None).unwrap();
-        let late = ow.h.narrow(1, 6, 6).unwrap();
-        let diff = (late - &o2.h)
-            .unwrap()
-            .abs()
-            .unwrap()
-            .max_all()
-            .unwrap()
-            .to_scalar::<f32>()
-            .unwrap();
+        let max_diff = |a: &Tensor, b: &Tensor| -> f32 {
+            let d = (a - b).unwrap().abs().unwrap().max_all().unwrap();
+            d.to_scalar::<f32>().unwrap()
+        };
+        let diff = max_diff(&ow.h.narrow(1, 6, 6).unwrap(), &o2.h);
         assert!(diff < 1e-6, "carried chunk differs by {diff}");
         // Without the carry the second chunk starts from h = 0 and differs.
         let fresh = model.observe_from(&b2, None, None).unwrap();
-        let d0 = (&fresh.h - &o2.h)
-            .unwrap()
-            .abs()
-            .unwrap()
-            .max_all()
-            .unwrap()
-            .to_scalar::<f32>()
-            .unwrap();
+        let d0 = max_diff(&fresh.h, &o2.h);
         assert!(d0 > 1e-3, "the carried state must matter: {d0}");
     }
 }
