@@ -166,10 +166,13 @@ typedef struct vxs_policy vxs_policy;
 /**
  * A `sensor_msgs/LaserScan`-style scan, any beam count and angular coverage.
  *
- * Each valid return is put into the model's beam bin nearest its angle (the bin keeps its
- * smallest return); `ranges` follow REP 117: `+inf` is no return, `-inf` too close to
- * measure (counts as 0 m), NaN and finite values outside `[range_min, range_max]` are
- * invalid and ignored. None of these is an error.
+ * Each reading is put into the model's beam bin nearest its angle (the bin keeps its
+ * smallest reading); `ranges` follow REP 117: `+inf` is no return within range (free space
+ * out to the model's range), `-inf` too close to measure (counts as 0 m), NaN and finite
+ * values outside `[range_min, range_max]` are invalid and ignored. A bin without any
+ * reading (behind a scanner of less than 360 degrees, or only invalid ones) is unknown: it
+ * reads as an invalid beam (0 m) and the map is left alone along it. None of these is an
+ * error.
  */
 typedef struct vxs_laser_scan {
   /**

@@ -24,10 +24,15 @@ impl LaserScan<'_> {
     /// Resamples into `out.len()` equal bins over the full circle, bin `b` centred on
     /// `b * 360 / out.len()` degrees (beam `i` at `i` degrees for 360 bins).
     ///
-    /// Each bin gets the minimum of its valid returns (`-inf` counts as a return at 0 m);
-    /// a bin without any valid return gets `+inf` (no return), which the policy maps to
-    /// the maximum range. Errors when the angles are not finite, the increment is zero (every
-    /// beam at one angle) or `out` is empty.
+    /// Each bin gets the minimum of its readings: a finite range inside `[range_min,
+    /// range_max]`, `-inf` (a return at 0 m) or `+inf` (no return within range, which the
+    /// policy maps to the maximum range and the mapper to free space out to it). NaN and
+    /// finite ranges outside the limits are no reading. A bin without any reading (no beam
+    /// points into it, as behind a 270-degree scanner, or all of its beams were invalid) gets
+    /// NaN: unknown, which the policy reads as an invalid beam (scan channel 0, see
+    /// [`observe`]) and the mapper skips (nothing cleared or marked along it). Errors when the
+    /// angles are not finite, the increment is zero (every beam at one angle) or `out` is
+    /// empty.
     pub fn resample(&self, out: &mut [f32]) -> Result<(), Error> {
         if !self.angle_min.is_finite()
             || !self.angle_increment.is_finite()
@@ -36,13 +41,15 @@ impl LaserScan<'_> {
         {
             return Err(Error::BadLaserScan);
         }
-        out.fill(f32::INFINITY);
+        out.fill(f32::NAN);
         let bins = out.len();
         let per_rad = bins as f32 / core::f32::consts::TAU;
         for (i, &r) in self.ranges.iter().enumerate() {
             let value = if r == f32::NEG_INFINITY {
                 0.0
-            } else if r.is_finite() && r >= self.range_min && r <= self.range_max {
+            } else if r == f32::INFINITY
+                || (r.is_finite() && r >= self.range_min && r <= self.range_max)
+            {
                 r
             } else {
                 continue;
@@ -56,7 +63,8 @@ impl LaserScan<'_> {
             let pos = if pos < 0.0 { pos + bins as f32 } else { pos };
             let b = (pos as usize) % bins;
             if let Some(o) = out.get_mut(b) {
-                *o = o.min(value);
+                // NaN marks a bin without a reading yet.
+                *o = if o.is_nan() { value } else { o.min(value) };
             }
         }
         Ok(())

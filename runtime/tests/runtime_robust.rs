@@ -235,10 +235,10 @@ fn laserscan_resampling_follows_rep117() {
     ranges[270] = 2.0; // 0 degrees
     ranges[272] = 1.5; // 1 degree -> bin 1
     ranges[268] = 3.0; // -1 degree -> bin 359 (wraps)
-    ranges[10] = f32::NAN; // invalid: ignored
+    ranges[10] = f32::NAN; // invalid: no reading
     ranges[20] = f32::NEG_INFINITY; // too close: a return at 0 m
-    ranges[30] = 0.01; // below range_min: ignored
-    ranges[40] = 99.0; // above range_max: ignored
+    ranges[30] = 0.01; // below range_min: no reading
+    ranges[40] = 99.0; // above range_max: no reading
     let scan = LaserScan {
         angle_min: -135.0 * deg,
         angle_increment: 0.5 * deg,
@@ -253,12 +253,13 @@ fn laserscan_resampling_follows_rep117() {
     assert_eq!(bins[359], 3.0);
     // ranges[20] at -125 degrees -> bin 235.
     assert_eq!(bins[235], 0.0);
-    // NaN at -130 (bin 230), too-short at -120 (bin 240), too-long at -115 (bin 245): no return.
+    // NaN at -130 (bin 230), too-short at -120 (bin 240), too-long at -115 (bin 245): each
+    // bin's other beam says no return.
     assert_eq!(bins[230], f32::INFINITY);
     assert_eq!(bins[240], f32::INFINITY);
     assert_eq!(bins[245], f32::INFINITY);
-    // Behind the scanner's field of view: no return.
-    assert_eq!(bins[180], f32::INFINITY);
+    // Behind the scanner's field of view: unknown.
+    assert!(bins[180].is_nan());
     // Minimum of the valid returns in a bin.
     let two = [4.0, 3.0];
     let s2 = LaserScan {
@@ -283,7 +284,7 @@ fn laserscan_resampling_follows_rep117() {
     assert_eq!(still.resample(&mut bins), Err(Error::BadLaserScan));
     let none = LaserScan { ranges: &[], ..s2 };
     none.resample(&mut bins).unwrap();
-    assert!(bins.iter().all(|b| b.is_infinite()));
+    assert!(bins.iter().all(|b| b.is_nan()));
 
     // A full-circle LaserScan at one-degree steps equals the beam array.
     let w = ModelWriter::random(Arch::TINY, Heads::NONE, 2).unwrap();

@@ -208,6 +208,10 @@ fn replay_map_shows_the_room() {
     // Walls at x = 3 and y = 2 seen as occupied; the room's middle free.
     assert_eq!(cell(3.02, 0.0), CellState::Occupied);
     assert_eq!(cell(0.0, 2.02), CellState::Occupied);
+    // The wall behind the robot, mapped by the 360-degree scans, is in the blind sector of
+    // the later 270-degree ones, which leave it alone.
+    assert_eq!(cell(-3.02, -0.3), CellState::Occupied);
+    assert_eq!(cell(-3.5, -0.3), CellState::Unknown);
     assert_eq!(cell(0.0, 0.0), CellState::Free);
     assert_eq!(cell(1.0, -1.0), CellState::Free);
 }
