@@ -153,6 +153,69 @@ pub unsafe fn matvec_f32(w: &[f32], x: &[f32], b: &[f32], y: &mut [f32]) -> bool
     true
 }
 
+/// Strided 1D convolution in f32 (channels-last, `docs/runtime.md`): for each output
+/// position `j < len_out`, `out[j * rows + r] = w_r . padded[j * step .. j * step + cols] +
+/// b[r]`, `rows = b.len()`, each dot product summed exactly as [`matvec_f32`] sums it, so
+/// the result is bit-identical to one [`matvec_f32`] call per position. The loops run the
+/// other way round: each group of four rows (at most 3 KB of weights for the paper's
+/// convs) goes over every position while its weights stay in L1, instead of every
+/// position streaming the whole matrix from L2. Returns `false` (nothing written) if `w`,
+/// `padded` or `out` is too short.
+///
+/// # Safety
+/// The CPU must support AVX2 and FMA.
+#[target_feature(enable = "avx2,fma")]
+pub unsafe fn conv_f32(
+    w: &[f32],
+    b: &[f32],
+    cols: usize,
+    padded: &[f32],
+    step: usize,
+    len_out: usize,
+    out: &mut [f32],
+) -> bool {
+    let rows = b.len();
+    let last_end = len_out.saturating_sub(1) * step + cols;
+    if w.len() < rows * cols
+        || out.len() < len_out * rows
+        || (len_out > 0 && padded.len() < last_end)
+    {
+        return false;
+    }
+    let quads = rows / ROWS;
+    for i in 0..quads {
+        let bq = b.get(ROWS * i..ROWS * (i + 1)).unwrap_or(&[]);
+        for j in 0..len_out {
+            let (Some(x), Some(o)) = (
+                padded.get(j * step..j * step + cols),
+                out.get_mut(j * rows + ROWS * i..j * rows + ROWS * (i + 1)),
+            ) else {
+                continue;
+            };
+            // SAFETY: rows ROWS * i .. ROWS * (i + 1) <= rows are inside `w` (checked above).
+            let d = unsafe { rows_f32::<ROWS>(w.as_ptr().add(ROWS * i * cols), x) };
+            for ((yo, dv), &bv) in o.iter_mut().zip(d).zip(bq) {
+                *yo = dv + bv;
+            }
+        }
+    }
+    for r in quads * ROWS..rows {
+        let bv = b.get(r).copied().unwrap_or(0.0);
+        for j in 0..len_out {
+            let (Some(x), Some(yo)) = (
+                padded.get(j * step..j * step + cols),
+                out.get_mut(j * rows + r),
+            ) else {
+                continue;
+            };
+            // SAFETY: row r < rows is inside `w`.
+            let [d] = unsafe { rows_f32::<1>(w.as_ptr().add(r * cols), x) };
+            *yo = d + bv;
+        }
+    }
+    true
+}
+
 /// f32 dot products of `R` consecutive rows (of `x.len()` columns, at `w`) with `x`.
 ///
 /// # Safety
@@ -436,6 +499,55 @@ mod tests {
         }
         // SAFETY: AVX2 and FMA checked above.
         crate::kernels::check_matvec_f32(&|w, x, b, y| unsafe { super::matvec_f32(w, x, b, y) });
+    }
+
+    #[test]
+    fn conv_f32_equals_matvec_per_position() {
+        if !crate::Kernels::Avx2.supported() {
+            return;
+        }
+        let mut s = 41u32;
+        let mut r = || {
+            s = s.wrapping_mul(1_664_525).wrapping_add(1_013_904_223);
+            (s >> 8) as f32 / (1u32 << 23) as f32 - 1.0
+        };
+        // (rows, c_in, kernel, stride, len_out): the paper's three convs, ragged rows and
+        // windows that are not a multiple of 16 columns.
+        for (rows, c_in, k, stride, len_out) in [
+            (32, 1, 5, 2, 180),
+            (64, 32, 5, 2, 90),
+            (128, 64, 3, 1, 90),
+            (7, 3, 3, 1, 11),
+            (5, 6, 5, 2, 4),
+        ] {
+            let cols = k * c_in;
+            let step = stride * c_in;
+            let w: Vec<f32> = (0..rows * cols).map(|_| r()).collect();
+            let b: Vec<f32> = (0..rows).map(|_| r()).collect();
+            let padded: Vec<f32> = (0..(len_out - 1) * step + cols).map(|_| r()).collect();
+            let mut want = vec![0.0f32; len_out * rows];
+            for (j, y) in want.chunks_exact_mut(rows).enumerate() {
+                let x = &padded[j * step..j * step + cols];
+                // SAFETY: AVX2 and FMA checked above.
+                assert!(unsafe { super::matvec_f32(&w, x, &b, y) });
+            }
+            let mut got = vec![f32::NAN; len_out * rows];
+            // SAFETY: as above.
+            assert!(unsafe { super::conv_f32(&w, &b, cols, &padded, step, len_out, &mut got) });
+            let same = got
+                .iter()
+                .zip(&want)
+                .all(|(g, w)| g.to_bits() == w.to_bits());
+            assert!(same, "rows {rows} c_in {c_in} k {k} stride {stride}");
+            // Too short an input or output: nothing written.
+            let mut short = vec![0.0f32; len_out * rows - 1];
+            // SAFETY: as above.
+            assert!(!unsafe { super::conv_f32(&w, &b, cols, &padded, step, len_out, &mut short) });
+            assert!(short.iter().all(|&v| v == 0.0));
+            // SAFETY: as above.
+            let cut = &padded[..padded.len() - 1];
+            assert!(!unsafe { super::conv_f32(&w, &b, cols, cut, step, len_out, &mut got) });
+        }
     }
 
     #[test]

@@ -6,6 +6,8 @@
 //! `j * stride * c_in`, so the convolution is one matrix-vector product per output position
 //! with the weight matrix `[c_out, k * c_in]`.
 
+#[cfg(all(feature = "std", target_arch = "x86_64"))]
+use crate::kernels::Kernels;
 use crate::linear::{Linear, Weights};
 use crate::quant::{Packing, QScratch};
 
@@ -40,6 +42,19 @@ impl Conv<'_> {
         let win = self.kernel * self.c_in;
         let step = self.stride * self.c_in;
         let c_out = self.lin.rows;
+        #[cfg(all(feature = "std", target_arch = "x86_64"))]
+        if let (Weights::F32(w), Kernels::Avx2 | Kernels::Avx512Vnni) = (self.lin.w, qs.k.get()) {
+            // SAFETY: these kernels are only chosen when the CPU has AVX2 and FMA (`Choice`
+            // holds supported kernels only). Bit-identical to `forward_f32` per position.
+            if w.len() == c_out * win
+                && self.lin.b.len() == c_out
+                && unsafe {
+                    crate::avx2::conv_f32(w, self.lin.b, win, padded, step, self.len_out, out)
+                }
+            {
+                return self.len_out * c_out * win;
+            }
+        }
         let outs = out.chunks_exact_mut(c_out.max(1)).take(self.len_out);
         match self.lin.w {
             Weights::F32(w) => {
