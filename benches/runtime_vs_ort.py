@@ -17,8 +17,9 @@ Run through `scripts/runtime-vs-ort` (which builds the Rust side and a venv with
    1) steps the 16 scans twice from `h = 0` and the f32 actions are compared with the
    runtime's (max abs difference printed).
 5. Rounds alternate `step_timing time N` (vxs-runtime f32, int8, int4) with N timed ORT
-   steps per graph; each prints medians, and the last line is the median of the rounds'
-   medians.
+   steps per graph (also, for information, an int8 graph with only the MatMuls quantised
+   and an identity graph for the cost of one `run` call); each prints medians, and the
+   last line is the median of the rounds' medians.
 """
 
 import argparse
@@ -262,9 +263,19 @@ def main():
     pre_path = os.path.join(args.dir, "policy_f32_pre.onnx")
     quant_pre_process(f32_path, pre_path, skip_symbolic_shape=True)  # shapes are static
     quantize_dynamic(pre_path, int8_path, weight_type=QuantType.QInt8, per_channel=True)
+    # A variant for information: only the MatMuls in int8, the convs left in f32.
+    mm_path = os.path.join(args.dir, "policy_int8_matmul_only.onnx")
+    quantize_dynamic(
+        pre_path,
+        mm_path,
+        weight_type=QuantType.QInt8,
+        per_channel=True,
+        op_types_to_quantize=["MatMul"],
+    )
     print(f"onnxruntime {ort.__version__}, onnx {onnx.__version__}, numpy {np.__version__}")
     sess_f32 = session(f32_path)
     sess_int8 = session(int8_path)
+    sess_mm = session(mm_path)
     ops = sorted({n.op_type for n in onnx.load(int8_path).graph.node})
     print("int8 graph ops:", " ".join(ops))
 
@@ -285,7 +296,7 @@ def main():
 
     keys = ["f32", "ort_f32", "int8", "ort_int8", "int4"]
     rounds = {k: [] for k in keys}
-    overhead = []
+    overhead, matmul_only = [], []
     for i in range(args.rounds):
         ours_t, raw = rust_times(args.step_timing, args.steps)
         rounds["f32"].append(ours_t["f32"])
@@ -293,14 +304,23 @@ def main():
         rounds["int4"].append(ours_t["int4"])
         rounds["ort_f32"].append(time_ort(sess_f32, scans, args.steps))
         rounds["ort_int8"].append(time_ort(sess_int8, scans, args.steps))
+        matmul_only.append(time_ort(sess_mm, scans, args.steps))
         overhead.append(time_ort(null, scans, args.steps))
         print(
             f"round {i + 1}: "
             + " ".join(f"{k}_us={rounds[k][-1]:.1f}" for k in keys)
+            + f" ort_int8_matmul_only_us={matmul_only[-1]:.1f}"
             + f" ort_call_overhead_us={overhead[-1]:.1f}"
         )
     med = {k: statistics.median(v) for k, v in rounds.items()}
-    print(f"ORT per-call overhead (identity graph, same inputs): {statistics.median(overhead):.1f} us")
+    print(
+        "ORT int8 with only the MatMuls quantised (convs in f32): "
+        f"{statistics.median(matmul_only):.1f} us"
+    )
+    print(
+        "ORT per-call overhead (identity graph, same inputs): "
+        f"{statistics.median(overhead):.1f} us"
+    )
     print(
         "runtime-vs-ort: "
         + " ".join(f"{k}_us={med[k]:.1f}" for k in keys)
