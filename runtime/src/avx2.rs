@@ -24,7 +24,7 @@ use core::arch::x86_64::{
     _mm_shuffle_ps, _mm_slli_epi32, _mm_storeu_ps,
 };
 
-use crate::linear::Scales;
+use crate::scales::Scales;
 
 /// Rows that share every input load.
 const ROWS: usize = 4;

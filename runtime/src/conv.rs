@@ -155,12 +155,12 @@ mod tests {
                 },
                 Weights::Int4 {
                     q: &q4[..c_out * cols.div_ceil(32) * 16],
-                    scales: crate::linear::Scales::F32(&s4),
+                    scales: crate::scales::Scales::F32(&s4),
                     group: 32,
                 },
                 Weights::Int4 {
                     q: &q4,
-                    scales: crate::linear::Scales::F16(&h4[..c_out * cols.div_ceil(64)]),
+                    scales: crate::scales::Scales::F16(&h4[..c_out * cols.div_ceil(64)]),
                     group: 64,
                 },
             ];

@@ -142,7 +142,7 @@ pub(crate) type F32Kernel<'k> = dyn Fn(&[f32], &[f32], &[f32], &mut [f32]) -> bo
 /// A grouped int4 matrix-vector kernel under test: `(q, scales, group, x, y) -> done`.
 #[cfg(test)]
 pub(crate) type I4Kernel<'k> =
-    dyn Fn(&[u8], crate::linear::Scales<'_>, usize, &[i8], &mut [f32]) -> bool + 'k;
+    dyn Fn(&[u8], crate::scales::Scales<'_>, usize, &[i8], &mut [f32]) -> bool + 'k;
 
 /// Checks an f32 matrix-vector kernel (`y = W x + b`) against [`dot_f32_lanes`] plus the
 /// bias, exactly, on random shapes (rows not a multiple of 4, columns not of 16, 5-column
@@ -231,7 +231,7 @@ pub(crate) unsafe fn check_matvec_i8(
 /// inputs of -128 and 127, f32 and f16 scales, and refusals of short weights or scales.
 #[cfg(test)]
 pub(crate) fn check_matvec_i4(kernel: &I4Kernel<'_>) {
-    use crate::linear::Scales;
+    use crate::scales::Scales;
     let mut s = 5u32;
     let mut r = || {
         s = s.wrapping_mul(1_664_525).wrapping_add(1_013_904_223);

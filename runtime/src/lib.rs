@@ -45,6 +45,7 @@ mod model;
 mod neon;
 mod policy;
 mod quant;
+mod scales;
 mod scan;
 pub mod shield;
 #[cfg(all(feature = "std", target_arch = "x86_64"))]

@@ -10,8 +10,9 @@ use crate::format::{
     MAX_HEAD_LAYERS, PREAMBLE_LEN, SLOTS,
 };
 use crate::layout::Layout;
-use crate::linear::{Linear, Scales, Weights};
+use crate::linear::{Linear, Weights};
 use crate::mlp::Mlp;
+use crate::scales::Scales;
 
 #[cfg(target_endian = "big")]
 compile_error!(

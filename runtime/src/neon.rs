@@ -31,7 +31,7 @@ use core::arch::aarch64::{
     vmovl_s8, vmull_s8, vpadalq_s16, vpadds_f32, vshlq_n_s8, vshrq_n_s8,
 };
 
-use crate::linear::Scales;
+use crate::scales::Scales;
 
 /// Rows that share every input load.
 const ROWS: usize = 4;

@@ -17,6 +17,7 @@ pub mod pool;
 pub mod reward;
 pub mod robot;
 pub mod robot_map;
+pub mod seed;
 pub mod vec_env;
 pub mod world;
 
@@ -31,5 +32,6 @@ pub use pool::{MapPool, PoolError, PoolSpec};
 pub use reward::RewardTerms;
 pub use robot::{Pose, RobotConfig};
 pub use robot_map::RobotMap;
-pub use vec_env::{episode_seed, VecEnv, VecStep};
+pub use seed::episode_seed;
+pub use vec_env::{VecEnv, VecStep};
 pub use world::{World, WorldError};

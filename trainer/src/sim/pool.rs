@@ -18,7 +18,7 @@ use super::builtin::{BuiltinEnv, DYNAMIC_OBSTACLES};
 use super::env::{Env, EnvConfig, START_CLEARANCE};
 use super::floorplan::FloorplanConfig;
 use super::map::{MapError, OccupancyMap};
-use super::vec_env::episode_seed;
+use super::seed::episode_seed;
 use super::world::{World, WorldError};
 
 /// Why a pool could not be built.

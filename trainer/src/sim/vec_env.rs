@@ -16,18 +16,9 @@ use rayon::prelude::*;
 use super::env::{Env, EnvConfig, EnvError, Info};
 use super::lidar::{Scan, MAX_RANGE, NUM_BEAMS};
 use super::pool::MapPool;
+use super::seed::episode_seed;
 use super::world::World;
 use crate::metrics::{EpisodeMetrics, EpisodeRecorder};
-
-/// Seed of episode `episode` of env `env` in a vector seeded with `seed` (SplitMix64 mix).
-pub fn episode_seed(seed: u64, env: usize, episode: u64) -> u64 {
-    let mut z = seed
-        ^ (env as u64).wrapping_mul(0x9e37_79b9_7f4a_7c15)
-        ^ episode.wrapping_mul(0xd1b5_4a32_d192_ed03);
-    z = (z ^ (z >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
-    z = (z ^ (z >> 27)).wrapping_mul(0x94d0_49bb_1331_11eb);
-    z ^ (z >> 31)
-}
 
 /// Outputs of one batched step; buffers are reused between steps.
 #[derive(Debug, Clone)]

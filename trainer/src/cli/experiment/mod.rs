@@ -29,6 +29,7 @@ use crate::sim::BuiltinEnv;
 
 pub mod curves;
 pub mod executor;
+pub mod local;
 pub mod requests;
 pub mod runner;
 pub mod slurm;
@@ -275,7 +276,7 @@ impl<'a> Runner<'a> {
             git: git_revision(),
             used_runs: vec![],
             used_evals: vec![],
-            exec: Box::new(executor::Local::new(&a.out)),
+            exec: Box::new(local::Local::new(&a.out)),
             suite_waiting: vec![],
             waiting: vec![],
         })
