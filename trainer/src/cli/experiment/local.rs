@@ -77,7 +77,7 @@ impl Executor for Local {
 
     fn eval(&mut self, e: &EvalRequest, _after: &[String]) -> Result<Outcome, CliError> {
         println!("{}", e.command());
-        crate::cli::eval::run(&e.args()?)?;
+        e.run_staged()?;
         Ok(Outcome::Done(Ok(())))
     }
 

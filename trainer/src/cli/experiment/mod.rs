@@ -1,7 +1,7 @@
 //! `vxs experiment`: trains every agent of the requested suites on Complex with one env-step
 //! budget and seeds `0..K`, evaluates them (and the classical explorers) on fresh test seeds,
 //! and writes the paper's tables as markdown and JSON (docs/results.md). Each training run
-//! and evaluation runs in this process (`--executor local`) or as a Slurm job
+//! and evaluation runs in this process (`--executor local`) or as a Slurm job array task
 //! (`--executor slurm`, docs/cluster.md).
 //!
 //! Layout under `--out DIR` (a contract: runs made by hand with `vxs train` in this layout
@@ -12,7 +12,10 @@
 //! - `DIR/eval/<agent>-s<seed>[-best]/<env>[-<perturbation>]/`: `vxs eval --out` of that run
 //!   (`metrics.json`, `trajectories.png`) plus `eval.json` (the command and the weights'
 //!   env steps); `DIR/eval/<explorer>/<env>[-<perturbation>]/` for the explorers.
-//! - `DIR/jobs/`: the Slurm executor's batch scripts, job ids and job output.
+//! - `DIR/jobs/`: the Slurm executor's batch scripts, job ids and job output, and its job
+//!   arrays (`array-<n>.sh` and the manifest `array-<n>.tasks`).
+//! - `DIR/eval/<subject>/.<leaf>.partial/`: an evaluation being written (its files move into
+//!   `<leaf>/` when it is done, `metrics.json` last).
 //! - `DIR/<suite>.md`, `DIR/<suite>.json`, `DIR/efficiency.png`.
 //!
 //! Modules: [`requests`] (a training run and an evaluation, typed, with their command
@@ -103,8 +106,8 @@ pub struct ExperimentArgs {
     #[arg(long)]
     pub force: bool,
     /// Where training runs and evaluations run: `local` (this process, one after the other)
-    /// or `slurm` (one sbatch job each, evaluations after their training; this call submits
-    /// and returns, a last job writes the tables; docs/cluster.md).
+    /// or `slurm` (one Slurm job array task each, evaluations after their training; this
+    /// call submits and returns, a last job writes the tables; docs/cluster.md).
     #[arg(long, default_value = "local", value_parser = ["local", "slurm"])]
     pub executor: String,
     /// Slurm partition of the jobs.

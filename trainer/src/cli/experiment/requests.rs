@@ -11,7 +11,7 @@ use std::path::PathBuf;
 
 use clap::Parser;
 
-use super::{err, shell};
+use super::{err, io, shell};
 use crate::cli::{CliError, Command};
 use crate::experiment::{AgentSpec, Perturbation};
 use crate::sim::BuiltinEnv;
@@ -132,6 +132,22 @@ impl EvalRequest {
 
     /// The `vxs eval` arguments.
     pub fn argv(&self) -> Vec<String> {
+        self.argv_into(&self.dir)
+    }
+
+    /// Where the evaluation is written before its files move into [`Self::dir`]
+    /// (`metrics.json` last): `<subject>/.<leaf>.partial` beside it, so an interrupted one
+    /// leaves nothing that looks finished.
+    pub fn stage(&self) -> PathBuf {
+        let leaf = Self::leaf(self.env, self.pert.as_ref());
+        self.dir
+            .parent()
+            .map(|p| p.join(format!(".{leaf}.partial")))
+            .unwrap_or_else(|| PathBuf::from(format!(".{leaf}.partial")))
+    }
+
+    /// The `vxs eval` arguments with `--out out`.
+    pub fn argv_into(&self, out: &std::path::Path) -> Vec<String> {
         let mut argv: Vec<String> = vec![
             "eval".into(),
             "--env".into(),
@@ -156,7 +172,7 @@ impl EvalRequest {
                 }
             }
         }
-        argv.extend(["--out".into(), self.dir.display().to_string()]);
+        argv.extend(["--out".into(), out.display().to_string()]);
         argv
     }
 
@@ -167,11 +183,51 @@ impl EvalRequest {
 
     /// The parsed `vxs eval` arguments.
     pub fn args(&self) -> Result<crate::cli::eval::EvalArgs, CliError> {
-        match parse_command(&self.argv())? {
+        self.args_into(&self.dir)
+    }
+
+    /// The parsed `vxs eval` arguments with `--out out`.
+    pub fn args_into(&self, out: &std::path::Path) -> Result<crate::cli::eval::EvalArgs, CliError> {
+        match parse_command(&self.argv_into(out))? {
             Command::Eval(e) => Ok(e),
             _ => Err(err("internal: not an eval command")),
         }
     }
+
+    /// Evaluates into [`Self::stage`] and moves the files into [`Self::dir`], `metrics.json`
+    /// last (what the local executor runs; the Slurm job's script does the same in bash).
+    pub fn run_staged(&self) -> Result<(), CliError> {
+        let stage = self.stage();
+        if stage.exists() {
+            std::fs::remove_dir_all(&stage).map_err(io(&stage))?;
+        }
+        let res = crate::cli::eval::run(&self.args_into(&stage)?)
+            .and_then(|()| publish(&stage, &self.dir));
+        let _ = std::fs::remove_dir_all(&stage);
+        res
+    }
+}
+
+/// Moves the files of `stage` into `dir`, `metrics.json` last (a rename within one file
+/// system: it appears whole or not at all).
+fn publish(stage: &std::path::Path, dir: &std::path::Path) -> Result<(), CliError> {
+    std::fs::create_dir_all(dir).map_err(io(dir))?;
+    let mut names: Vec<std::ffi::OsString> = std::fs::read_dir(stage)
+        .map_err(io(stage))?
+        .filter_map(|e| e.ok().map(|e| e.file_name()))
+        .collect();
+    if !names.iter().any(|n| n == "metrics.json") {
+        return Err(err(format!(
+            "{}: the evaluation wrote no metrics.json",
+            stage.display()
+        )));
+    }
+    names.sort_by_key(|n| n == "metrics.json");
+    for n in names {
+        let (from, to) = (stage.join(&n), dir.join(&n));
+        std::fs::rename(&from, &to).map_err(io(&from))?;
+    }
+    Ok(())
 }
 
 fn parse_command(argv: &[String]) -> Result<Command, CliError> {

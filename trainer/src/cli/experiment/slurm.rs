@@ -1,16 +1,28 @@
-//! `--executor slurm`: every training run and evaluation becomes a Slurm job running the
-//! same `vxs` binary on the same directories as a local run.
+//! `--executor slurm`: every training run and evaluation becomes a task of a Slurm job
+//! array running the same `vxs` binary on the same directories as a local run.
 //!
 //! Files under `DIR/jobs/`, one set per task (`train-<agent>-s<seed>`,
-//! `eval-<subject>-<leaf>`, `tables`): `<task>.sh` (the batch script), `<task>.json` (the
-//! last submission: job id, command, attempt), `<task>.out` (the job's output, appended
-//! over attempts and requeues) and `<task>.rc` (the exit status the script saw).
+//! `eval-<subject>-<leaf>`, `tables`): `<task>.sh` (the task's batch script), `<task>.json`
+//! (the last submission: job id `<array>_<index>`, command, attempt), `<task>.out` (the
+//! task's output, appended over attempts and requeues) and `<task>.rc` (the exit status the
+//! script saw). One set per array (`array-<n>`): `array-<n>.sh` (the submitted script, with
+//! `#SBATCH --array=...`), `array-<n>.tasks` (the manifest: `INDEX TASK COMMAND` lines; array
+//! task INDEX runs `<TASK>.sh`) and `array-<n>.out` (what Slurm itself reports).
+//!
+//! The runner's requests are collected and submitted at [`Executor::finish`]: the tasks
+//! with the same batch header (resources, signal) and the same dependency become one array.
+//! The trainings have none, so they form one array (indices 0..N). An evaluation waiting
+//! for array task `A_i` gets index `i` in an array submitted with `--dependency=aftercorr:A`
+//! (task i starts when training i succeeded); evaluations that wait for nothing share an
+//! array too. The last job (`tables`) waits with `afterok` for the arrays (all their tasks)
+//! and the earlier jobs still running.
 //!
 //! A training job resumes its run's checkpoint when there is one. It asks for SIGTERM some
 //! time before its limit (`--signal=TERM@S`); the trainer then checkpoints and returns, and
-//! the script requeues the job (`scontrol requeue`), which resumes bit for bit. Evaluations
-//! wait for their training with `--dependency=afterok`; a last job (`tables`) writes the
-//! tables once everything succeeded.
+//! the script requeues its array task (`scontrol requeue A_i`), which resumes bit for bit.
+//! An evaluation writes into a staging directory and moves its files into place with
+//! `metrics.json` last, so an interrupted one leaves nothing that looks finished; on SIGTERM
+//! it drops what it has and requeues itself (twice at most).
 
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
@@ -46,9 +58,11 @@ pub struct SlurmOptions {
 
 /// What sbatch, squeue, sacct and scancel do; [`Sbatch`] runs them, tests use a fake.
 pub trait Scheduler {
-    /// Submits `script` to start after `after` succeeded; the job id.
-    fn submit(&mut self, script: &Path, after: &[String]) -> Result<String, String>;
-    /// `squeue -h -o '%i|%T|%r'`: the scheduler's live jobs.
+    /// Submits `script` to start once `dependency` holds (an sbatch `--dependency` value:
+    /// `afterok:12:13_2`, `aftercorr:12`); the job id (of an array: the array's).
+    fn submit(&mut self, script: &Path, dependency: Option<&str>) -> Result<String, String>;
+    /// `squeue -h -r -o '%i|%T|%r'`: the scheduler's live jobs, one line per array task
+    /// (`12_3`).
     fn queue(&mut self) -> Result<String, String>;
     /// `sacct -n -P -X -o JobID,State,ExitCode -j IDS` (`None` without accounting).
     fn accounting(&mut self, ids: &[String]) -> Option<String>;
@@ -76,10 +90,10 @@ fn command_out(cmd: &str, args: &[String]) -> Result<String, String> {
 }
 
 impl Scheduler for Sbatch {
-    fn submit(&mut self, script: &Path, after: &[String]) -> Result<String, String> {
+    fn submit(&mut self, script: &Path, dependency: Option<&str>) -> Result<String, String> {
         let mut args = vec!["--parsable".to_string()];
-        if !after.is_empty() {
-            args.push(format!("--dependency=afterok:{}", after.join(":")));
+        if let Some(d) = dependency {
+            args.push(format!("--dependency={d}"));
         }
         args.push(script.display().to_string());
         let out = command_out("sbatch", &args)?;
@@ -92,7 +106,10 @@ impl Scheduler for Sbatch {
     }
 
     fn queue(&mut self) -> Result<String, String> {
-        command_out("squeue", &["-h".into(), "-o".into(), "%i|%T|%r".into()])
+        command_out(
+            "squeue",
+            &["-h".into(), "-r".into(), "-o".into(), "%i|%T|%r".into()],
+        )
     }
 
     fn accounting(&mut self, ids: &[String]) -> Option<String> {
@@ -194,6 +211,54 @@ pub struct Entry {
     /// The training budget (training tasks).
     #[serde(default)]
     pub budget: Option<u64>,
+    /// The array it is a task of (`array-<n>`: its script and manifest in `DIR/jobs/`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub array: Option<String>,
+}
+
+/// One task of an array submission: its index, its own batch script, its command.
+#[derive(Clone, Debug)]
+pub struct Member {
+    /// Task name.
+    pub task: String,
+    /// `SLURM_ARRAY_TASK_ID` that runs it.
+    pub index: u32,
+    /// Its batch script (`<task>.sh`, also submittable alone).
+    pub script: String,
+    /// The `vxs` command it runs.
+    pub command: String,
+    /// The training budget (training tasks).
+    pub budget: Option<u64>,
+}
+
+/// `0-3,5,7-8`: the sbatch `--array` value of `indices`.
+pub fn array_spec(indices: &[u32]) -> String {
+    let mut v = indices.to_vec();
+    v.sort_unstable();
+    v.dedup();
+    let mut parts = vec![];
+    let mut i = 0;
+    while i < v.len() {
+        let mut j = i;
+        while j + 1 < v.len() && v[j + 1] == v[j] + 1 {
+            j += 1;
+        }
+        parts.push(if j == i {
+            v[i].to_string()
+        } else {
+            format!("{}-{}", v[i], v[j])
+        });
+        i = j + 1;
+    }
+    parts.join(",")
+}
+
+/// `("12", 3)` for array task `12_3`.
+pub fn split_task_id(id: &str) -> Option<(&str, u32)> {
+    let (a, i) = id.split_once('_')?;
+    (!a.is_empty() && a.bytes().all(|b| b.is_ascii_digit()))
+        .then_some(())
+        .and(i.parse().ok().map(|i| (a, i)))
 }
 
 /// The last `n` lines of `path` (empty when it does not exist).
@@ -300,37 +365,110 @@ impl Jobs {
         script: &str,
         command: &str,
         budget: Option<u64>,
-        after: &[String],
+        dependency: Option<&str>,
     ) -> Result<String, CliError> {
-        let sh = self.dir.join(format!("{task}.sh"));
-        std::fs::write(&sh, script).map_err(io(&sh))?;
-        let rc = self.dir.join(format!("{task}.rc"));
-        let _ = std::fs::remove_file(&rc);
+        let sh = self.write_task_script(task, script)?;
         let attempt = self.entry(task).map(|e| e.attempt + 1).unwrap_or(1);
         let id = self
             .sched
-            .submit(&sh, after)
+            .submit(&sh, dependency)
             .map_err(|e| err(format!("{task}: {e}")))?;
+        self.record(task, &id, command, attempt, budget, None)?;
+        Ok(id)
+    }
+
+    /// Writes `<task>.sh` and removes the `<task>.rc` of an earlier attempt.
+    fn write_task_script(&self, task: &str, script: &str) -> Result<PathBuf, CliError> {
+        let sh = self.dir.join(format!("{task}.sh"));
+        std::fs::write(&sh, script).map_err(io(&sh))?;
+        let _ = std::fs::remove_file(self.dir.join(format!("{task}.rc")));
+        Ok(sh)
+    }
+
+    /// Writes `<task>.json` for job `id` and counts the job as pending.
+    fn record(
+        &mut self,
+        task: &str,
+        id: &str,
+        command: &str,
+        attempt: u32,
+        budget: Option<u64>,
+        array: Option<&str>,
+    ) -> Result<(), CliError> {
         let e = Entry {
             task: task.into(),
-            job_id: id.clone(),
+            job_id: id.into(),
             command: command.into(),
             attempt,
             budget,
+            array: array.map(String::from),
         };
         let p = self.dir.join(format!("{task}.json"));
         std::fs::write(&p, serde_json::to_string_pretty(&e).unwrap_or_default()).map_err(io(&p))?;
         let _ = self.queue();
         if let Some(q) = self.queue.as_mut() {
             q.insert(
-                id.clone(),
+                id.into(),
                 Live {
                     state: "PENDING".into(),
                     reason: String::new(),
                 },
             );
         }
-        Ok(id)
+        Ok(())
+    }
+
+    /// `array-<n>` with `n` one more than any array of the directory.
+    fn next_array_name(&self) -> String {
+        let n = std::fs::read_dir(&self.dir)
+            .into_iter()
+            .flatten()
+            .flatten()
+            .filter_map(|e| {
+                let name = e.file_name().into_string().ok()?;
+                name.strip_prefix("array-")?
+                    .split('.')
+                    .next()?
+                    .parse::<u32>()
+                    .ok()
+            })
+            .max()
+            .unwrap_or(0);
+        format!("array-{}", n + 1)
+    }
+
+    /// Submits `members` (trainings when `train`) as one job array (`array-<n>.sh` and its
+    /// manifest `array-<n>.tasks`) to start once `dependency` holds; records each task as
+    /// job `<array id>_<index>`. Returns the array's name and job id.
+    pub fn submit_array(
+        &mut self,
+        o: &SlurmOptions,
+        train: bool,
+        members: &[Member],
+        dependency: Option<&str>,
+    ) -> Result<(String, String), CliError> {
+        let name = self.next_array_name();
+        let manifest = self.dir.join(format!("{name}.tasks"));
+        let mut lines = String::new();
+        for m in members {
+            self.write_task_script(&m.task, &m.script)?;
+            lines += &format!("{} {} {}\n", m.index, m.task, m.command);
+        }
+        std::fs::write(&manifest, lines).map_err(io(&manifest))?;
+        let indices: Vec<u32> = members.iter().map(|m| m.index).collect();
+        let sh = self.dir.join(format!("{name}.sh"));
+        let script = array_script(o, &name, train, &indices, &self.dir);
+        std::fs::write(&sh, script).map_err(io(&sh))?;
+        let id = self
+            .sched
+            .submit(&sh, dependency)
+            .map_err(|e| err(format!("{name}: {e}")))?;
+        for m in members {
+            let attempt = self.entry(&m.task).map(|e| e.attempt + 1).unwrap_or(1);
+            let tid = format!("{id}_{}", m.index);
+            self.record(&m.task, &tid, &m.command, attempt, m.budget, Some(&name))?;
+        }
+        Ok((name, id))
     }
 
     /// Cancels job `id`.
@@ -354,12 +492,12 @@ fn q(s: &str) -> String {
     }
 }
 
-fn header(o: &SlurmOptions, task: &str, jobs: &Path, train: bool) -> String {
+/// The `#SBATCH` lines after the name and output: working directory and resources, the
+/// same for every task of a kind (the key that groups tasks into arrays).
+fn resources(o: &SlurmOptions, train: bool) -> String {
     let mut h = format!(
-        "#!/bin/bash\n#SBATCH --job-name=vxs-{task}\n#SBATCH --output={out}\n\
-         #SBATCH --open-mode=append\n#SBATCH --chdir={chdir}\n#SBATCH --ntasks=1\n\
+        "#SBATCH --open-mode=append\n#SBATCH --chdir={chdir}\n#SBATCH --ntasks=1\n\
          #SBATCH --cpus-per-task={cpus}\n",
-        out = jobs.join(format!("{task}.out")).display(),
         chdir = o.chdir.display(),
         cpus = o.cpus,
     );
@@ -377,15 +515,56 @@ fn header(o: &SlurmOptions, task: &str, jobs: &Path, train: bool) -> String {
     if train {
         h += &format!("#SBATCH --signal=TERM@{}\n", o.term_before);
     }
+    h
+}
+
+fn header(o: &SlurmOptions, task: &str, jobs: &Path, train: bool) -> String {
+    let mut h = format!(
+        "#!/bin/bash\n#SBATCH --job-name=vxs-{task}\n#SBATCH --output={out}\n{res}",
+        out = jobs.join(format!("{task}.out")).display(),
+        res = resources(o, train),
+    );
+    // In an array the task's own id is `<array>_<index>` (`SLURM_JOB_ID` of the last task
+    // is the array's, which would requeue them all).
     h += &format!(
         "# Written by `vxs experiment --executor slurm`.\n\
          trap 'echo \"vxs job: SIGTERM\"' TERM\n\
-         echo \"vxs job $SLURM_JOB_ID (restart ${{SLURM_RESTART_COUNT:-0}}) on $(hostname) at $(date -u +%FT%TZ)\"\n\
+         job=$SLURM_JOB_ID\n\
+         if [ -n \"${{SLURM_ARRAY_JOB_ID:-}}\" ]; then job=${{SLURM_ARRAY_JOB_ID}}_$SLURM_ARRAY_TASK_ID; fi\n\
+         echo \"vxs job $job (restart ${{SLURM_RESTART_COUNT:-0}}) on $(hostname) at $(date -u +%FT%TZ)\"\n\
          export VXS_STOP_AT_CHECKPOINT=1\nvxs={}\nrcfile={}\n",
         q(&o.vxs.display().to_string()),
         q(&jobs.join(format!("{task}.rc")).display().to_string()),
     );
     h
+}
+
+/// The submitted script of array `name`: task `SLURM_ARRAY_TASK_ID` looks its task up in
+/// the manifest `name.tasks` and runs that task's script, output appended to its `.out`.
+pub fn array_script(
+    o: &SlurmOptions,
+    name: &str,
+    train: bool,
+    indices: &[u32],
+    jobs: &Path,
+) -> String {
+    let kind = if train { "train" } else { "eval" };
+    format!(
+        "#!/bin/bash\n#SBATCH --job-name=vxs-{kind}\n#SBATCH --output={out}\n{res}\
+         #SBATCH --array={spec}\n\
+         # Written by `vxs experiment --executor slurm`: array task N runs the task on the line\n\
+         # `N TASK COMMAND` of the manifest, by its script jobs/TASK.sh (output: jobs/TASK.out).\n\
+         jobs={jobs}\nmanifest=\"$jobs\"/{name}.tasks\n\
+         task=$(awk -v i=\"$SLURM_ARRAY_TASK_ID\" '$1 == i {{ print $2; exit }}' \"$manifest\")\n\
+         if [ -z \"$task\" ]; then\n    \
+         echo \"vxs job: no task $SLURM_ARRAY_TASK_ID in $manifest\"\n    exit 1\nfi\n\
+         echo \"array task $SLURM_ARRAY_TASK_ID: $task\"\n\
+         exec bash \"$jobs/$task.sh\" >> \"$jobs/$task.out\" 2>&1\n",
+        out = jobs.join(format!("{name}.out")).display(),
+        res = resources(o, train),
+        spec = array_spec(indices),
+        jobs = q(&jobs.display().to_string()),
+    )
 }
 
 fn srun(o: &SlurmOptions, argv: &[String]) -> String {
@@ -412,7 +591,7 @@ pub fn train_script(o: &SlurmOptions, t: &TrainRequest, jobs: &Path) -> String {
          if [ \"$rc\" -eq 0 ] && [ \"$steps\" -lt {budget} ]; then\n    \
          echo \"vxs job: stopped at $steps of {budget} env steps (checkpoint written); requeueing\"\n    \
          echo \"requeued at $steps env steps\" > \"$rcfile\"\n    \
-         scontrol requeue \"$SLURM_JOB_ID\" && sleep 60\n    \
+         scontrol requeue \"$job\" && sleep 60\n    \
          exit 75\nfi\n\
          echo \"exit status $rc at $steps env steps\" > \"$rcfile\"\nexit \"$rc\"\n",
         q(&t.dir.display().to_string()),
@@ -422,12 +601,31 @@ pub fn train_script(o: &SlurmOptions, t: &TrainRequest, jobs: &Path) -> String {
     s
 }
 
-/// The batch script of evaluation `e`.
+/// The batch script of evaluation `e`: `vxs eval` into the staging directory, whose files
+/// then move into place with `metrics.json` last (its presence means a finished
+/// evaluation). On SIGTERM the partial files are dropped and the job requeues itself, at
+/// most twice (an evaluation has nothing to resume; it starts over).
 pub fn eval_script(o: &SlurmOptions, e: &EvalRequest, jobs: &Path) -> String {
     let mut s = header(o, &e.task(), jobs, false);
     s += &format!(
-        "{}\nrc=$?\necho \"exit status $rc\" > \"$rcfile\"\nexit \"$rc\"\n",
-        srun(o, &e.argv())
+        "out={out}\nstage={stage}\nrm -rf \"$stage\"\n{cmd}\nrc=$?\n\
+         if [ \"$rc\" -eq 0 ]; then\n    \
+         mkdir -p \"$out\" || rc=1\n    \
+         for f in \"$stage\"/*; do\n        \
+         if [ \"$rc\" -eq 0 ] && [ \"${{f##*/}}\" != metrics.json ]; then mv -f \"$f\" \"$out/\" || rc=1; fi\n    \
+         done\n    \
+         if [ \"$rc\" -eq 0 ]; then mv -f \"$stage/metrics.json\" \"$out/metrics.json\" || rc=1; fi\n\
+         fi\n\
+         rm -rf \"$stage\"\n\
+         if [ \"$rc\" -eq 143 ] && [ \"${{SLURM_RESTART_COUNT:-0}}\" -lt 2 ]; then\n    \
+         echo \"vxs job: SIGTERM during the evaluation (nothing kept); requeueing\"\n    \
+         echo \"requeued after SIGTERM\" > \"$rcfile\"\n    \
+         scontrol requeue \"$job\" && sleep 60\n    \
+         exit 75\nfi\n\
+         echo \"exit status $rc\" > \"$rcfile\"\nexit \"$rc\"\n",
+        out = q(&e.dir.display().to_string()),
+        stage = q(&e.stage().display().to_string()),
+        cmd = srun(o, &e.argv_into(&e.stage())),
     );
     s
 }
@@ -443,13 +641,41 @@ pub fn tables_script(o: &SlurmOptions, experiment_argv: &[String], jobs: &Path) 
     s
 }
 
-/// The Slurm executor.
+/// A request waiting for [`Executor::finish`] to submit it.
+struct Pending {
+    task: String,
+    train: bool,
+    script: String,
+    command: String,
+    budget: Option<u64>,
+    /// Job ids and placeholders (`@<task>`) of what it waits for.
+    after: Vec<String>,
+}
+
+/// Tasks to submit as one array: its dependency, and each member with what it waits for.
+struct Group {
+    dep: Option<String>,
+    members: Vec<(Member, Vec<String>)>,
+}
+
+/// The placeholder id of `task` until its array is submitted.
+fn placeholder(task: &str) -> String {
+    format!("@{task}")
+}
+
+/// The Slurm executor. Requests are collected and submitted as job arrays at
+/// [`Executor::finish`] (they are reported queued under a placeholder id until then).
 pub struct Slurm {
     o: SlurmOptions,
     jobs: Jobs,
     experiment_argv: Vec<String>,
     submitted: usize,
     failures: Vec<(String, String)>,
+    pending: Vec<Pending>,
+    /// Placeholder -> job id of what was submitted.
+    resolved: BTreeMap<String, String>,
+    /// Array job id -> its indices, for the arrays this process submitted.
+    arrays: BTreeMap<String, Vec<u32>>,
 }
 
 impl Slurm {
@@ -476,6 +702,9 @@ impl Slurm {
             experiment_argv,
             submitted: 0,
             failures: vec![],
+            pending: vec![],
+            resolved: BTreeMap::new(),
+            arrays: BTreeMap::new(),
         })
     }
 
@@ -487,49 +716,165 @@ impl Slurm {
         }
     }
 
-    fn submit(
-        &mut self,
-        task: &str,
-        script: String,
-        command: String,
-        budget: Option<u64>,
-        after: &[String],
-    ) -> Result<Outcome, CliError> {
-        let id = self.jobs.submit(task, &script, &command, budget, after)?;
-        self.submitted += 1;
-        let dep = if after.is_empty() {
-            String::new()
-        } else {
-            format!(" after {}", after.join(","))
-        };
-        println!("{task}: submitted job {id}{dep}: {command}");
-        Ok(Outcome::Queued(id))
+    /// The live job or pending placeholder of `task`.
+    fn known(&mut self, task: &str) -> Result<Option<String>, CliError> {
+        if self.pending.iter().any(|p| p.task == task) {
+            return Ok(Some(placeholder(task)));
+        }
+        self.jobs.live(task)
+    }
+
+    fn enqueue(&mut self, p: Pending) -> Outcome {
+        let id = placeholder(&p.task);
+        self.pending.push(p);
+        Outcome::Queued(id)
+    }
+
+    fn resolve(&self, id: &str) -> String {
+        self.resolved
+            .get(id)
+            .cloned()
+            .unwrap_or_else(|| id.to_string())
+    }
+
+    /// Submits what is pending: the trainings first (the evaluations wait for their ids),
+    /// each kind grouped into arrays of one header and one dependency.
+    fn flush(&mut self) -> Result<(), CliError> {
+        let pending = std::mem::take(&mut self.pending);
+        for train in [true, false] {
+            // (dependency, members) per array, in the order of the first request of each.
+            let mut groups: Vec<Group> = vec![];
+            for p in pending.iter().filter(|p| p.train == train) {
+                let after: Vec<String> = p.after.iter().map(|a| self.resolve(a)).collect();
+                // One dependency on an array task: `aftercorr` in an array of the same
+                // indices; otherwise `afterok` on the list (or nothing), indices 0, 1, ...
+                let (dep, index) = match after.as_slice() {
+                    [] => (None, None),
+                    [one] => match split_task_id(one) {
+                        Some((a, i)) => (Some(format!("aftercorr:{a}")), Some(i)),
+                        None => (Some(format!("afterok:{one}")), None),
+                    },
+                    many => (Some(format!("afterok:{}", many.join(":"))), None),
+                };
+                let fits = |g: &Group| {
+                    g.dep == dep && index.is_none_or(|i| g.members.iter().all(|m| m.0.index != i))
+                };
+                let g = match groups.iter().position(fits) {
+                    Some(g) => g,
+                    None => {
+                        groups.push(Group {
+                            dep: dep.clone(),
+                            members: vec![],
+                        });
+                        groups.len() - 1
+                    }
+                };
+                let members = &mut groups[g].members;
+                let index = index.unwrap_or(members.len() as u32);
+                members.push((
+                    Member {
+                        task: p.task.clone(),
+                        index,
+                        script: p.script.clone(),
+                        command: p.command.clone(),
+                        budget: p.budget,
+                    },
+                    after,
+                ));
+            }
+            for Group { dep, members } in groups {
+                let m: Vec<Member> = members.iter().map(|x| x.0.clone()).collect();
+                let (name, id) = self.jobs.submit_array(&self.o, train, &m, dep.as_deref())?;
+                let indices: Vec<u32> = m.iter().map(|x| x.index).collect();
+                let dep_text = dep.as_ref().map(|d| format!(", {d}")).unwrap_or_default();
+                println!(
+                    "{name}: submitted array job {id} of {} task(s) (--array={}{dep_text}; \
+                     manifest {})",
+                    m.len(),
+                    array_spec(&indices),
+                    self.jobs.dir.join(format!("{name}.tasks")).display()
+                );
+                for (x, after) in &members {
+                    let tid = format!("{id}_{}", x.index);
+                    let after_text = if after.is_empty() {
+                        String::new()
+                    } else {
+                        format!(" after {}", after.join(","))
+                    };
+                    println!(
+                        "{}: submitted job {tid} ({name}){after_text}: {}",
+                        x.task, x.command
+                    );
+                    self.resolved.insert(placeholder(&x.task), tid);
+                }
+                self.submitted += m.len();
+                self.arrays.insert(id, indices);
+            }
+        }
+        Ok(())
+    }
+
+    /// The `afterok` list of the `tables` job: `waiting` with the tasks of an array this
+    /// process submitted folded into the array's id when all of them are there.
+    fn tables_after(&self, waiting: &[String]) -> Vec<String> {
+        let ids: Vec<String> =
+            super::suites::dedup(&waiting.iter().map(|w| self.resolve(w)).collect::<Vec<_>>());
+        let mut out: Vec<String> = vec![];
+        for id in &ids {
+            let folded = split_task_id(id).and_then(|(a, _)| {
+                let all = self
+                    .arrays
+                    .get(a)?
+                    .iter()
+                    .all(|i| ids.contains(&format!("{a}_{i}")));
+                all.then(|| a.to_string())
+            });
+            let x = folded.unwrap_or_else(|| id.clone());
+            if !out.contains(&x) {
+                out.push(x);
+            }
+        }
+        out
     }
 }
 
 impl Executor for Slurm {
     fn train(&mut self, t: &TrainRequest, _resume: bool) -> Result<Outcome, CliError> {
         let task = t.task();
-        if let Some(id) = self.jobs.live(&task)? {
+        if let Some(id) = self.known(&task)? {
             return Ok(Outcome::Queued(id));
         }
         self.note_failure(&task);
         let script = train_script(&self.o, t, &self.jobs.dir);
-        self.submit(&task, script, t.command(), Some(t.budget), &[])
+        Ok(self.enqueue(Pending {
+            task,
+            train: true,
+            script,
+            command: t.command(),
+            budget: Some(t.budget),
+            after: vec![],
+        }))
     }
 
     fn eval(&mut self, e: &EvalRequest, after: &[String]) -> Result<Outcome, CliError> {
         let task = e.task();
-        if let Some(id) = self.jobs.live(&task)? {
+        if let Some(id) = self.known(&task)? {
             return Ok(Outcome::Queued(id));
         }
         self.note_failure(&task);
         let script = eval_script(&self.o, e, &self.jobs.dir);
-        self.submit(&task, script, e.command(), None, after)
+        Ok(self.enqueue(Pending {
+            task,
+            train: false,
+            script,
+            command: e.command(),
+            budget: None,
+            after: after.to_vec(),
+        }))
     }
 
     fn live_job(&mut self, task: &str) -> Result<Option<String>, CliError> {
-        self.jobs.live(task)
+        self.known(task)
     }
 
     fn ended_job(&mut self, task: &str) -> bool {
@@ -537,6 +882,7 @@ impl Executor for Slurm {
     }
 
     fn finish(&mut self, waiting: &[String]) -> Result<(), CliError> {
+        self.flush()?;
         let live = self.jobs.live("tables")?;
         if waiting.is_empty() {
             return Ok(());
@@ -549,9 +895,18 @@ impl Executor for Slurm {
             // It waits for jobs some of which were replaced: a new one waits for these.
             self.jobs.cancel(id);
         }
+        let after = self.tables_after(waiting);
         let script = tables_script(&self.o, &self.experiment_argv, &self.jobs.dir);
         let cmd = super::shell(&self.experiment_argv);
-        self.submit("tables", script, cmd, None, waiting)?;
+        let dep = format!("afterok:{}", after.join(":"));
+        let id = self
+            .jobs
+            .submit("tables", &script, &cmd, None, Some(&dep))?;
+        self.submitted += 1;
+        println!(
+            "tables: submitted job {id} after {}: {cmd}",
+            after.join(",")
+        );
         Ok(())
     }
 

@@ -183,6 +183,8 @@ fn subdirs(p: &Path) -> Vec<String> {
             it.filter_map(|e| e.ok())
                 .filter(|e| e.path().is_dir())
                 .filter_map(|e| e.file_name().into_string().ok())
+                // `.<leaf>.partial`: an evaluation being written.
+                .filter(|n| !n.starts_with('.'))
                 .collect()
         })
         .unwrap_or_default();

@@ -301,11 +301,19 @@ impl Runner<'_> {
             );
             self.write(suite, &md, extra)
         } else {
+            // Live jobs by id; what this call is about to submit by task (`@<task>`).
+            let (new, live): (Vec<&String>, Vec<&String>) =
+                waiting.iter().partition(|w| w.starts_with('@'));
+            let mut parts: Vec<String> = live.iter().map(|w| w.to_string()).collect();
+            if !new.is_empty() {
+                let tasks: Vec<&str> = new.iter().map(|w| &w[1..]).collect();
+                parts.push(format!("to submit: {}", tasks.join(", ")));
+            }
             println!(
                 "{}: waiting for {} job(s) ({}); its tables are written when they are done\n",
                 suite.name(),
                 waiting.len(),
-                waiting.join(", ")
+                parts.join("; ")
             );
             Ok(())
         };
