@@ -14,7 +14,7 @@ pub enum Kernels {
     Portable,
     /// x86-64 AVX2 and FMA: f32, int8 (`VPMADDUBSW`) and int4 (nibble unpack).
     Avx2,
-    /// x86-64 AVX-512 VNNI for int8 (`VPDPBUSD`), AVX2 and FMA for the rest.
+    /// x86-64 AVX-512 VNNI for int8 and int4 (`VPDPBUSD`), AVX2 and FMA for the rest.
     Avx512Vnni,
     /// AArch64 Advanced SIMD (NEON) without the dot-product instructions (Cortex-A72 class
     /// cores such as the Raspberry Pi 4): int8 through `SMULL` / `SMLAL2` / `SADALP`.
@@ -251,6 +251,13 @@ pub(crate) fn check_matvec_i4(kernel: &I4Kernel<'_>) {
         (2, 47, 32),
         (9, 11520, 64),
         (4, 300, 128),
+        // Whole and partial tiles of 16 rows (the AVX-512 kernel), blocks of 128 columns
+        // with one to three blocks of 32 left over.
+        (16, 128, 32),
+        (17, 160, 32),
+        (20, 192, 64),
+        (33, 129, 64),
+        (18, 416, 128),
     ];
     for (rows, cols, group) in shapes {
         let groups = cols.div_ceil(group);

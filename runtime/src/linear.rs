@@ -151,8 +151,12 @@ impl<'a> Linear<'a> {
             },
             // SAFETY: `Avx2` is only chosen when the CPU has AVX2 and FMA.
             (Kernels::Avx2, Weights::Int8 { q, .. }) => unsafe { crate::avx2::matvec_i8(q, xq, y) },
-            // SAFETY: both are only chosen when the CPU has AVX2.
-            (Kernels::Avx2 | Kernels::Avx512Vnni, Weights::Int4 { q, scales, group }) => unsafe {
+            // SAFETY: `Avx512Vnni` is only chosen when the CPU has AVX-512 F/BW/VNNI.
+            (Kernels::Avx512Vnni, Weights::Int4 { q, scales, group }) => unsafe {
+                crate::vnni::matvec_i4(q, scales, group, xq, y)
+            },
+            // SAFETY: `Avx2` is only chosen when the CPU has AVX2 and FMA.
+            (Kernels::Avx2, Weights::Int4 { q, scales, group }) => unsafe {
                 crate::avx2::matvec_i4(q, scales, group, xq, y)
             },
             _ => false,

@@ -1,5 +1,6 @@
-//! Host int8 matrix-vector kernel for x86-64 with AVX-512 VNNI (picked at run time under
-//! `std`, before the AVX2 one in `avx2.rs`).
+//! Host int8 and int4 matrix-vector kernels for x86-64 with AVX-512 VNNI (picked at run
+//! time under `std`, before the AVX2 ones in `avx2.rs`): int8 below, int4 in
+//! [`matvec_i4`].
 //!
 //! `VPDPBUSD` multiplies 64 unsigned bytes by 64 signed bytes and adds each group of four
 //! products into one of 16 i32 lanes: one instruction per 64 MACs. The weights are signed,
@@ -12,9 +13,19 @@
 //! zeroed input lanes contribute nothing whatever the weight.
 
 use core::arch::x86_64::{
-    __m512i, _mm512_dpbusd_epi32, _mm512_loadu_si512, _mm512_maskz_loadu_epi8,
-    _mm512_reduce_add_epi32, _mm512_set1_epi8, _mm512_setzero_si512, _mm512_xor_si512,
+    __m128i, __m512, __m512i, _mm512_add_epi32, _mm512_add_ps, _mm512_and_si512,
+    _mm512_castsi128_si512, _mm512_castsi512_ps, _mm512_cmplt_epi32_mask, _mm512_cvtepi32_ps,
+    _mm512_dpbusd_epi32, _mm512_i32gather_ps, _mm512_inserti32x4, _mm512_loadu_si512,
+    _mm512_mask_i32gather_epi32, _mm512_maskz_loadu_epi8, _mm512_mul_ps, _mm512_or_si512,
+    _mm512_permutex2var_epi64, _mm512_permutexvar_epi64, _mm512_reduce_add_epi32,
+    _mm512_set1_epi32, _mm512_set1_epi8, _mm512_set1_ps, _mm512_set4_epi32, _mm512_setr_epi32,
+    _mm512_setr_epi64, _mm512_setzero_ps, _mm512_setzero_si512, _mm512_shuffle_epi8,
+    _mm512_shuffle_i64x2, _mm512_slli_epi32, _mm512_srli_epi16, _mm512_storeu_ps, _mm512_sub_epi32,
+    _mm512_ternarylogic_epi32, _mm512_unpackhi_epi32, _mm512_unpackhi_epi64, _mm512_unpacklo_epi32,
+    _mm512_unpacklo_epi64, _mm512_xor_si512, _mm_loadu_si128,
 };
+
+use crate::scales::Scales;
 
 /// Rows that share every input load.
 const ROWS: usize = 4;
@@ -102,6 +113,341 @@ pub unsafe fn matvec_i8(w: &[i8], x: &[i8], y: &mut [f32]) -> bool {
     true
 }
 
+/// Rows of one int4 tile: one i32 / f32 lane each.
+const TILE: usize = 16;
+
+/// Geometry of a grouped int4 matrix, as [`matvec_i4`] walks it.
+struct I4Shape {
+    /// Rows of the matrix.
+    rows: usize,
+    /// Bytes per row (whole groups, zero-padded past the last column).
+    row_bytes: usize,
+    /// Groups per row.
+    groups: usize,
+    /// Blocks of 32 columns per group.
+    per_group: usize,
+    /// Blocks of 32 columns that hold at least one input (`ceil(cols / 32)`).
+    blocks: usize,
+}
+
+/// Grouped int4 matrix-vector product: `y[r] = sum_g (w_rg . x_g) as f32 * scale[r * groups
+/// + g]`, the terms added in group order from 0.0, exactly as the portable kernel
+/// (`linear::dot_i4`) and the AVX2 one compute it. `q` holds `y.len()` rows of
+/// `ceil(cols / group) * group / 2` bytes (two's complement nibbles, column `2 i` in the
+/// low nibble of byte `i`), `x` the `cols` quantised inputs; `group` is a multiple of 32.
+/// Returns `false` (nothing written) when a length or the group does not fit.
+///
+/// Sixteen rows go at once, one per lane. Per 32-column block and row, the 16 weight bytes
+/// are split into their low and high nibbles by one `VPTERNLOGD` each (the high ones after
+/// a `VPSRLW` by 4), which also flips the sign bit, so every weight `q` reads as the
+/// unsigned `q + 8`, and two `VPDPBUSD` multiply them with the inputs of the even and odd
+/// columns (split once per block for all sixteen rows). The excess `8 sum(x)` is the same
+/// for every row: it starts each accumulator, negated. Four blocks of a row fill one
+/// 512-bit register; the sixteen rows' four lanes per block are added by one shuffle tree
+/// into one vector per block, group sums are added in i32 (exact), and each group is then
+/// converted, multiplied by its sixteen scales (one gather) and added to the row totals,
+/// in group order, lane by lane the reference's f32 operations.
+///
+/// # Safety
+/// The CPU must support AVX-512 F, BW and VNNI.
+#[target_feature(enable = "avx512f,avx512bw,avx512vnni")]
+pub unsafe fn matvec_i4(
+    q: &[u8],
+    scales: Scales<'_>,
+    group: usize,
+    x: &[i8],
+    y: &mut [f32],
+) -> bool {
+    let (rows, cols) = (y.len(), x.len());
+    if group == 0 || !group.is_multiple_of(32) || cols == 0 {
+        return false;
+    }
+    let groups = cols.div_ceil(group);
+    let row_bytes = groups * group / 2;
+    let n_scales = match scales {
+        Scales::F32(s) => s.len(),
+        Scales::F16(s) => s.len(),
+    };
+    // Scale indices travel in i32 lanes.
+    if q.len() < rows * row_bytes || n_scales < rows * groups || n_scales > i32::MAX as usize {
+        return false;
+    }
+    let s = I4Shape {
+        rows,
+        row_bytes,
+        groups,
+        per_group: group / 32,
+        blocks: cols.div_ceil(32),
+    };
+    for (t, out) in y.chunks_mut(TILE).enumerate() {
+        // SAFETY: rows TILE * t .. TILE * t + out.len() exist, with their scales (checked
+        // above); the CPU is the caller's promise.
+        let tot = unsafe { tile_i4(q, &s, scales, x, TILE * t) };
+        let mut v = [0.0f32; TILE];
+        // SAFETY: `v` holds 64 writable bytes.
+        unsafe { _mm512_storeu_ps(v.as_mut_ptr(), tot) };
+        for (o, vv) in out.iter_mut().zip(v) {
+            *o = vv;
+        }
+    }
+    true
+}
+
+/// The row totals of rows `first .. first + 16` (rows past the last repeat the last one).
+///
+/// # Safety
+/// AVX-512 F, BW, VNNI; `first < s.rows`, `q` holds `s.rows * s.row_bytes` bytes and
+/// `scales` at least `s.rows * s.groups` values, fewer than 2^31.
+#[inline]
+#[target_feature(enable = "avx512f,avx512bw,avx512vnni")]
+unsafe fn tile_i4(q: &[u8], s: &I4Shape, scales: Scales<'_>, x: &[i8], first: usize) -> __m512 {
+    let rows: [usize; TILE] = core::array::from_fn(|i| (first + i).min(s.rows.saturating_sub(1)));
+    // Each row's first scale, as i32 (in range: checked by the caller).
+    let base = _mm512_setr_epi32(
+        (rows[0] * s.groups) as i32,
+        (rows[1] * s.groups) as i32,
+        (rows[2] * s.groups) as i32,
+        (rows[3] * s.groups) as i32,
+        (rows[4] * s.groups) as i32,
+        (rows[5] * s.groups) as i32,
+        (rows[6] * s.groups) as i32,
+        (rows[7] * s.groups) as i32,
+        (rows[8] * s.groups) as i32,
+        (rows[9] * s.groups) as i32,
+        (rows[10] * s.groups) as i32,
+        (rows[11] * s.groups) as i32,
+        (rows[12] * s.groups) as i32,
+        (rows[13] * s.groups) as i32,
+        (rows[14] * s.groups) as i32,
+        (rows[15] * s.groups) as i32,
+    );
+    let wp: [*const u8; TILE] =
+        core::array::from_fn(|i| q.as_ptr().wrapping_add(rows[i] * s.row_bytes));
+    let k = Consts::new();
+    let mut tot = _mm512_setzero_ps();
+    let mut gacc = _mm512_setzero_si512();
+    let mut in_group = 0;
+    let mut g = 0i32;
+    let mut b = 0;
+    while b < s.blocks {
+        let four = b + 4 <= s.blocks;
+        let sums = if four {
+            // SAFETY: blocks b .. b + 4 lie inside every row (b + 4 <= blocks <= row_bytes /
+            // 16); `x` is read masked to its length.
+            unsafe { step4(&wp, b, x, &k) }
+        } else {
+            // SAFETY: as above, for block b < blocks.
+            let v = unsafe { step1(&wp, b, x, &k) };
+            [
+                v,
+                _mm512_setzero_si512(),
+                _mm512_setzero_si512(),
+                _mm512_setzero_si512(),
+            ]
+        };
+        let n = if four { 4 } else { 1 };
+        for v in sums.into_iter().take(n) {
+            gacc = _mm512_add_epi32(gacc, v);
+            in_group += 1;
+            b += 1;
+            if in_group == s.per_group || b == s.blocks {
+                let idx = _mm512_add_epi32(base, _mm512_set1_epi32(g));
+                // SAFETY: every lane's index r * groups + g < rows * groups <= the scales.
+                let sc = unsafe { gather_scales(scales, idx) };
+                tot = _mm512_add_ps(tot, _mm512_mul_ps(_mm512_cvtepi32_ps(gacc), sc));
+                gacc = _mm512_setzero_si512();
+                in_group = 0;
+                g += 1;
+            }
+        }
+    }
+    tot
+}
+
+/// Constants of the nibble unpack.
+struct Consts {
+    /// 0x0F in every byte.
+    low: __m512i,
+    /// 0x08 in every byte (the nibble's sign bit).
+    sign: __m512i,
+    /// 8 in every byte: `8 x` summed per lane is the excess of `q + 8`.
+    eight: __m512i,
+    /// In each 128-bit lane: the even bytes, then the odd ones.
+    split: __m512i,
+}
+
+impl Consts {
+    #[inline]
+    #[target_feature(enable = "avx512f,avx512bw")]
+    fn new() -> Consts {
+        let split = _mm512_set4_epi32(0x0f0d_0b09, 0x0705_0301, 0x0e0c_0a08, 0x0604_0200);
+        Consts {
+            low: _mm512_set1_epi8(0x0F),
+            sign: _mm512_set1_epi8(0x08),
+            eight: _mm512_set1_epi8(8),
+            split,
+        }
+    }
+}
+
+/// `(w & 0x0F) ^ 0x08` bytewise: the low nibble `q` as `q + 8`.
+const LOW_FLIP: i32 = 0x6A;
+
+/// The unsigned low and high nibbles (`q + 8`) of 64 weight bytes.
+#[inline]
+#[target_feature(enable = "avx512f,avx512bw")]
+fn nibbles(w: __m512i, k: &Consts) -> (__m512i, __m512i) {
+    let lo = _mm512_ternarylogic_epi32::<LOW_FLIP>(w, k.low, k.sign);
+    let hi = _mm512_ternarylogic_epi32::<LOW_FLIP>(_mm512_srli_epi16::<4>(w), k.low, k.sign);
+    (lo, hi)
+}
+
+/// The 64 inputs of columns `c ..` (zero past the end of `x`), each 128-bit lane split into
+/// its even and odd columns (one 64-bit half each).
+///
+/// # Safety
+/// AVX-512 F, BW.
+#[inline]
+#[target_feature(enable = "avx512f,avx512bw")]
+unsafe fn load_split(x: &[i8], c: usize, k: &Consts) -> __m512i {
+    let n = x.len().saturating_sub(c).min(64);
+    let mask = if n == 64 { u64::MAX } else { (1u64 << n) - 1 };
+    // SAFETY: the mask selects only bytes c .. c + n, inside `x`; masked-off bytes are
+    // not accessed (fault suppression), so the pointer may point past the end.
+    let v = unsafe { _mm512_maskz_loadu_epi8(mask, x.as_ptr().wrapping_add(c)) };
+    _mm512_shuffle_epi8(v, k.split)
+}
+
+/// `-(8 sum(x))` over each group of four bytes of the even and odd inputs: the start of
+/// every row's accumulator.
+#[inline]
+#[target_feature(enable = "avx512f,avx512bw,avx512vnni")]
+fn excess(xe: __m512i, xo: __m512i, k: &Consts) -> __m512i {
+    let c = _mm512_dpbusd_epi32(_mm512_setzero_si512(), k.eight, xe);
+    let c = _mm512_dpbusd_epi32(c, k.eight, xo);
+    _mm512_sub_epi32(_mm512_setzero_si512(), c)
+}
+
+/// The block sums of blocks `b .. b + 4` for the sixteen rows at `wp` (one vector per
+/// block, one lane per row).
+///
+/// # Safety
+/// AVX-512 F, BW, VNNI; each row at `wp` holds bytes `16 b .. 16 b + 64`.
+#[inline]
+#[target_feature(enable = "avx512f,avx512bw,avx512vnni")]
+unsafe fn step4(wp: &[*const u8; TILE], b: usize, x: &[i8], k: &Consts) -> [__m512i; 4] {
+    // SAFETY: the CPU is the caller's promise; `load_split` masks to `x`.
+    let (p, r) = unsafe { (load_split(x, 32 * b, k), load_split(x, 32 * b + 64, k)) };
+    // Block j of the four in 128-bit lane j: even columns, odd columns.
+    let xe = _mm512_permutex2var_epi64(p, _mm512_setr_epi64(0, 2, 4, 6, 8, 10, 12, 14), r);
+    let xo = _mm512_permutex2var_epi64(p, _mm512_setr_epi64(1, 3, 5, 7, 9, 11, 13, 15), r);
+    let neg = excess(xe, xo, k);
+    let mut acc = [neg; TILE];
+    for (a, &w) in acc.iter_mut().zip(wp) {
+        // SAFETY: 64 readable bytes at w + 16 b (the caller's promise).
+        let wv = unsafe { _mm512_loadu_si512(w.wrapping_add(16 * b).cast::<__m512i>()) };
+        let (lo, hi) = nibbles(wv, k);
+        *a = _mm512_dpbusd_epi32(_mm512_dpbusd_epi32(*a, lo, xe), hi, xo);
+    }
+    // acc[r] lane 4 j + l: row r, block b + j, part l. Add the four parts per row and block
+    // and gather the rows: pairs of rows, then quads, then one 4 x 4 transpose of lanes.
+    let p: [__m512i; 8] = core::array::from_fn(|i| {
+        let (a0, a1) = (acc[2 * i], acc[2 * i + 1]);
+        _mm512_add_epi32(_mm512_unpacklo_epi32(a0, a1), _mm512_unpackhi_epi32(a0, a1))
+    });
+    // q[m] lane 4 j + i: row 4 m + i, block b + j.
+    let q: [__m512i; 4] = core::array::from_fn(|m| {
+        let (p0, p1) = (p[2 * m], p[2 * m + 1]);
+        _mm512_add_epi32(_mm512_unpacklo_epi64(p0, p1), _mm512_unpackhi_epi64(p0, p1))
+    });
+    let t0 = _mm512_shuffle_i64x2::<0b01_00_01_00>(q[0], q[1]);
+    let t1 = _mm512_shuffle_i64x2::<0b11_10_11_10>(q[0], q[1]);
+    let t2 = _mm512_shuffle_i64x2::<0b01_00_01_00>(q[2], q[3]);
+    let t3 = _mm512_shuffle_i64x2::<0b11_10_11_10>(q[2], q[3]);
+    [
+        _mm512_shuffle_i64x2::<0b10_00_10_00>(t0, t2),
+        _mm512_shuffle_i64x2::<0b11_01_11_01>(t0, t2),
+        _mm512_shuffle_i64x2::<0b10_00_10_00>(t1, t3),
+        _mm512_shuffle_i64x2::<0b11_01_11_01>(t1, t3),
+    ]
+}
+
+/// The block sums of block `b` for the sixteen rows at `wp`, one lane per row.
+///
+/// # Safety
+/// AVX-512 F, BW, VNNI; each row at `wp` holds bytes `16 b .. 16 b + 16`.
+#[inline]
+#[target_feature(enable = "avx512f,avx512bw,avx512vnni")]
+unsafe fn step1(wp: &[*const u8; TILE], b: usize, x: &[i8], k: &Consts) -> __m512i {
+    // SAFETY: the CPU is the caller's promise; `load_split` masks to `x`.
+    let p = unsafe { load_split(x, 32 * b, k) };
+    // The block's even and odd columns in every 128-bit lane.
+    let xe = _mm512_permutexvar_epi64(_mm512_setr_epi64(0, 2, 0, 2, 0, 2, 0, 2), p);
+    let xo = _mm512_permutexvar_epi64(_mm512_setr_epi64(1, 3, 1, 3, 1, 3, 1, 3), p);
+    let neg = excess(xe, xo, k);
+    // acc[j] lane 4 c + l: row 4 c + j, part l.
+    let acc: [__m512i; 4] = core::array::from_fn(|j| {
+        let at = |c: usize| -> __m128i {
+            // SAFETY: 16 readable bytes at the row's block b (the caller's promise).
+            unsafe { _mm_loadu_si128(wp[4 * c + j].wrapping_add(16 * b).cast::<__m128i>()) }
+        };
+        let w = _mm512_inserti32x4::<1>(_mm512_castsi128_si512(at(0)), at(1));
+        let w = _mm512_inserti32x4::<3>(_mm512_inserti32x4::<2>(w, at(2)), at(3));
+        let (lo, hi) = nibbles(w, k);
+        _mm512_dpbusd_epi32(_mm512_dpbusd_epi32(neg, lo, xe), hi, xo)
+    });
+    let p0 = _mm512_add_epi32(
+        _mm512_unpacklo_epi32(acc[0], acc[1]),
+        _mm512_unpackhi_epi32(acc[0], acc[1]),
+    );
+    let p1 = _mm512_add_epi32(
+        _mm512_unpacklo_epi32(acc[2], acc[3]),
+        _mm512_unpackhi_epi32(acc[2], acc[3]),
+    );
+    _mm512_add_epi32(_mm512_unpacklo_epi64(p0, p1), _mm512_unpackhi_epi64(p0, p1))
+}
+
+/// The scales at the sixteen indices `idx` as f32; f16 through the bit operations and
+/// exact multiply of `half::f16_to_f32`.
+///
+/// # Safety
+/// AVX-512 F; every index is below the number of scales.
+#[inline]
+#[target_feature(enable = "avx512f")]
+unsafe fn gather_scales(s: Scales<'_>, idx: __m512i) -> __m512 {
+    match s {
+        // SAFETY: each lane reads the 4 bytes of scale idx[i], inside the slice.
+        Scales::F32(v) => unsafe { _mm512_i32gather_ps::<4>(idx, v.as_ptr()) },
+        Scales::F16(v) => {
+            // A 32-bit gather reads scale i and i + 1: the lanes at the last scale (whose
+            // successor is out of range) take it from `last` instead.
+            let last = v.last().copied().unwrap_or(0) as i32;
+            let inside = _mm512_cmplt_epi32_mask(idx, _mm512_set1_epi32(last_index(v.len())));
+            // SAFETY: lanes in `inside` read scales idx[i] and idx[i] + 1 < v.len(); the
+            // others are not read.
+            let h = unsafe {
+                _mm512_mask_i32gather_epi32::<2>(
+                    _mm512_set1_epi32(last),
+                    inside,
+                    idx,
+                    v.as_ptr().cast(),
+                )
+            };
+            let sign = _mm512_slli_epi32::<16>(_mm512_and_si512(h, _mm512_set1_epi32(0x8000)));
+            let rest = _mm512_slli_epi32::<13>(_mm512_and_si512(h, _mm512_set1_epi32(0x7fff)));
+            // 2^112, exactly.
+            let scale = _mm512_set1_ps(f32::from_bits((127 + 112) << 23));
+            _mm512_mul_ps(_mm512_castsi512_ps(_mm512_or_si512(sign, rest)), scale)
+        }
+    }
+}
+
+/// `len - 1` as i32 (`len` is below 2^31, checked by [`matvec_i4`]).
+#[inline]
+fn last_index(len: usize) -> i32 {
+    len.saturating_sub(1) as i32
+}
+
 /// Whether this CPU can run [`matvec_i8`].
 pub fn supported() -> bool {
     std::is_x86_feature_detected!("avx512f")
@@ -128,5 +474,16 @@ mod tests {
         ];
         // SAFETY: support checked above.
         unsafe { crate::kernels::check_matvec_i8(super::matvec_i8, &shapes) };
+    }
+
+    #[test]
+    fn int4_equals_plain() {
+        if !super::supported() {
+            return;
+        }
+        // SAFETY: support checked above.
+        crate::kernels::check_matvec_i4(&|q, s, g, x, y| unsafe {
+            super::matvec_i4(q, s, g, x, y)
+        });
     }
 }
