@@ -16,12 +16,12 @@ use criterion::{criterion_group, Criterion};
 use vxs_runtime::{Arch, Heads, Kernels, Model, ModelWriter, Policy, Precision};
 
 /// Peak MACs per cycle assumed for this host's core and the kernels the policy runs: f32
-/// with AVX2 + FMA, 2 x 8 FMA per cycle; int8 through the AVX-512 VNNI kernel, 2 x 64
-/// `VPDPBUSD` MACs per cycle (two 512-bit ports, the most any such core has, so the floor is
-/// not flattering); other integer kernels (AVX2 int8 and int4), AVX2's 16-bit
+/// with AVX2 + FMA, 2 x 8 FMA per cycle; int8 and int4 through the AVX-512 VNNI kernels,
+/// 2 x 64 `VPDPBUSD` MACs per cycle (two 512-bit ports, the most any such core has, so the
+/// floor is not flattering); other integer kernels (AVX2 int8 and int4), AVX2's 16-bit
 /// multiply-add, 2 x 16 per cycle.
 fn peak_macs_per_cycle(p: Precision, k: Kernels) -> f64 {
-    let vnni = k == Kernels::Avx512Vnni && p == Precision::Int8;
+    let vnni = k == Kernels::Avx512Vnni && p != Precision::F32;
     match p {
         Precision::F32 => 16.0,
         _ if vnni => 128.0,

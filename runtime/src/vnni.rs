@@ -141,12 +141,13 @@ struct I4Shape {
 /// are split into their low and high nibbles by one `VPTERNLOGD` each (the high ones after
 /// a `VPSRLW` by 4), which also flips the sign bit, so every weight `q` reads as the
 /// unsigned `q + 8`, and two `VPDPBUSD` multiply them with the inputs of the even and odd
-/// columns (split once per block for all sixteen rows). The excess `8 sum(x)` is the same
-/// for every row: it starts each accumulator, negated. Four blocks of a row fill one
-/// 512-bit register; the sixteen rows' four lanes per block are added by one shuffle tree
-/// into one vector per block, group sums are added in i32 (exact), and each group is then
-/// converted, multiplied by its sixteen scales (one gather) and added to the row totals,
-/// in group order, lane by lane the reference's f32 operations.
+/// columns (split once for all sixteen rows). The excess `8 sum(x)` is the same for every
+/// row: it starts each accumulator, negated. Four blocks of a row fill one 512-bit
+/// register (the last one to three blocks of a row go one at a time, four rows per
+/// register); the sixteen rows' four lanes per block are added by one shuffle tree into
+/// one vector per block, group sums are added in i32 (exact, whatever the order), and each
+/// group is then converted, multiplied by its sixteen scales (one gather) and added to the
+/// row totals, in group order: lane by lane the reference's f32 operations.
 ///
 /// # Safety
 /// The CPU must support AVX-512 F, BW and VNNI.
@@ -163,13 +164,16 @@ pub unsafe fn matvec_i4(
         return false;
     }
     let groups = cols.div_ceil(group);
-    let row_bytes = groups * group / 2;
+    let row_bytes = groups.saturating_mul(group) / 2;
     let n_scales = match scales {
         Scales::F32(s) => s.len(),
         Scales::F16(s) => s.len(),
     };
     // Scale indices travel in i32 lanes.
-    if q.len() < rows * row_bytes || n_scales < rows * groups || n_scales > i32::MAX as usize {
+    if q.len() < rows.saturating_mul(row_bytes)
+        || n_scales < rows.saturating_mul(groups)
+        || n_scales > i32::MAX as usize
+    {
         return false;
     }
     let s = I4Shape {
@@ -221,8 +225,9 @@ unsafe fn tile_i4(q: &[u8], s: &I4Shape, scales: Scales<'_>, x: &[i8], first: us
         (rows[14] * s.groups) as i32,
         (rows[15] * s.groups) as i32,
     );
+    let last = s.rows.saturating_sub(1);
     let wp: [*const u8; TILE] =
-        core::array::from_fn(|i| q.as_ptr().wrapping_add(rows[i] * s.row_bytes));
+        core::array::from_fn(|i| q.as_ptr().wrapping_add((first + i).min(last) * s.row_bytes));
     let k = Consts::new();
     let mut tot = _mm512_setzero_ps();
     let mut gacc = _mm512_setzero_si512();
@@ -351,15 +356,24 @@ unsafe fn step4(wp: &[*const u8; TILE], b: usize, x: &[i8], k: &Consts) -> [__m5
     }
     // acc[r] lane 4 j + l: row r, block b + j, part l. Add the four parts per row and block
     // and gather the rows: pairs of rows, then quads, then one 4 x 4 transpose of lanes.
-    let p: [__m512i; 8] = core::array::from_fn(|i| {
-        let (a0, a1) = (acc[2 * i], acc[2 * i + 1]);
-        _mm512_add_epi32(_mm512_unpacklo_epi32(a0, a1), _mm512_unpackhi_epi32(a0, a1))
-    });
+    let [a0, a1, a2, a3, a4, a5, a6, a7, a8, a9, a10, a11, a12, a13, a14, a15] = acc;
+    let [p0, p1, p2, p3, p4, p5, p6, p7] = [
+        pair32(a0, a1),
+        pair32(a2, a3),
+        pair32(a4, a5),
+        pair32(a6, a7),
+        pair32(a8, a9),
+        pair32(a10, a11),
+        pair32(a12, a13),
+        pair32(a14, a15),
+    ];
     // q[m] lane 4 j + i: row 4 m + i, block b + j.
-    let q: [__m512i; 4] = core::array::from_fn(|m| {
-        let (p0, p1) = (p[2 * m], p[2 * m + 1]);
-        _mm512_add_epi32(_mm512_unpacklo_epi64(p0, p1), _mm512_unpackhi_epi64(p0, p1))
-    });
+    let q = [
+        pair64(p0, p1),
+        pair64(p2, p3),
+        pair64(p4, p5),
+        pair64(p6, p7),
+    ];
     let t0 = _mm512_shuffle_i64x2::<0b01_00_01_00>(q[0], q[1]);
     let t1 = _mm512_shuffle_i64x2::<0b11_10_11_10>(q[0], q[1]);
     let t2 = _mm512_shuffle_i64x2::<0b01_00_01_00>(q[2], q[3]);
@@ -385,26 +399,39 @@ unsafe fn step1(wp: &[*const u8; TILE], b: usize, x: &[i8], k: &Consts) -> __m51
     let xe = _mm512_permutexvar_epi64(_mm512_setr_epi64(0, 2, 0, 2, 0, 2, 0, 2), p);
     let xo = _mm512_permutexvar_epi64(_mm512_setr_epi64(1, 3, 1, 3, 1, 3, 1, 3), p);
     let neg = excess(xe, xo, k);
-    // acc[j] lane 4 c + l: row 4 c + j, part l.
-    let acc: [__m512i; 4] = core::array::from_fn(|j| {
-        let at = |c: usize| -> __m128i {
+    let [w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15] = *wp;
+    // c_j lane 4 c + l: row 4 c + j, part l.
+    let [c0, c1, c2, c3] = [
+        [w0, w4, w8, w12],
+        [w1, w5, w9, w13],
+        [w2, w6, w10, w14],
+        [w3, w7, w11, w15],
+    ]
+    .map(|[r0, r1, r2, r3]| {
+        let at = |w: *const u8| -> __m128i {
             // SAFETY: 16 readable bytes at the row's block b (the caller's promise).
-            unsafe { _mm_loadu_si128(wp[4 * c + j].wrapping_add(16 * b).cast::<__m128i>()) }
+            unsafe { _mm_loadu_si128(w.wrapping_add(16 * b).cast::<__m128i>()) }
         };
-        let w = _mm512_inserti32x4::<1>(_mm512_castsi128_si512(at(0)), at(1));
-        let w = _mm512_inserti32x4::<3>(_mm512_inserti32x4::<2>(w, at(2)), at(3));
+        let w = _mm512_inserti32x4::<1>(_mm512_castsi128_si512(at(r0)), at(r1));
+        let w = _mm512_inserti32x4::<3>(_mm512_inserti32x4::<2>(w, at(r2)), at(r3));
         let (lo, hi) = nibbles(w, k);
         _mm512_dpbusd_epi32(_mm512_dpbusd_epi32(neg, lo, xe), hi, xo)
     });
-    let p0 = _mm512_add_epi32(
-        _mm512_unpacklo_epi32(acc[0], acc[1]),
-        _mm512_unpackhi_epi32(acc[0], acc[1]),
-    );
-    let p1 = _mm512_add_epi32(
-        _mm512_unpacklo_epi32(acc[2], acc[3]),
-        _mm512_unpackhi_epi32(acc[2], acc[3]),
-    );
-    _mm512_add_epi32(_mm512_unpacklo_epi64(p0, p1), _mm512_unpackhi_epi64(p0, p1))
+    pair64(pair32(c0, c1), pair32(c2, c3))
+}
+
+/// Per 128-bit lane of `a` and `b`: `[a0 + a2, b0 + b2, a1 + a3, b1 + b3]`.
+#[inline]
+#[target_feature(enable = "avx512f")]
+fn pair32(a: __m512i, b: __m512i) -> __m512i {
+    _mm512_add_epi32(_mm512_unpacklo_epi32(a, b), _mm512_unpackhi_epi32(a, b))
+}
+
+/// Per 128-bit lane of `a` and `b`: `[a0 + a2, a1 + a3, b0 + b2, b1 + b3]`.
+#[inline]
+#[target_feature(enable = "avx512f")]
+fn pair64(a: __m512i, b: __m512i) -> __m512i {
+    _mm512_add_epi32(_mm512_unpacklo_epi64(a, b), _mm512_unpackhi_epi64(a, b))
 }
 
 /// The scales at the sixteen indices `idx` as f32; f16 through the bit operations and
