@@ -6,6 +6,7 @@
 //! config is what every run saves next to its checkpoint.
 
 use crate::nn::AdamConfig;
+pub use crate::policy::map_follower::Steering;
 use serde::{Deserialize, Serialize};
 use vxs_runtime::Arch;
 
@@ -270,6 +271,16 @@ pub struct AgentConfig {
     /// (the frontier bearing and the free lanes of the scan), which reconstruction alone
     /// weighs little. Needs `arch.inputs = "scan_map"`. 0: off.
     pub imitation_wm: f64,
+    /// How the scripted follower steers where it gives the imitation targets and where it
+    /// drives (`teacher_drive`): `"lanes"` or `"field"` (docs/agent.md).
+    pub teacher: Steering,
+    /// Probability that a collected episode is driven by the follower instead of the actor
+    /// (DAgger's mixing: the replay gets the follower's own trajectories as well as the
+    /// actor's states, every step labelled with the follower's command). Decays linearly
+    /// to 0 over `teacher_drive_steps` environment steps (0: constant). 0: off.
+    pub teacher_drive: f64,
+    /// See `teacher_drive`.
+    pub teacher_drive_steps: usize,
 }
 
 impl Default for AgentConfig {
@@ -302,6 +313,9 @@ impl Default for AgentConfig {
             frontier_shaping: 0.0,
             imitation: 0.0,
             imitation_wm: 0.0,
+            teacher: Steering::Lanes,
+            teacher_drive: 0.0,
+            teacher_drive_steps: 0,
         }
     }
 }
@@ -422,6 +436,13 @@ impl Config {
         }
         if b > 0.0 && !self.arch.inputs.needs_pose() {
             return bad("agent.imitation needs arch.inputs = \"scan_map\" (the robot's map)");
+        }
+        let b = self.agent.teacher_drive;
+        if !(0.0..=1.0).contains(&b) {
+            return bad("agent.teacher_drive must be a probability in [0, 1]");
+        }
+        if b > 0.0 && !self.arch.inputs.needs_pose() {
+            return bad("agent.teacher_drive needs arch.inputs = \"scan_map\" (the robot's map)");
         }
         let b = self.agent.imitation_wm;
         if !b.is_finite() || b < 0.0 {

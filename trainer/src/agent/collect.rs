@@ -5,8 +5,10 @@
 //! One step is the computation `LearnedPolicy::step_trace` does for one robot, batched.
 
 use super::Actor;
+use crate::config::Steering;
 use crate::metrics::EpisodeMetrics;
 use crate::policy::learned::command;
+use crate::policy::map_follower::steer_from_observation;
 use crate::replay::Episode;
 use crate::rng::{normal, Rng};
 use crate::sim::{EnvConfig, MapPool, VecEnv};
@@ -51,13 +53,17 @@ impl Runner {
 
     /// The normalised actions for `obs` (rows of `arch.obs_len()` network inputs, see
     /// [`crate::wm::push_observation`]); `first[i]` starts env `i` from h = 0.
-    /// Returns actions as the replay buffer stores them (normalised, clamped).
+    /// Returns actions as the replay buffer stores them (normalised, clamped). Rows whose
+    /// `teacher` entry is `Some` get the follower's command with that steering instead of
+    /// the actor's (the recurrent state still runs, on the action taken).
+    #[allow(clippy::too_many_arguments)]
     pub fn act(
         &mut self,
         wm: &WorldModel,
         actor: &Actor,
         obs: &[f32],
         first: &[bool],
+        teacher: &[Option<Steering>],
         mode: ActMode,
         rng: &mut Rng,
     ) -> Result<Vec<[f32; 2]>> {
@@ -96,13 +102,22 @@ impl Runner {
                 a.detach().to_vec2()?
             }
         };
+        let w = self.arch.obs_len();
         let mut out: Vec<[f32; 2]> = raw
             .iter()
-            .map(|a| normalise_action(command(a, &self.arch), &self.arch))
+            .zip(rows.chunks_exact(w))
+            .zip(teacher.iter().chain(std::iter::repeat(&None)))
+            .map(|((a, row), t)| match t {
+                Some(s) => normalise_action(
+                    steer_from_observation(*s, row, self.arch.max_range),
+                    &self.arch,
+                ),
+                None => normalise_action(command(a, &self.arch), &self.arch),
+            })
             .collect();
         if self.arch.shield {
             // The robot's step caps the speed before the GRU reads the action; so does this.
-            let (w, beams) = (self.arch.obs_len(), self.arch.beams as usize);
+            let beams = self.arch.beams as usize;
             for (a, row) in out.iter_mut().zip(rows.chunks_exact(w)) {
                 *a = vxs_runtime::shield::apply(&row[..beams], *a, &self.arch);
             }
@@ -129,6 +144,8 @@ pub struct Finished {
     pub env: usize,
     /// Its metrics.
     pub metrics: EpisodeMetrics,
+    /// Whether the follower drove it (`AgentConfig::teacher_drive`).
+    pub teacher: bool,
 }
 
 /// A vector of environments driven by the agent, cutting episodes for the replay buffer.
@@ -140,6 +157,12 @@ pub struct Collector {
     first: Vec<bool>,
     runner: Runner,
     arch: Arch,
+    /// The follower's steering when it drives.
+    steering: Steering,
+    /// Probability that a starting episode is driven by the follower.
+    teacher_drive: f64,
+    /// Per environment: the follower drives its running episode.
+    teacher: Vec<Option<Steering>>,
 }
 
 impl Collector {
@@ -167,7 +190,22 @@ impl Collector {
             first: vec![true; n],
             runner: Runner::new(wm, n).map_err(|e| e.to_string())?,
             arch: *wm.arch(),
+            steering: Steering::Lanes,
+            teacher_drive: 0.0,
+            teacher: vec![None; n],
         })
+    }
+
+    /// The follower's steering for the episodes it drives.
+    pub fn with_teacher(mut self, steering: Steering) -> Self {
+        self.steering = steering;
+        self
+    }
+
+    /// Probability that each episode starting from now on is driven by the follower (drawn
+    /// from the collection rng when the episode starts). 0: the actor drives every episode.
+    pub fn set_teacher_drive(&mut self, p: f64) {
+        self.teacher_drive = p;
     }
 
     /// Adds the frontier progress term `k clamp(D - D', -0.06, 0.06)` to the rewards handed
@@ -192,10 +230,17 @@ impl Collector {
         let rounds = steps.div_ceil(n).max(1);
         let (mut done, mut fin) = (Vec::new(), Vec::new());
         for _ in 0..rounds {
+            for (t, &f) in self.teacher.iter_mut().zip(&self.first) {
+                if f {
+                    // No draw when off, so runs without the follower keep their rng stream.
+                    let p = self.teacher_drive;
+                    *t = (p > 0.0 && rng.random::<f64>() < p).then_some(self.steering);
+                }
+            }
             let obs = env_observations(self.venv.envs(), &self.arch);
             let acts = self
                 .runner
-                .act(wm, actor, &obs, &self.first, mode, rng)
+                .act(wm, actor, &obs, &self.first, &self.teacher, mode, rng)
                 .map_err(|e| e.to_string())?;
             let cmds: Vec<[f32; 2]> = acts.iter().map(|a| command(a, &self.arch)).collect();
             let k = self.shaping;
@@ -226,7 +271,11 @@ impl Collector {
                 if let Some(ep) = piece {
                     done.push(ep);
                     if let Some(m) = out.finished[i] {
-                        fin.push(Finished { env: i, metrics: m });
+                        fin.push(Finished {
+                            env: i,
+                            metrics: m,
+                            teacher: self.teacher[i].is_some(),
+                        });
                     }
                 }
             }
@@ -280,6 +329,97 @@ mod tests {
     use crate::sim::{BuiltinEnv, World, START_CLEARANCE};
     use candle_core::{DType, Device};
     use candle_nn::{VarBuilder, VarMap};
+
+    #[test]
+    fn the_follower_drives_the_episodes_teacher_drive_gives_it() {
+        let mut config = Config::preset("debug").unwrap();
+        config.arch.inputs = vxs_runtime::Inputs::ScanMap;
+        config.arch.shield = true;
+        let arch = config.arch;
+        let varmap = VarMap::new();
+        let vb = VarBuilder::from_varmap(&varmap, DType::F32, &Device::Cpu);
+        let wm = WorldModel::new(&arch, &config.world_model, vb.clone()).unwrap();
+        let actor = Actor::new(&arch, vb.pp("actor")).unwrap();
+        let map = std::sync::Arc::new(BuiltinEnv::Complex.load_map().unwrap());
+        let world = std::sync::Arc::new(World::new(map, START_CLEARANCE).unwrap());
+        let cfg = EnvConfig {
+            max_steps: 40,
+            ..EnvConfig::default()
+        };
+        // One step: the row the follower drives gets its (shield-capped) command for that
+        // row's network input; the other row the actor's.
+        let mut c = Collector::new(&world, cfg, 2, &wm, 5).unwrap();
+        let obs = env_observations(c.venv.envs(), &arch);
+        let mut rng = crate::rng::seeded(9);
+        for steering in [Steering::Lanes, Steering::Field] {
+            let teacher = [Some(steering), None];
+            let acts = c
+                .runner
+                .act(
+                    &wm,
+                    &actor,
+                    &obs,
+                    &[true, true],
+                    &teacher,
+                    ActMode::Mode(0.0),
+                    &mut rng,
+                )
+                .unwrap();
+            let row = &obs[..arch.obs_len()];
+            let want =
+                normalise_action(steer_from_observation(steering, row, arch.max_range), &arch);
+            let want = vxs_runtime::shield::apply(&row[..arch.beams as usize], want, &arch);
+            assert_eq!(acts[0], want);
+            let actor_only = c
+                .runner
+                .act(
+                    &wm,
+                    &actor,
+                    &obs,
+                    &[true, true],
+                    &[None, None],
+                    ActMode::Mode(0.0),
+                    &mut rng,
+                )
+                .unwrap();
+            assert_eq!(acts[1], actor_only[1], "the actor's row is untouched");
+        }
+        // Whole episodes: off gives the episodes of a collector that never heard of the
+        // follower (no rng draw); on, every finished episode says the follower drove it.
+        let run = |p: Option<f64>| {
+            let mut c = Collector::new(&world, cfg, 2, &wm, 5)
+                .unwrap()
+                .with_teacher(Steering::Field);
+            if let Some(p) = p {
+                c.set_teacher_drive(p);
+            }
+            let mut rng = crate::rng::seeded(9);
+            let (eps, _, fin) = c
+                .collect(160, &wm, &actor, ActMode::Random, &mut rng)
+                .unwrap();
+            let sig: Vec<(usize, f64, Vec<u16>)> = eps
+                .iter()
+                .map(|e| {
+                    (
+                        e.transitions(),
+                        e.total_reward(),
+                        e.scan_mm(e.steps() - 1).to_vec(),
+                    )
+                })
+                .collect();
+            (sig, fin)
+        };
+        let (plain, _) = run(None);
+        let (off, fin_off) = run(Some(0.0));
+        assert!(!fin_off.is_empty() && fin_off.iter().all(|f| !f.teacher));
+        assert_eq!(plain, off);
+        let (on, fin_on) = run(Some(1.0));
+        assert!(!fin_on.is_empty() && fin_on.iter().all(|f| f.teacher));
+        assert_ne!(
+            on, plain,
+            "the follower does not drive like the random prefill"
+        );
+    }
 
     #[test]
     fn frontier_shaping_changes_only_the_stored_rewards_and_is_bounded() {

@@ -11,9 +11,10 @@
 use super::behaviour::{Behaviour, Imitation};
 use super::collect::{evaluate, ActMode, Collector};
 use crate::checkpoint::{Checkpoint, CheckpointMeta, Counters, SaveRequest};
-use crate::config::Config;
+use crate::config::{Config, Steering};
 use crate::metrics::{mean_ci95, EpisodeMetrics};
 use crate::nn::{he_init, Adam};
+use crate::policy::map_follower::steer_from_observation;
 use crate::replay::Replay;
 use crate::rng::{seeded, Rng};
 use crate::sim::{episode_seed, EnvConfig, MapPool};
@@ -142,12 +143,16 @@ pub fn posterior_states_from(
 
 /// The map follower's normalised command for every observation of `obs [B, T, obs_len]`,
 /// `[B * T, action]` in the order of [`posterior_starts`] (`AgentConfig::imitation`).
-pub fn follower_targets(obs: &Tensor, arch: &Arch) -> candle_core::Result<Tensor> {
+pub fn follower_targets(
+    obs: &Tensor,
+    arch: &Arch,
+    steering: Steering,
+) -> candle_core::Result<Tensor> {
     let (b, t, len) = obs.dims3()?;
     let flat: Vec<f32> = obs.flatten_all()?.to_vec1()?;
     let mut out = Vec::with_capacity(b * t * 2);
     for row in flat.chunks_exact(len.max(1)) {
-        let cmd = crate::policy::map_follower::command_from_observation(row, arch.max_range);
+        let cmd = steer_from_observation(steering, row, arch.max_range);
         out.extend(crate::wm::normalise_action(cmd, arch));
     }
     Tensor::from_vec(out, (b * t, 2), obs.device())
@@ -261,6 +266,17 @@ impl AgentTrainer {
         a.expl_noise + (a.expl_noise_min - a.expl_noise) * t
     }
 
+    /// Probability that an episode starting after `env_steps` steps is driven by the
+    /// follower (`agent.teacher_drive`, linearly annealed).
+    pub fn teacher_drive(&self, env_steps: u64) -> f64 {
+        let a = &self.wm.config.agent;
+        if a.teacher_drive_steps == 0 {
+            return a.teacher_drive;
+        }
+        let t = (env_steps as f64 / a.teacher_drive_steps as f64).min(1.0);
+        a.teacher_drive * (1.0 - t)
+    }
+
     /// Imagination start states: posterior samples over a replayed batch, `[B * T]`, and,
     /// when `agent.imitation` is on, the same steps' posterior-mean states (as the robot
     /// computes them) with the map follower's normalised command for each step's observation.
@@ -296,7 +312,7 @@ impl AgentTrainer {
         let imitation = if c.agent.imitation > 0.0 {
             Some(Imitation {
                 states: posterior_states_from(model, &batch, &embed, carried.as_ref(), None)?.0,
-                target: follower_targets(&batch.obs, &c.arch)?,
+                target: follower_targets(&batch.obs, &c.arch, c.agent.teacher)?,
             })
         } else {
             None
@@ -332,7 +348,7 @@ impl AgentTrainer {
             let ext = batch.reward.mean_all()?.to_scalar::<f32>()? as f64;
             let w = c.agent.imitation_wm;
             let target = if w > 0.0 {
-                Some(follower_targets(&batch.obs, &c.arch)?)
+                Some(follower_targets(&batch.obs, &c.arch, c.agent.teacher)?)
             } else {
                 None
             };
@@ -447,7 +463,8 @@ impl AgentTrainer {
             collection_seed(cfg.seed, self.wm.counters.env_steps),
         )
         .map_err(TrainError::Source)?
-        .with_shaping(a.frontier_shaping as f32);
+        .with_shaping(a.frontier_shaping as f32)
+        .with_teacher(a.teacher);
         let mut recent: VecDeque<EpisodeMetrics> = VecDeque::new();
         let mut progress = Progress {
             counters: self.wm.counters,
@@ -464,6 +481,7 @@ impl AgentTrainer {
                 t.train_every
             };
             let noise = self.noise(steps);
+            collector.set_teacher_drive(self.teacher_drive(steps));
             let mode = match (prefill, a.collect_sample) {
                 (true, _) => ActMode::Random,
                 (false, true) => ActMode::Sample(noise),
@@ -486,6 +504,7 @@ impl AgentTrainer {
                     "kind": "episode", "env_steps": self.wm.counters.env_steps,
                     "return": m.ret, "coverage": m.coverage, "collision": m.collision,
                     "steps": m.steps, "noise": noise, "prefill": prefill,
+                    "teacher": f.teacher,
                 }))?;
                 recent.push_back(m);
                 if recent.len() > 10 {

@@ -74,6 +74,27 @@ fn explorer_reads_the_map_and_frontier_shaping_needs_it() {
     );
     let bad = "[agent]\nimitation_wm = nan\n";
     assert!(Config::resolve("explorer", &[("t", bad)]).is_err());
+    let drive = "[agent]\nteacher_drive = 1.0\nteacher = \"field\"\n";
+    let c = Config::resolve("explorer", &[("t", drive)]).unwrap();
+    assert_eq!(c.agent.teacher, Steering::Field);
+    let err = Config::resolve("quick", &[("t", drive)])
+        .unwrap_err()
+        .to_string();
+    assert!(
+        err.contains("teacher_drive") && err.contains("scan_map"),
+        "{err}"
+    );
+    for bad in [
+        "[agent]\nteacher_drive = 1.5\n",
+        "[agent]\nteacher_drive = -0.1\n",
+    ] {
+        assert!(Config::resolve("explorer", &[("t", bad)]).is_err(), "{bad}");
+    }
+    let typo = "[agent]\nteacher = \"feild\"\n";
+    let err = Config::resolve("explorer", &[("t", typo)])
+        .unwrap_err()
+        .to_string();
+    assert!(err.contains("lanes") && err.contains("field"), "{err}");
     let typo = "[arch]\ninputs = \"scan_mapp\"\n";
     let err = Config::resolve("explorer", &[("t", typo)])
         .unwrap_err()

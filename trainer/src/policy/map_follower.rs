@@ -6,12 +6,45 @@
 
 use super::{Policy, PolicyContext, PolicyError};
 use crate::sim::{RobotMap, Scan};
+use serde::{Deserialize, Serialize};
 
 /// Steers by the robot map's frontier bearing.
 #[derive(Debug, Clone, Default)]
 pub struct MapFollower {
     map: RobotMap,
+    steering: Steering,
 }
+
+impl MapFollower {
+    /// A follower that turns toward the frontier the way `steering` says.
+    pub fn new(steering: Steering) -> Self {
+        Self {
+            map: RobotMap::default(),
+            steering,
+        }
+    }
+}
+
+/// How the follower turns toward the frontier bearing.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Steering {
+    /// The open 5-degree heading nearest to the bearing; on the spot, full turn, when the
+    /// lane ahead is blocked. Its turn rate jumps between +1 and -1 where two open headings
+    /// are about as near.
+    #[default]
+    Lanes,
+    /// A potential field: the bearing's unit vector pushed away from every return nearer
+    /// than [`FIELD_REACH`]. The turn rate is a continuous function of the scan and the
+    /// bearing except with the field pointing straight behind, which makes it a target a
+    /// network can fit.
+    Field,
+}
+
+/// Range (m) below which a return pushes the field's heading away.
+pub const FIELD_REACH: f32 = 0.8;
+/// Strength of the push (per 1/m of nearness).
+const FIELD_GAIN: f32 = 0.05;
 
 /// Half-width (m) of the lane the robot sweeps when driving straight: the collision
 /// shield's (the robot's radius plus a margin).
@@ -54,21 +87,60 @@ fn wrap_deg(a: f32) -> f32 {
 /// it with the mapper's bearing, [`command_from_observation`] with the bearing read back
 /// from the network's input.
 pub fn command(scan: &[f32], bearing: Option<f32>) -> [f32; 2] {
+    steer(Steering::Lanes, scan, bearing)
+}
+
+/// The follower's command `[v, w]` with the given steering (see [`command`] for the inputs).
+pub fn steer(steering: Steering, scan: &[f32], bearing: Option<f32>) -> [f32; 2] {
     let Some(bearing) = bearing else {
         // Nothing reachable left to explore (or no map yet): turn on the spot.
         return [0.0, 0.5];
     };
+    match steering {
+        Steering::Lanes => lanes(scan, bearing),
+        Steering::Field => field(scan, bearing),
+    }
+}
+
+/// The robot-frame returns of a scan (beam `i` at `i * 360 / len` degrees CCW).
+fn points(scan: &[f32]) -> Vec<(f32, f32)> {
     let step = 360.0 / scan.len().max(1) as f32;
-    // The open heading (every 5 degrees) closest to the frontier's bearing; the bearing
-    // itself when its lane is open, so the path's aim point is followed where it can be.
-    let pts: Vec<(f32, f32)> = scan
-        .iter()
+    scan.iter()
         .enumerate()
         .map(|(i, &r)| {
             let (s, c) = (i as f32 * step).to_radians().sin_cos();
             (r * c, r * s)
         })
-        .collect();
+        .collect()
+}
+
+/// [`Steering::Field`].
+fn field(scan: &[f32], bearing: f32) -> [f32; 2] {
+    let (mut gx, mut gy) = (bearing.cos(), bearing.sin());
+    let step = std::f32::consts::TAU / scan.len().max(1) as f32;
+    for (i, &r) in scan.iter().enumerate() {
+        if r.is_finite() && r < FIELD_REACH {
+            let (s, c) = (i as f32 * step).sin_cos();
+            let k = FIELD_GAIN * (1.0 / r.max(0.05) - 1.0 / FIELD_REACH);
+            gx -= k * c;
+            gy -= k * s;
+        }
+    }
+    let d = gy.atan2(gx);
+    let w = (1.5 * d).clamp(-1.0, 1.0);
+    let ahead = lane_free(&points(scan), 0.0);
+    // Forward only when roughly facing the field's heading; slower as the lane shortens,
+    // stopped below STOP (continuous in the free length, unlike the lane rule's floor).
+    let facing = d.cos().max(0.0).powi(4);
+    let speed = ((ahead - STOP) / (CLEAR - STOP)).clamp(0.0, 1.0);
+    [0.5 * facing * speed, w]
+}
+
+/// [`Steering::Lanes`].
+fn lanes(scan: &[f32], bearing: f32) -> [f32; 2] {
+    // The open heading (every 5 degrees) closest to the frontier's bearing; the bearing
+    // itself when its lane is open, so the path's aim point is followed where it can be.
+    let pts = points(scan);
     let b = bearing.to_degrees();
     let mut best: Option<f32> = None;
     for k in 0..72 {
@@ -127,17 +199,25 @@ pub fn frontier_bearing(frontier: &[f32]) -> Option<f32> {
 /// (`agent.imitation`) uses it as the target on replayed observations. Inputs of another
 /// length (not three channels) get the turn-on-the-spot command.
 pub fn command_from_observation(obs: &[f32], max_range: f32) -> [f32; 2] {
+    steer_from_observation(Steering::Lanes, obs, max_range)
+}
+
+/// [`command_from_observation`] with the given steering.
+pub fn steer_from_observation(steering: Steering, obs: &[f32], max_range: f32) -> [f32; 2] {
     if obs.is_empty() || !obs.len().is_multiple_of(3) {
-        return command(&[], None);
+        return steer(steering, &[], None);
     }
     let beams = obs.len() / 3;
     let scan: Vec<f32> = obs[..beams].iter().map(|&x| x * max_range).collect();
-    command(&scan, frontier_bearing(&obs[2 * beams..]))
+    steer(steering, &scan, frontier_bearing(&obs[2 * beams..]))
 }
 
 impl Policy for MapFollower {
     fn name(&self) -> String {
-        "map-follower".into()
+        match self.steering {
+            Steering::Lanes => "map-follower".into(),
+            Steering::Field => "field-follower".into(),
+        }
     }
 
     fn reset(&mut self, _seed: u64) {
@@ -146,7 +226,7 @@ impl Policy for MapFollower {
 
     fn act(&mut self, obs: &Scan, ctx: &PolicyContext<'_>) -> Result<[f32; 2], PolicyError> {
         let frontier = self.map.observe(obs, &ctx.odom);
-        Ok(command(obs, frontier.map(|f| f.bearing)))
+        Ok(steer(self.steering, obs, frontier.map(|f| f.bearing)))
     }
 }
 
@@ -175,6 +255,38 @@ mod tests {
     fn libm_remainder(a: f32) -> f32 {
         let t = std::f32::consts::TAU;
         a - t * (a / t).round()
+    }
+
+    #[test]
+    fn the_field_turns_smoothly_toward_the_bearing_and_away_from_near_walls() {
+        let open = vec![5.0f32; 360];
+        let [v, w] = steer(Steering::Field, &open, Some(0.0));
+        assert!(
+            v > 0.45 && w.abs() < 1e-6,
+            "straight at an open bearing: {v} {w}"
+        );
+        assert!(steer(Steering::Field, &open, Some(0.4))[1] > 0.0);
+        assert!(steer(Steering::Field, &open, Some(-0.4))[1] < 0.0);
+        // A wall 0.3 m to the left pushes the heading right of a straight-ahead bearing.
+        let mut left = open.clone();
+        left[60..=120].fill(0.3);
+        assert!(steer(Steering::Field, &left, Some(0.0))[1] < -0.05);
+        // Continuous in the bearing away from straight behind (the lane rule is not: it
+        // jumps between the open headings on either side).
+        for scan in [&open, &left] {
+            let mut prev: Option<f32> = None;
+            for k in -250..=250 {
+                let w = steer(Steering::Field, scan, Some(k as f32 * 0.01))[1];
+                if let Some(p) = prev {
+                    assert!(
+                        (w - p).abs() < 0.05,
+                        "jump at bearing {}: {p} -> {w}",
+                        k as f32 * 0.01
+                    );
+                }
+                prev = Some(w);
+            }
+        }
     }
 
     #[test]

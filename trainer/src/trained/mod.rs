@@ -14,7 +14,8 @@ use crate::policy::{
 };
 
 /// Parses `--policy`: `random`, `wall`, `frontier`, `map-follower` (scripted, steers by
-/// the robot map's frontier feature), `checkpoint:DIR` (a trained actor, run
+/// the robot map's frontier feature), `field-follower` (the same with the potential-field
+/// steering, `Steering::Field`), `checkpoint:DIR` (a trained actor, run
 /// deterministically in candle), `runtime:FILE` (an exported model file run by vxs-runtime).
 pub fn policy_from_spec(spec: &str) -> Result<Box<dyn Policy>, PolicyError> {
     let (kind, arg) = spec.split_once(':').unwrap_or((spec, ""));
@@ -23,6 +24,9 @@ pub fn policy_from_spec(spec: &str) -> Result<Box<dyn Policy>, PolicyError> {
         "wall" => Ok(Box::new(WallFollower::default())),
         "frontier" => Ok(Box::new(FrontierExplorer::default())),
         "map-follower" => Ok(Box::new(MapFollower::default())),
+        "field-follower" => Ok(Box::new(MapFollower::new(
+            crate::policy::map_follower::Steering::Field,
+        ))),
         "checkpoint" if !arg.is_empty() => {
             let dir = std::path::Path::new(arg);
             if crate::baselines::detect(dir).is_some() {
