@@ -58,3 +58,24 @@ fn shipped_complex_policy_drives_without_collision() {
         "shipped policy coverage {ca} vs random walk {cr}"
     );
 }
+
+/// The explorer (scan plus the robot's own map, trained on generated maps only) on a map
+/// it never saw: over the first six test seeds of `models/README.md` it covers 0.232
+/// against random walk's 0.173 with no collision, so a broken mapper, kernel or format
+/// shows here.
+#[test]
+fn shipped_explorer_leaves_random_walk_behind_on_complex() {
+    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("models/explorer-int8.vxs");
+    let mut agent = RuntimePolicy::load(&path).expect("the shipped model file loads");
+    let mut random = policy_from_spec("random").unwrap();
+    let mut e = env(BuiltinEnv::Complex, 1000);
+    let seeds: Vec<u64> = (100_000..100_006).collect();
+    let (ca, crash) = coverage(&mut e, &mut agent, &seeds);
+    let (cr, _) = coverage(&mut e, random.as_mut(), &seeds);
+    eprintln!("explorer coverage {ca}, random walk {cr}");
+    assert!(!crash, "the shipped explorer collided");
+    assert!(
+        ca > cr + 0.03,
+        "shipped explorer coverage {ca} vs random walk {cr}"
+    );
+}
