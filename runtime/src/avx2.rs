@@ -24,7 +24,7 @@ use core::arch::x86_64::{
     _mm_shuffle_ps, _mm_slli_epi32, _mm_storeu_ps,
 };
 
-use crate::scales::Scales;
+use crate::scales::{i4_layout, I4Layout, Scales};
 
 /// Rows that share every input load.
 const ROWS: usize = 4;
@@ -287,18 +287,10 @@ pub unsafe fn matvec_i4(
     y: &mut [f32],
 ) -> bool {
     let (rows, cols) = (y.len(), x.len());
-    if group == 0 || !group.is_multiple_of(32) || cols == 0 {
+    let Some(I4Layout { groups, row_bytes }) = i4_layout(q.len(), scales.len(), group, rows, cols)
+    else {
         return false;
-    }
-    let groups = cols.div_ceil(group);
-    let row_bytes = groups * group / 2;
-    let n_scales = match scales {
-        Scales::F32(s) => s.len(),
-        Scales::F16(s) => s.len(),
     };
-    if q.len() < rows * row_bytes || n_scales < rows * groups {
-        return false;
-    }
     let shape = I4Shape {
         row_bytes,
         groups,

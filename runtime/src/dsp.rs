@@ -8,6 +8,8 @@
 //! exercise the packing and the ARM build only swaps three instructions. Integer sums are
 //! exact, so both give bit-identical results to the portable kernel.
 
+use crate::scales::{i4_layout, I4Layout};
+
 /// Packs complete groups of four int8 activations into 16-bit pairs (two words per group).
 pub fn pack_pairs(q: &[i8], out: &mut [u32]) {
     for (x, o) in q.chunks_exact(4).zip(out.chunks_exact_mut(2)) {
@@ -446,21 +448,18 @@ pub fn matvec_i4<T: Copy>(
     y: &mut [f32],
 ) -> bool {
     let rows = y.len();
-    if cols == 0 || group == 0 || !group.is_multiple_of(I4_BLOCK) {
+    // The ARM path computes the layout itself (`i4_rows_arm`).
+    #[cfg_attr(target_arch = "arm", allow(unused_variables))]
+    let Some(I4Layout { groups, row_bytes }) = i4_layout(q.len(), scales.len(), group, rows, cols) else {
         return false;
-    }
-    let groups = cols.div_ceil(group);
-    let row_bytes = groups * group / 2;
+    };
     let bpg = group / I4_BLOCK;
     let supported = if cfg!(target_arch = "arm") {
         bpg == 1 || bpg == 2
     } else {
         bpg <= 8
     };
-    let ok = supported
-        && q.len() >= rows * row_bytes
-        && scales.len() >= rows * groups
-        && xp.len() >= cols.div_ceil(8) * 4;
+    let ok = supported && xp.len() >= cols.div_ceil(8) * 4;
     if !ok {
         return false;
     }

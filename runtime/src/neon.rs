@@ -31,7 +31,7 @@ use core::arch::aarch64::{
     vmovl_s8, vmull_s8, vpadalq_s16, vpadds_f32, vshlq_n_s8, vshrq_n_s8,
 };
 
-use crate::scales::Scales;
+use crate::scales::{i4_layout, I4Layout, Scales};
 
 /// Rows that share every input load.
 const ROWS: usize = 4;
@@ -270,18 +270,10 @@ fn matvec_i4_impl<const DOT: bool>(
     y: &mut [f32],
 ) -> bool {
     let (rows, cols) = (y.len(), x.len());
-    if group == 0 || !group.is_multiple_of(32) || cols == 0 {
+    let Some(I4Layout { groups, row_bytes }) = i4_layout(q.len(), scales.len(), group, rows, cols)
+    else {
         return false;
-    }
-    let groups = cols.div_ceil(group);
-    let row_bytes = groups * group / 2;
-    let n_scales = match scales {
-        Scales::F32(s) => s.len(),
-        Scales::F16(s) => s.len(),
     };
-    if q.len() < rows * row_bytes || n_scales < rows * groups {
-        return false;
-    }
     let shape = I4Shape {
         row_bytes,
         groups,

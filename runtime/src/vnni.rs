@@ -25,7 +25,7 @@ use core::arch::x86_64::{
     _mm512_unpacklo_epi64, _mm512_xor_si512, _mm_loadu_si128,
 };
 
-use crate::scales::Scales;
+use crate::scales::{i4_layout, I4Layout, Scales};
 
 /// Rows that share every input load.
 const ROWS: usize = 4;
@@ -160,20 +160,12 @@ pub unsafe fn matvec_i4(
     y: &mut [f32],
 ) -> bool {
     let (rows, cols) = (y.len(), x.len());
-    if group == 0 || !group.is_multiple_of(32) || cols == 0 {
+    let Some(I4Layout { groups, row_bytes }) = i4_layout(q.len(), scales.len(), group, rows, cols)
+    else {
         return false;
-    }
-    let groups = cols.div_ceil(group);
-    let row_bytes = groups.saturating_mul(group) / 2;
-    let n_scales = match scales {
-        Scales::F32(s) => s.len(),
-        Scales::F16(s) => s.len(),
     };
     // Scale indices travel in i32 lanes.
-    if q.len() < rows.saturating_mul(row_bytes)
-        || n_scales < rows.saturating_mul(groups)
-        || n_scales > i32::MAX as usize
-    {
+    if scales.len() > i32::MAX as usize {
         return false;
     }
     let s = I4Shape {
