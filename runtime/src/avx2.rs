@@ -9,19 +9,28 @@
 //! An input holding -128 (never produced by `quant::quantize`, which maps into
 //! `[-127, 127]`) takes the 16-column sign-extend + `VPMADDWD` path instead. Integer sums
 //! are exact, so the result is bit-identical to the portable kernel whatever the order.
+//! Where the row length is a whole number of 16-column blocks, four rows' sums come out of
+//! one `VPHADDD` tree and one conversion (the conv windows: a few hundred columns, where
+//! eight scalar reductions per four rows were a fifth of the work).
 
 use core::arch::x86_64::{
-    __m128, __m128i, __m256i, _mm256_abs_epi8, _mm256_add_epi16, _mm256_add_epi32, _mm256_add_ps,
-    _mm256_and_si256, _mm256_broadcastsi128_si256, _mm256_castps256_ps128, _mm256_castsi256_si128,
-    _mm256_cvtepi8_epi16, _mm256_extractf128_ps, _mm256_extracti128_si256, _mm256_fmadd_ps,
+    __m128, __m128i, __m256, __m256i, _mm256_abs_epi8, _mm256_add_epi16, _mm256_add_epi32,
+    _mm256_add_ps, _mm256_and_si256, _mm256_broadcastsi128_si256, _mm256_castps256_ps128,
+    _mm256_castsi256_ps, _mm256_castsi256_si128, _mm256_cvtepi32_ps, _mm256_cvtepi8_epi16,
+    _mm256_cvtepu16_epi32, _mm256_extractf128_ps, _mm256_extracti128_si256, _mm256_fmadd_ps,
     _mm256_hadd_epi32, _mm256_loadu_ps, _mm256_loadu_si256, _mm256_madd_epi16,
-    _mm256_maddubs_epi16, _mm256_permute4x64_epi64, _mm256_set1_epi16, _mm256_set1_epi8,
-    _mm256_setr_epi32, _mm256_setr_epi8, _mm256_setzero_ps, _mm256_setzero_si256,
-    _mm256_shuffle_epi8, _mm256_sign_epi8, _mm256_srlv_epi32, _mm256_sub_epi16, _mm256_xor_si256,
-    _mm_add_epi32, _mm_add_ps, _mm_add_ss, _mm_and_si128, _mm_castsi128_ps, _mm_cvtepi32_ps,
-    _mm_cvtsi128_si32, _mm_cvtss_f32, _mm_loadu_si128, _mm_movehl_ps, _mm_mul_ps, _mm_or_si128,
-    _mm_set1_epi32, _mm_set1_ps, _mm_setr_epi32, _mm_setr_ps, _mm_setzero_ps, _mm_shuffle_epi32,
-    _mm_shuffle_ps, _mm_slli_epi32, _mm_storeu_ps,
+    _mm256_maddubs_epi16, _mm256_mul_ps, _mm256_or_si256, _mm256_permute2f128_ps,
+    _mm256_permute2x128_si256, _mm256_permute4x64_epi64, _mm256_set1_epi16, _mm256_set1_epi32,
+    _mm256_set1_epi8, _mm256_set1_ps, _mm256_set_m128i, _mm256_setr_epi32, _mm256_setr_epi8,
+    _mm256_setzero_ps, _mm256_setzero_si256, _mm256_shuffle_epi8, _mm256_shuffle_ps,
+    _mm256_sign_epi8, _mm256_slli_epi32, _mm256_srli_epi16, _mm256_srlv_epi32, _mm256_storeu_ps,
+    _mm256_sub_epi16, _mm256_sub_epi32, _mm256_unpackhi_epi32, _mm256_unpackhi_epi64,
+    _mm256_unpackhi_ps, _mm256_unpacklo_epi32, _mm256_unpacklo_epi64, _mm256_unpacklo_ps,
+    _mm256_xor_si256, _mm_add_epi32, _mm_add_ps, _mm_add_ss, _mm_and_si128, _mm_castsi128_ps,
+    _mm_cvtepi32_ps, _mm_cvtsi128_si32, _mm_cvtss_f32, _mm_loadu_si128, _mm_movehl_ps, _mm_mul_ps,
+    _mm_or_si128, _mm_set1_epi32, _mm_set1_ps, _mm_setr_epi32, _mm_setr_ps, _mm_setzero_ps,
+    _mm_setzero_si128, _mm_shuffle_epi32, _mm_shuffle_ps, _mm_slli_epi32, _mm_storeu_ps,
+    _mm_storeu_si128,
 };
 
 use crate::scales::{i4_layout, I4Layout, Scales};
@@ -82,6 +91,15 @@ pub unsafe fn matvec_i8(w: &[i8], x: &[i8], y: &mut [f32]) -> bool {
                 }
             }
             c += 16;
+        }
+        if n16 == cols {
+            // No scalar tail: the four rows' sums through one `VPHADDD` tree, converted
+            // together (integer sums are exact in any order).
+            let mut v = [0.0f32; 4];
+            // SAFETY: `v` holds 16 writable bytes.
+            unsafe { _mm_storeu_ps(v.as_mut_ptr(), _mm_cvtepi32_ps(reduce4(acc))) };
+            o.copy_from_slice(&v);
+            continue;
         }
         for ((r, yo), a) in o.iter_mut().enumerate().zip(acc) {
             let row = w.get(base + r * cols..base + (r + 1) * cols).unwrap_or(&[]);
@@ -262,8 +280,13 @@ unsafe fn rows_f32<const R: usize>(w: *const f32, x: &[f32]) -> [f32; R] {
 /// rows of `x.len()` columns, each row `ceil(cols / group)` groups of `group / 2` bytes,
 /// two's complement nibbles, low nibble first).
 ///
-/// Per block of 32 columns the inputs are split once, for four rows, into even and odd
-/// columns (`VPSHUFB` + `VPERMQ`), and `8 (x_a + x_b)` per pair is taken once
+/// Groups of 32 and multiples of 64 (both of the file's int4 formats) run tiles of eight
+/// rows through the wide kernel ([`tiles_i4`]: 64 weights per load, the reductions of
+/// eight rows shared); the rows left over, and other group sizes, the four-row kernel
+/// below. Both give the same integer sums and f32 steps, so the same bits.
+///
+/// Four-row kernel: per block of 32 columns the inputs are split once, for four rows, into
+/// even and odd columns (`VPSHUFB` + `VPERMQ`), and `8 (x_a + x_b)` per pair is taken once
 /// (`VPMADDUBSW` by 8). Per row: one `VBROADCASTI128` of 16 weight bytes, `VPXOR` 0x88
 /// (each nibble `q` becomes `q + 8` in `[0, 15]`), `VPSRLVD` (the upper half by 4: low
 /// nibbles below, high nibbles above), `VPAND` 0x0F, `VPMADDUBSW` with the inputs (pairs of
@@ -296,19 +319,375 @@ pub unsafe fn matvec_i4(
         groups,
         group,
     };
-    let (quads, rest) = y.split_at_mut(rows / ROWS * ROWS);
+    // Tiles of eight rows through the wide kernel where the groups fit its blocks of 64
+    // columns; the other rows (and other group sizes) four and one at a time.
+    let wide = group == I4_BLOCK || (group.is_multiple_of(64) && group <= I4_CHUNK);
+    let tiled = if wide { rows / TILE * TILE } else { 0 };
+    let (tiles, rest) = y.split_at_mut(tiled);
+    if !tiles.is_empty() {
+        // SAFETY: rows 0 .. tiled <= rows and their scales exist (checked above). Narrow
+        // inputs (the convs' windows, one call per position) get small stack buffers:
+        // zeroing the wide ones would cost more than their products.
+        unsafe {
+            if cols <= I4_NARROW && group <= I4_NARROW {
+                tiles_i4::<{ I4_NARROW / 64 }>(q.as_ptr(), &shape, scales, x, tiles);
+            } else {
+                tiles_i4::<{ I4_CHUNK / 64 }>(q.as_ptr(), &shape, scales, x, tiles);
+            }
+        }
+    }
+    let quad_rows = rest.len() / ROWS * ROWS;
+    let (quads, rest) = rest.split_at_mut(quad_rows);
     for (i, o) in quads.chunks_exact_mut(ROWS).enumerate() {
-        // SAFETY: rows ROWS * i .. ROWS * (i + 1) and their scales exist (checked above).
-        let d = unsafe { rows_i4::<ROWS>(q.as_ptr(), ROWS * i, &shape, scales, x) };
+        // SAFETY: rows tiled + ROWS * i .. tiled + ROWS * (i + 1) <= rows and their scales
+        // exist (checked above).
+        let d = unsafe { rows_i4::<ROWS>(q.as_ptr(), tiled + ROWS * i, &shape, scales, x) };
         o.copy_from_slice(&d);
     }
-    let done = rows / ROWS * ROWS;
+    let done = tiled + quad_rows;
     for (r, yo) in rest.iter_mut().enumerate() {
         // SAFETY: as above, for row done + r < rows.
         let [d] = unsafe { rows_i4::<1>(q.as_ptr(), done + r, &shape, scales, x) };
         *yo = d;
     }
     true
+}
+
+/// Columns of the smallest int4 group (one block of 16 weight bytes).
+const I4_BLOCK: usize = 32;
+/// Rows of one tile of the wide int4 kernel ([`tiles_i4`]).
+const TILE: usize = 8;
+/// Columns whose inputs [`tiles_i4`] splits into even and odd ones at a time (on the stack).
+const I4_CHUNK: usize = 12288;
+/// The same for inputs of at most this many columns.
+const I4_NARROW: usize = 512;
+
+/// The wide int4 kernel: `y[r]` for every row of `y` (a whole number of tiles of eight
+/// rows), groups of 32 or a multiple of 64 no wider than `64 NB`.
+///
+/// Per chunk of up to `64 NB` columns the inputs are split once for all rows into even
+/// and odd columns (`VPSHUFB` + `VPERMQ`, into 32-byte aligned stack buffers) and
+/// `8 sum(x)` is taken per group. Per tile of eight rows and block of 64 columns, each row
+/// takes one 32-byte load of 64 weights: `VPXOR 0x88` (each nibble `q` read as `q + 8` in
+/// `[0, 15]`), `VPAND 0x0F` the low nibbles (even columns), `VPSRLW 4` + `VPAND` the high
+/// ones (odd columns), two `VPMADDUBSW` with the even and odd inputs (pairs of at most
+/// 2 * 15 * 128, never saturating) and one `VPADDW`: 7 instructions per 64 MACs. A
+/// `VPMADDWD` + `VPUNPCK*` tree ([`tree16`]) turns the tile's eight rows into one vector
+/// per group (one lane per row; groups of 32 are the two 128-bit halves of a block),
+/// `8 sum(x)` comes off it (the excess of `q + 8`), and each lane does the reference's
+/// `y += sum as f32 * scale` in group order, with the scales of every eight groups
+/// transposed to rows in lanes ([`tile_scales`]).
+///
+/// # Safety
+/// AVX2; `y.len()` (a multiple of [`TILE`]) rows of `s.row_bytes` bytes at `q` and
+/// `s.groups` scales each must exist, and `s.group` must be 32 or a multiple of 64 no
+/// wider than `64 NB`.
+#[target_feature(enable = "avx2")]
+unsafe fn tiles_i4<const NB: usize>(
+    q: *const u8,
+    s: &I4Shape,
+    scales: Scales<'_>,
+    x: &[i8],
+    y: &mut [f32],
+) {
+    let cols = x.len();
+    let group = s.group;
+    let pairs = group == I4_BLOCK;
+    let chunk = 64 * NB / group.max(1) * group;
+    if chunk == 0 {
+        return;
+    }
+    // Blocks of 64 columns: 32 even and 32 odd inputs, two groups of 32 (`8 sum(x)` and
+    // the tile's scales).
+    // 32-byte aligned, so that no 32-byte load of them splits a cache line or waits on
+    // two stores.
+    let mut xe = Align32([[0i8; 32]; NB]);
+    let mut xo = Align32([[0i8; 32]; NB]);
+    let mut xsum = [[0i32; 2]; NB];
+    // The tile's scales of eight groups, rows in lanes.
+    let mut st = Align32([[0.0f32; TILE]; 8]);
+    let (xe, xo) = (xe.0.as_flattened_mut(), xo.0.as_flattened_mut());
+    let xsum = xsum.as_flattened_mut();
+    let st = &mut st.0;
+    y.fill(0.0);
+    let mut c0 = 0;
+    while c0 < cols {
+        let n = chunk.min(cols - c0);
+        let xc = x.get(c0..c0 + n).unwrap_or(&[]);
+        let ng = n.div_ceil(group);
+        let g0 = c0 / group;
+        // Columns the blocks read: whole blocks of 64 (groups of 32), whole groups else.
+        let span = if pairs {
+            n.div_ceil(64) * 64
+        } else {
+            ng * group
+        };
+        split_even_odd(xc, span, group, xe, xo, xsum);
+        for (t, yt) in y.chunks_exact_mut(TILE).enumerate() {
+            let first = t * TILE;
+            let base = q.wrapping_add(first * s.row_bytes + c0 / 2);
+            // SAFETY: `yt` holds TILE = 8 f32.
+            let mut tot = unsafe { _mm256_loadu_ps(yt.as_ptr()) };
+            let mut add = |gi: usize, v: __m256i| {
+                // Groups come in order: every eighth, the scales of the next eight.
+                if gi.is_multiple_of(8) {
+                    let n8 = ng.saturating_sub(gi).min(8);
+                    tile_scales(scales, first, s.groups, g0 + gi, n8, st);
+                }
+                let (Some(&xs), Some(sc)) = (xsum.get(gi), st.get(gi % 8)) else {
+                    return;
+                };
+                let v = _mm256_sub_epi32(v, _mm256_set1_epi32(xs));
+                // SAFETY: `sc` holds 8 f32.
+                let sc = unsafe { _mm256_loadu_ps(sc.as_ptr()) };
+                tot = _mm256_add_ps(tot, _mm256_mul_ps(_mm256_cvtepi32_ps(v), sc));
+            };
+            // Blocks of 64 columns: groups of 32 take the low and the high 128 bits of a
+            // block (groups 2b and 2b + 1), larger ones whole blocks.
+            let per = group / 64;
+            let nb = if pairs { ng.div_ceil(2) } else { ng * per };
+            let (mut lo, mut hi) = (_mm256_setzero_si256(), _mm256_setzero_si256());
+            let (mut left, mut gi) = (per, 0);
+            for b in 0..nb {
+                let full = !pairs || 2 * b + 1 < ng;
+                // SAFETY: bytes 32 b .. 32 b + 32 of `xe` / `xo` exist (64 b < span <=
+                // 64 NB); each row's weights of this block (its first 16 bytes unless
+                // `full`) lie inside its row_bytes.
+                let d = unsafe {
+                    let e = _mm256_loadu_si256(xe.as_ptr().add(32 * b).cast());
+                    let o = _mm256_loadu_si256(xo.as_ptr().add(32 * b).cast());
+                    let p = base.add(32 * b);
+                    let mut d = [_mm256_setzero_si256(); TILE];
+                    for (r, dr) in d.iter_mut().enumerate() {
+                        *dr = block64(p.add(r * s.row_bytes), full, e, o);
+                    }
+                    d
+                };
+                let (l, h) = tree16(d);
+                if pairs {
+                    add(2 * b, _mm256_permute2x128_si256::<0x20>(l, h));
+                    if full {
+                        add(2 * b + 1, _mm256_permute2x128_si256::<0x31>(l, h));
+                    }
+                } else {
+                    lo = _mm256_add_epi32(lo, l);
+                    hi = _mm256_add_epi32(hi, h);
+                    left -= 1;
+                    if left == 0 {
+                        let v = _mm256_add_epi32(
+                            _mm256_permute2x128_si256::<0x20>(lo, hi),
+                            _mm256_permute2x128_si256::<0x31>(lo, hi),
+                        );
+                        add(gi, v);
+                        (lo, hi) = (_mm256_setzero_si256(), _mm256_setzero_si256());
+                        (left, gi) = (per, gi + 1);
+                    }
+                }
+            }
+            // SAFETY: `yt` holds TILE = 8 f32.
+            unsafe { _mm256_storeu_ps(yt.as_mut_ptr(), tot) };
+        }
+        c0 += n;
+    }
+}
+
+/// A 32-byte aligned stack buffer.
+#[repr(C, align(32))]
+struct Align32<T>(T);
+
+/// One row's 64 int4 weights at `p` (32 bytes; only the first 16, the upper half read as
+/// zero, unless `full`) times the even (`e`) and odd (`o`) inputs: sixteen i16 lanes,
+/// lanes 0 to 7 the first 32 columns, 8 to 15 the next 32, each the sum of four `(q + 8) x`
+/// (in `[-7680, 7620]`).
+///
+/// # Safety
+/// AVX2; 32 (or, without `full`, 16) readable bytes at `p`.
+#[inline]
+#[target_feature(enable = "avx2")]
+unsafe fn block64(p: *const u8, full: bool, e: __m256i, o: __m256i) -> __m256i {
+    // SAFETY: the caller vouches for the bytes.
+    let w = unsafe {
+        if full {
+            _mm256_loadu_si256(p.cast())
+        } else {
+            _mm256_set_m128i(_mm_setzero_si128(), _mm_loadu_si128(p.cast()))
+        }
+    };
+    let w = _mm256_xor_si256(w, _mm256_set1_epi8(0x88u8 as i8));
+    let m = _mm256_set1_epi8(0x0F);
+    let lo = _mm256_and_si256(w, m);
+    let hi = _mm256_and_si256(_mm256_srli_epi16::<4>(w), m);
+    _mm256_add_epi16(_mm256_maddubs_epi16(lo, e), _mm256_maddubs_epi16(hi, o))
+}
+
+/// Eight rows' [`block64`] lanes to `(rows 0-3, rows 4-7)` in i32: in each result, lane
+/// `r` (of the low 128 bits) is the sum of lanes 0 to 7 of row `r`, lane `4 + r` that of
+/// lanes 8 to 15. `VPMADDWD` by ones, then two levels of `VPUNPCK*` + `VPADDD` (AMD's
+/// `VPHADDD` / `VPHADDW` are three micro-ops on the port the multiplies need).
+#[inline]
+#[target_feature(enable = "avx2")]
+fn tree16(p: [__m256i; TILE]) -> (__m256i, __m256i) {
+    let ones = _mm256_set1_epi16(1);
+    let [a0, a1, a2, a3, a4, a5, a6, a7] = p.map(|v| _mm256_madd_epi16(v, ones));
+    // Per 128-bit half: (row a, row b) partial sums, two each.
+    let pair = |a: __m256i, b: __m256i| {
+        _mm256_add_epi32(_mm256_unpacklo_epi32(a, b), _mm256_unpackhi_epi32(a, b))
+    };
+    let quad = |t0: __m256i, t1: __m256i| {
+        _mm256_add_epi32(_mm256_unpacklo_epi64(t0, t1), _mm256_unpackhi_epi64(t0, t1))
+    };
+    (
+        quad(pair(a0, a1), pair(a2, a3)),
+        quad(pair(a4, a5), pair(a6, a7)),
+    )
+}
+
+/// Splits `x` into its even (`xe`) and odd (`xo`) columns, zero from `x.len()` up to
+/// `span` columns (`span / 2` bytes of each written; `span` a multiple of 32 no larger than
+/// twice their length), and writes `8 sum(x)` per group of `group` columns (a multiple of
+/// 32) into `xsum` (zero past the end of `x`).
+#[inline]
+#[target_feature(enable = "avx2")]
+fn split_even_odd(
+    x: &[i8],
+    span: usize,
+    group: usize,
+    xe: &mut [i8],
+    xo: &mut [i8],
+    xsum: &mut [i32],
+) {
+    // In each 128-bit lane: even bytes, then odd bytes.
+    let split = _mm256_setr_epi8(
+        0, 2, 4, 6, 8, 10, 12, 14, 1, 3, 5, 7, 9, 11, 13, 15, 0, 2, 4, 6, 8, 10, 12, 14, 1, 3, 5,
+        7, 9, 11, 13, 15,
+    );
+    let ones8 = _mm256_set1_epi8(1);
+    let ones16 = _mm256_set1_epi16(1);
+    let n = span.min(2 * xe.len()).min(2 * xo.len()) / 32 * 32;
+    let per = (group / 32).max(1);
+    xsum.fill(0);
+    let mut pad = [0i8; 32];
+    for k in (0..n).step_by(32) {
+        let src = match x.get(k..k + 32) {
+            Some(v) => v,
+            None => {
+                pad.fill(0);
+                for (p, &v) in pad.iter_mut().zip(x.get(k..).unwrap_or(&[])) {
+                    *p = v;
+                }
+                &pad[..]
+            }
+        };
+        let (Some(de), Some(dst_o)) =
+            (xe.get_mut(k / 2..k / 2 + 16), xo.get_mut(k / 2..k / 2 + 16))
+        else {
+            return;
+        };
+        // SAFETY: `src` holds 32 bytes, `de` and `dst_o` 16 each.
+        let v = unsafe { _mm256_loadu_si256(src.as_ptr().cast()) };
+        let eo = _mm256_permute4x64_epi64::<0b11_01_10_00>(_mm256_shuffle_epi8(v, split));
+        // SAFETY: as above.
+        unsafe {
+            _mm_storeu_si128(de.as_mut_ptr().cast(), _mm256_castsi256_si128(eo));
+            _mm_storeu_si128(dst_o.as_mut_ptr().cast(), _mm256_extracti128_si256::<1>(eo));
+        }
+        // Pairs of at most 2 * 128 in 16 bits, then i32 lanes.
+        let sum = hsum(_mm256_madd_epi16(_mm256_maddubs_epi16(ones8, v), ones16));
+        if let Some(xs) = xsum.get_mut(k / 32 / per) {
+            *xs += 8 * sum;
+        }
+    }
+}
+
+/// The scales of rows `first .. first + 8` for groups `g0 .. g0 + ng` (`groups` per row)
+/// into `st[g - g0][r - first]`: eight groups at a time by an 8 x 8 transpose (reading up
+/// to seven scales past the chunk's, which are not used), f16 through the bit operations
+/// and exact multiply of `half::f16_to_f32`; where the slice ends before the last of those
+/// reads, every scale through `Scales::get`.
+#[inline]
+#[target_feature(enable = "avx2")]
+fn tile_scales(
+    s: Scales<'_>,
+    first: usize,
+    groups: usize,
+    g0: usize,
+    ng: usize,
+    st: &mut [[f32; TILE]],
+) {
+    let at = |r: usize, g: usize| (first + r) * groups + g0 + g;
+    // One past the last scale the 8-wide loads read.
+    let end = at(TILE - 1, ng.div_ceil(8) * 8);
+    let Some(st) = st.get_mut(..ng) else {
+        return;
+    };
+    if end > s.len() {
+        for (k, d) in st.iter_mut().enumerate() {
+            for (r, dv) in d.iter_mut().enumerate() {
+                *dv = s.get(at(r, k));
+            }
+        }
+        return;
+    }
+    for (g, dst) in (0..ng).step_by(8).zip(st.chunks_mut(8)) {
+        // SAFETY: every load reads scales at(r, g) .. at(r, g) + 8 <= end <= s.len().
+        let v: [__m256; TILE] = match s {
+            Scales::F32(a) => {
+                core::array::from_fn(|r| unsafe { _mm256_loadu_ps(a.as_ptr().add(at(r, g))) })
+            }
+            Scales::F16(a) => core::array::from_fn(|r| {
+                // SAFETY: as above (8 u16 = 16 bytes).
+                let h = unsafe { _mm_loadu_si128(a.as_ptr().add(at(r, g)).cast()) };
+                f16x8(_mm256_cvtepu16_epi32(h))
+            }),
+        };
+        for (d, col) in dst.iter_mut().zip(transpose8(v)) {
+            // SAFETY: `d` holds 8 f32.
+            unsafe { _mm256_storeu_ps(d.as_mut_ptr(), col) };
+        }
+    }
+}
+
+/// Eight f16 bit patterns (one per i32 lane) as f32, exactly as `half::f16_to_f32`.
+#[inline]
+#[target_feature(enable = "avx2")]
+fn f16x8(h: __m256i) -> __m256 {
+    let sign = _mm256_slli_epi32::<16>(_mm256_and_si256(h, _mm256_set1_epi32(0x8000)));
+    let rest = _mm256_slli_epi32::<13>(_mm256_and_si256(h, _mm256_set1_epi32(0x7fff)));
+    // 2^112, exactly.
+    let scale = _mm256_set1_ps(f32::from_bits((127 + 112) << 23));
+    _mm256_mul_ps(_mm256_castsi256_ps(_mm256_or_si256(sign, rest)), scale)
+}
+
+/// 8 x 8 transpose: lane `r` of result `g` is lane `g` of input `r`.
+#[inline]
+#[target_feature(enable = "avx2")]
+fn transpose8([r0, r1, r2, r3, r4, r5, r6, r7]: [__m256; 8]) -> [__m256; 8] {
+    let t0 = _mm256_unpacklo_ps(r0, r1);
+    let t1 = _mm256_unpackhi_ps(r0, r1);
+    let t2 = _mm256_unpacklo_ps(r2, r3);
+    let t3 = _mm256_unpackhi_ps(r2, r3);
+    let t4 = _mm256_unpacklo_ps(r4, r5);
+    let t5 = _mm256_unpackhi_ps(r4, r5);
+    let t6 = _mm256_unpacklo_ps(r6, r7);
+    let t7 = _mm256_unpackhi_ps(r6, r7);
+    let u0 = _mm256_shuffle_ps::<0x44>(t0, t2);
+    let u1 = _mm256_shuffle_ps::<0xEE>(t0, t2);
+    let u2 = _mm256_shuffle_ps::<0x44>(t1, t3);
+    let u3 = _mm256_shuffle_ps::<0xEE>(t1, t3);
+    let u4 = _mm256_shuffle_ps::<0x44>(t4, t6);
+    let u5 = _mm256_shuffle_ps::<0xEE>(t4, t6);
+    let u6 = _mm256_shuffle_ps::<0x44>(t5, t7);
+    let u7 = _mm256_shuffle_ps::<0xEE>(t5, t7);
+    [
+        _mm256_permute2f128_ps::<0x20>(u0, u4),
+        _mm256_permute2f128_ps::<0x20>(u1, u5),
+        _mm256_permute2f128_ps::<0x20>(u2, u6),
+        _mm256_permute2f128_ps::<0x20>(u3, u7),
+        _mm256_permute2f128_ps::<0x31>(u0, u4),
+        _mm256_permute2f128_ps::<0x31>(u1, u5),
+        _mm256_permute2f128_ps::<0x31>(u2, u6),
+        _mm256_permute2f128_ps::<0x31>(u3, u7),
+    ]
 }
 
 /// Geometry of a grouped int4 matrix.
@@ -551,5 +930,105 @@ mod tests {
         crate::kernels::check_matvec_i4(&|q, s, g, x, y| unsafe {
             super::matvec_i4(q, s, g, x, y)
         });
+    }
+
+    /// The wide kernel's chunks of `I4_CHUNK` columns (whole, ragged, a last group alone
+    /// in its block of 64), tiles of eight rows with four and one left over, blocks of
+    /// eight groups of scales with a ragged rest, and a group size it leaves to the
+    /// four-row kernel (96).
+    #[test]
+    fn int4_wide_equals_plain() {
+        if !crate::Kernels::Avx2.supported() {
+            return;
+        }
+        let c = super::I4_CHUNK;
+        let shapes = [
+            (8, c, 32),
+            (13, c + 32, 32),
+            (16, 2 * c + 70, 32),
+            (8, c + 5, 64),
+            (24, 2 * c + 130, 64),
+            (9, c + 64, 128),
+            (8, 3 * c / 2 + 40, 256),
+            (15, 600, 96),
+            (8, 520, 32),
+            (8, 17, 64),
+            // The narrow buffers (at most I4_NARROW columns) with every group size.
+            (16, super::I4_NARROW, 32),
+            (8, super::I4_NARROW - 30, 64),
+            (9, super::I4_NARROW, 128),
+            (8, super::I4_NARROW, super::I4_NARROW),
+        ];
+        // SAFETY: AVX2 checked above.
+        crate::kernels::check_matvec_i4_shapes(
+            &|q, s, g, x, y| unsafe { super::matvec_i4(q, s, g, x, y) },
+            &shapes,
+        );
+    }
+
+    /// Times the int8, int4 and int4g64 kernels alone on the paper network's layer shapes
+    /// (conv windows called once per position), fastest of 1000 repetitions. A
+    /// measurement, not a check: `cargo test -p vxs-runtime --release --lib kernel_times
+    /// -- --ignored --nocapture`.
+    #[test]
+    #[ignore]
+    fn kernel_times() {
+        use crate::scales::Scales;
+        use std::time::Instant;
+        if !crate::Kernels::Avx2.supported() {
+            return;
+        }
+        let mut s = 9u32;
+        let mut r = || {
+            s = s.wrapping_mul(1_664_525).wrapping_add(1_013_904_223);
+            s >> 8
+        };
+        // (rows, cols, calls per step): conv0, conv1, conv2 per position, enc.fc, a
+        // 512-input hidden layer, the GRU's gates.
+        let shapes = [
+            ("conv0", 32usize, 5usize, 180usize),
+            ("conv1", 64, 160, 90),
+            ("conv2", 128, 192, 90),
+            ("enc.fc", 256, 11520, 1),
+            ("post", 256, 512, 1),
+            ("gru", 768, 256, 1),
+        ];
+        for (name, rows, cols, calls) in shapes {
+            let w8: Vec<i8> = (0..rows * cols)
+                .map(|_| ((r() % 255) as i32 - 127) as i8)
+                .collect();
+            let x: Vec<i8> = (0..cols)
+                .map(|_| ((r() % 255) as i32 - 127) as i8)
+                .collect();
+            let (g32, g64) = (cols.div_ceil(32), cols.div_ceil(64));
+            let q32: Vec<u8> = (0..rows * g32 * 16).map(|_| r() as u8).collect();
+            let q64: Vec<u8> = (0..rows * g64 * 32).map(|_| r() as u8).collect();
+            let s32 = vec![0.01f32; rows * g32];
+            let s16 = vec![0x2000u16; rows * g64];
+            let mut y = vec![0.0f32; rows];
+            let mut best = [f64::INFINITY; 3];
+            for _ in 0..1000 {
+                for (k, b) in best.iter_mut().enumerate() {
+                    let t = Instant::now();
+                    for _ in 0..calls {
+                        // SAFETY: AVX2 checked above.
+                        unsafe {
+                            match k {
+                                0 => super::matvec_i8(&w8, &x, &mut y),
+                                1 => super::matvec_i4(&q32, Scales::F32(&s32), 32, &x, &mut y),
+                                _ => super::matvec_i4(&q64, Scales::F16(&s16), 64, &x, &mut y),
+                            }
+                        };
+                    }
+                    *b = b.min(t.elapsed().as_secs_f64());
+                }
+            }
+            println!(
+                "{name} {rows}x{cols} x{calls}: int8 {:.1} us, int4 {:.1} us, int4g64 {:.1} us",
+                best[0] * 1e6,
+                best[1] * 1e6,
+                best[2] * 1e6
+            );
+        }
     }
 }

@@ -231,35 +231,44 @@ pub(crate) unsafe fn check_matvec_i8(
 /// inputs of -128 and 127, f32 and f16 scales, and refusals of short weights or scales.
 #[cfg(test)]
 pub(crate) fn check_matvec_i4(kernel: &I4Kernel<'_>) {
+    check_matvec_i4_shapes(kernel, I4_SHAPES);
+}
+
+/// The `(rows, cols, group)` shapes of [`check_matvec_i4`].
+#[cfg(test)]
+const I4_SHAPES: &[(usize, usize, usize)] = &[
+    (1, 32, 32),
+    (2, 32, 64),
+    (3, 96, 64),
+    (4, 288, 64),
+    (5, 64, 32),
+    (6, 160, 64),
+    (7, 192, 32),
+    (3, 5, 32),
+    (4, 34, 64),
+    (5, 100, 64),
+    (2, 47, 32),
+    (9, 11520, 64),
+    (4, 300, 128),
+    // Whole and partial tiles of 16 rows (the AVX-512 kernel), blocks of 128 columns
+    // with one to three blocks of 32 left over.
+    (16, 128, 32),
+    (17, 160, 32),
+    (20, 192, 64),
+    (33, 129, 64),
+    (18, 416, 128),
+];
+
+/// [`check_matvec_i4`] on the given `(rows, cols, group)` shapes.
+#[cfg(test)]
+pub(crate) fn check_matvec_i4_shapes(kernel: &I4Kernel<'_>, shapes: &[(usize, usize, usize)]) {
     use crate::scales::Scales;
     let mut s = 5u32;
     let mut r = || {
         s = s.wrapping_mul(1_664_525).wrapping_add(1_013_904_223);
         s >> 8
     };
-    let shapes = [
-        (1usize, 32usize, 32usize),
-        (2, 32, 64),
-        (3, 96, 64),
-        (4, 288, 64),
-        (5, 64, 32),
-        (6, 160, 64),
-        (7, 192, 32),
-        (3, 5, 32),
-        (4, 34, 64),
-        (5, 100, 64),
-        (2, 47, 32),
-        (9, 11520, 64),
-        (4, 300, 128),
-        // Whole and partial tiles of 16 rows (the AVX-512 kernel), blocks of 128 columns
-        // with one to three blocks of 32 left over.
-        (16, 128, 32),
-        (17, 160, 32),
-        (20, 192, 64),
-        (33, 129, 64),
-        (18, 416, 128),
-    ];
-    for (rows, cols, group) in shapes {
+    for &(rows, cols, group) in shapes {
         let groups = cols.div_ceil(group);
         let row_bytes = groups * group / 2;
         let w: Vec<u8> = (0..rows * row_bytes).map(|_| r() as u8).collect();
