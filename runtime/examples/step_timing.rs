@@ -11,7 +11,9 @@
 //!   followed by the next `h` (deter values).
 //!
 //! `... --example step_timing -- time N` times `N` single steps per precision (after a
-//! warm-up of `N / 4`) and prints one line per precision, `PREC median_us=M min_us=L`.
+//! warm-up of `N / 4`) and prints one line per precision, `PREC median_us=M min_us=L`;
+//! `... -- time N PREC` (`f32`, `int8`, `int4`, `int4g64`) times that precision only (for
+//! profiling one precision's step).
 
 use std::fs::File;
 use std::io::{BufWriter, Write};
@@ -93,9 +95,13 @@ fn dump(dir: &Path) -> std::io::Result<()> {
     steps.flush()
 }
 
-fn time(n: usize) {
+fn time(n: usize, only: Option<&str>) {
     let inputs = scans();
+    let name = |p: Precision| format!("{p:?}").to_lowercase();
     for p in PRECISIONS {
+        if only.is_some_and(|o| o != name(p)) {
+            continue;
+        }
         let mut w = writer();
         w.set_precision(p);
         let bytes = w.to_aligned().expect("bytes");
@@ -125,7 +131,7 @@ fn time(n: usize) {
         let min = us.first().copied().unwrap_or(f64::NAN);
         println!(
             "{} median_us={median:.2} min_us={min:.2} kernels={:?}",
-            format!("{p:?}").to_lowercase(),
+            name(p),
             policy.kernels()
         );
     }
@@ -140,9 +146,10 @@ fn main() {
         .as_slice()
     {
         ["dump", dir] => dump(Path::new(dir)).expect("writing the dump"),
-        ["time", n] => time(n.parse().expect("N: a step count")),
+        ["time", n] => time(n.parse().expect("N: a step count"), None),
+        ["time", n, p] => time(n.parse().expect("N: a step count"), Some(p)),
         _ => {
-            eprintln!("usage: step_timing dump DIR | step_timing time N");
+            eprintln!("usage: step_timing dump DIR | step_timing time N [f32|int8|int4|int4g64]");
             std::process::exit(2);
         }
     }

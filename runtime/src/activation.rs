@@ -21,23 +21,19 @@ pub fn elu(x: f32) -> f32 {
 /// (`n = 0`). Below -17.5 the result is -1 in f32 anyway, so `x` is clamped there.
 #[inline(always)]
 pub fn expm1_nonpos(x: f32) -> f32 {
-    const LOG2E: f32 = core::f32::consts::LOG2_E;
-    // ln 2 split so that n * LN2_HI is exact for |n| < 2^11.
-    const LN2_HI: f32 = f32::from_bits(0x3f31_7200); // 0.693145751953125
-    const LN2_LO: f32 = f32::from_bits(0x35bf_be8e); // 1.4286068e-6
-                                                     // Adding and subtracting 1.5 * 2^23 rounds to the nearest integer.
-    const ROUND: f32 = 12_582_912.0;
+    use expm1_consts::{LN2_HI, LN2_LO, LOG2E, ROUND};
     // `max` then `min` (not `clamp`, whose NaN rule costs a compare and select on the M7).
     #[allow(clippy::manual_clamp)]
-    let x = x.max(-17.5).min(0.0);
+    let x = x.max(expm1_consts::LOW).min(0.0);
     let t = x * LOG2E + ROUND;
     let nf = t - ROUND;
     let r = (x - nf * LN2_HI) - nf * LN2_LO;
-    let c = 1.0 / 720.0 + r * (1.0 / 5040.0);
-    let c = 1.0 / 120.0 + r * c;
-    let c = 1.0 / 24.0 + r * c;
-    let c = 1.0 / 6.0 + r * c;
-    let c = 0.5 + r * c;
+    use expm1_consts::{C2, C3, C4, C5, C6, C7};
+    let c = C6 + r * C7;
+    let c = C5 + r * c;
+    let c = C4 + r * c;
+    let c = C3 + r * c;
+    let c = C2 + r * c;
     let p = r + (r * r) * c;
     // `t` is 1.5 * 2^23 + n with one unit per ulp, so its low mantissa bits hold n in two's
     // complement: integer ops only (an `nf as i32` cast saturates, which costs compares and
@@ -48,26 +44,49 @@ pub fn expm1_nonpos(x: f32) -> f32 {
     s * p + (s - 1.0)
 }
 
+/// The constants of [`expm1_nonpos`] (shared with the AVX2 copy, `avx2::elu_inplace`).
+pub(crate) mod expm1_consts {
+    /// `log2(e)`.
+    pub const LOG2E: f32 = core::f32::consts::LOG2_E;
+    /// ln 2 split so that `n * LN2_HI` is exact for `|n| < 2^11`: 0.693145751953125.
+    pub const LN2_HI: f32 = f32::from_bits(0x3f31_7200);
+    /// The rest of ln 2: 1.4286068e-6.
+    pub const LN2_LO: f32 = f32::from_bits(0x35bf_be8e);
+    /// Adding and subtracting 1.5 * 2^23 rounds to the nearest integer.
+    pub const ROUND: f32 = 12_582_912.0;
+    /// The Taylor coefficients of `expm1(r)`, highest first: `1/5040` down to `1/2`.
+    pub const C7: f32 = 1.0 / 5040.0;
+    /// `1/720`.
+    pub const C6: f32 = 1.0 / 720.0;
+    /// `1/120`.
+    pub const C5: f32 = 1.0 / 120.0;
+    /// `1/24`.
+    pub const C4: f32 = 1.0 / 24.0;
+    /// `1/6`.
+    pub const C3: f32 = 1.0 / 6.0;
+    /// `1/2`.
+    pub const C2: f32 = 0.5;
+    /// Below this `expm1` is -1 in f32: inputs are clamped here.
+    pub const LOW: f32 = -17.5;
+}
+
 /// ELU over a slice, in place.
 pub fn elu_inplace(xs: &mut [f32]) {
-    // x86-64 hosts with `std`: the same loop compiled for AVX2 (8 lanes instead of SSE2's
-    // 4). Rust never contracts `a * b + c` into an FMA, so the values are bit-identical.
+    // x86-64 hosts with `std`: the same operations in AVX2 intrinsics, 8 lanes at a time
+    // (no FMA, so the values are bit-identical; test `avx2::tests::elu_equals_scalar`).
+    // The compiler's own vectorisation of the loop below stores through `VMASKMOVPS`
+    // (to keep `x` where `max`'s NaN rule would pick it), which is slow on AMD cores.
     #[cfg(all(feature = "std", target_arch = "x86_64"))]
     if std::is_x86_feature_detected!("avx2") {
         // SAFETY: the CPU supports AVX2, checked just above.
-        return unsafe { elu_inplace_avx2(xs) };
+        return unsafe { crate::avx2::elu_inplace(xs) };
     }
     elu_slice(xs);
 }
 
-#[cfg(all(feature = "std", target_arch = "x86_64"))]
-#[target_feature(enable = "avx2")]
-unsafe fn elu_inplace_avx2(xs: &mut [f32]) {
-    elu_slice(xs);
-}
-
+/// [`elu`] over a slice, one value at a time (the reference of the SIMD copies).
 #[inline(always)]
-fn elu_slice(xs: &mut [f32]) {
+pub(crate) fn elu_slice(xs: &mut [f32]) {
     for x in xs {
         *x = elu(*x);
     }

@@ -15,22 +15,24 @@
 
 use core::arch::x86_64::{
     __m128, __m128i, __m256, __m256i, _mm256_abs_epi8, _mm256_add_epi16, _mm256_add_epi32,
-    _mm256_add_ps, _mm256_and_si256, _mm256_broadcastsi128_si256, _mm256_castps256_ps128,
-    _mm256_castsi256_ps, _mm256_castsi256_si128, _mm256_cvtepi32_ps, _mm256_cvtepi8_epi16,
-    _mm256_cvtepu16_epi32, _mm256_extractf128_ps, _mm256_extracti128_si256, _mm256_fmadd_ps,
+    _mm256_add_ps, _mm256_and_ps, _mm256_and_si256, _mm256_broadcastsi128_si256,
+    _mm256_castps256_ps128, _mm256_castps_si256, _mm256_castsi256_ps, _mm256_castsi256_si128,
+    _mm256_cmp_ps, _mm256_cvtepi32_ps, _mm256_cvtepi8_epi16, _mm256_cvtepu16_epi32,
+    _mm256_cvttps_epi32, _mm256_extractf128_ps, _mm256_extracti128_si256, _mm256_fmadd_ps,
     _mm256_hadd_epi32, _mm256_loadu_ps, _mm256_loadu_si256, _mm256_madd_epi16,
-    _mm256_maddubs_epi16, _mm256_mul_ps, _mm256_or_si256, _mm256_permute2f128_ps,
-    _mm256_permute2x128_si256, _mm256_permute4x64_epi64, _mm256_set1_epi16, _mm256_set1_epi32,
-    _mm256_set1_epi8, _mm256_set1_ps, _mm256_set_m128i, _mm256_setr_epi32, _mm256_setr_epi8,
-    _mm256_setzero_ps, _mm256_setzero_si256, _mm256_shuffle_epi8, _mm256_shuffle_ps,
-    _mm256_sign_epi8, _mm256_slli_epi32, _mm256_srli_epi16, _mm256_srlv_epi32, _mm256_storeu_ps,
-    _mm256_sub_epi16, _mm256_sub_epi32, _mm256_unpackhi_epi32, _mm256_unpackhi_epi64,
-    _mm256_unpackhi_ps, _mm256_unpacklo_epi32, _mm256_unpacklo_epi64, _mm256_unpacklo_ps,
-    _mm256_xor_si256, _mm_add_epi32, _mm_add_ps, _mm_add_ss, _mm_and_si128, _mm_castsi128_ps,
-    _mm_cvtepi32_ps, _mm_cvtsi128_si32, _mm_cvtss_f32, _mm_loadu_si128, _mm_movehl_ps, _mm_mul_ps,
-    _mm_or_si128, _mm_set1_epi32, _mm_set1_ps, _mm_setr_epi32, _mm_setr_ps, _mm_setzero_ps,
-    _mm_setzero_si128, _mm_shuffle_epi32, _mm_shuffle_ps, _mm_slli_epi32, _mm_storeu_ps,
-    _mm_storeu_si128,
+    _mm256_maddubs_epi16, _mm256_max_ps, _mm256_min_ps, _mm256_mul_ps, _mm256_mullo_epi32,
+    _mm256_or_ps, _mm256_or_si256, _mm256_packs_epi16, _mm256_packs_epi32, _mm256_permute2f128_ps,
+    _mm256_permute2x128_si256, _mm256_permute4x64_epi64, _mm256_permutevar8x32_epi32,
+    _mm256_set1_epi16, _mm256_set1_epi32, _mm256_set1_epi8, _mm256_set1_ps, _mm256_set_m128i,
+    _mm256_setr_epi32, _mm256_setr_epi8, _mm256_setr_ps, _mm256_setzero_ps, _mm256_setzero_si256,
+    _mm256_shuffle_epi8, _mm256_shuffle_ps, _mm256_sign_epi8, _mm256_slli_epi32, _mm256_srli_epi16,
+    _mm256_srlv_epi32, _mm256_storeu_ps, _mm256_storeu_si256, _mm256_sub_epi16, _mm256_sub_epi32,
+    _mm256_sub_ps, _mm256_unpackhi_epi32, _mm256_unpackhi_epi64, _mm256_unpackhi_ps,
+    _mm256_unpacklo_epi32, _mm256_unpacklo_epi64, _mm256_unpacklo_ps, _mm256_xor_si256,
+    _mm_add_epi32, _mm_add_ps, _mm_add_ss, _mm_and_si128, _mm_castsi128_ps, _mm_cvtepi32_ps,
+    _mm_cvtsi128_si32, _mm_cvtss_f32, _mm_loadu_si128, _mm_movehl_ps, _mm_mul_ps, _mm_or_si128,
+    _mm_set1_epi32, _mm_set1_ps, _mm_setr_epi32, _mm_setr_ps, _mm_setzero_ps, _mm_setzero_si128,
+    _mm_shuffle_epi32, _mm_shuffle_ps, _mm_slli_epi32, _mm_storeu_ps, _mm_storeu_si128, _CMP_ORD_Q,
 };
 
 use crate::scales::{i4_layout, I4Layout, Scales};
@@ -319,20 +321,42 @@ pub unsafe fn matvec_i4(
         groups,
         group,
     };
+    // SAFETY: AVX2; the rows and scales exist (checked above).
+    unsafe { shaped_i4(q.as_ptr(), &shape, scales, x, y, None) };
+    true
+}
+
+/// [`matvec_i4`] after its checks; `pre`: every tile's scales already transposed
+/// ([`tile_scales`] of groups `0 .. groups` for tile `t` at `pre[t * groups ..]`), used by
+/// the narrow kernel only.
+///
+/// # Safety
+/// AVX2; `y.len()` rows of `s.row_bytes` bytes at `q` and `s.groups` scales each must
+/// exist, `s.group` a positive multiple of 32.
+#[target_feature(enable = "avx2")]
+unsafe fn shaped_i4(
+    q: *const u8,
+    shape: &I4Shape,
+    scales: Scales<'_>,
+    x: &[i8],
+    y: &mut [f32],
+    pre: Option<&[[f32; TILE]]>,
+) {
+    let (rows, cols, group) = (y.len(), x.len(), shape.group);
     // Tiles of eight rows through the wide kernel where the groups fit its blocks of 64
     // columns; the other rows (and other group sizes) four and one at a time.
     let wide = group == I4_BLOCK || (group.is_multiple_of(64) && group <= I4_CHUNK);
     let tiled = if wide { rows / TILE * TILE } else { 0 };
     let (tiles, rest) = y.split_at_mut(tiled);
     if !tiles.is_empty() {
-        // SAFETY: rows 0 .. tiled <= rows and their scales exist (checked above). Narrow
-        // inputs (the convs' windows, one call per position) get small stack buffers:
-        // zeroing the wide ones would cost more than their products.
+        // SAFETY: rows 0 .. tiled <= rows and their scales exist (the caller vouches).
+        // Narrow inputs (the convs' windows, one call per position) get small stack
+        // buffers: zeroing the wide ones would cost more than their products.
         unsafe {
             if cols <= I4_NARROW && group <= I4_NARROW {
-                tiles_i4::<{ I4_NARROW / 64 }>(q.as_ptr(), &shape, scales, x, tiles);
+                tiles_i4::<{ I4_NARROW / 64 }>(q, shape, scales, x, tiles, pre);
             } else {
-                tiles_i4::<{ I4_CHUNK / 64 }>(q.as_ptr(), &shape, scales, x, tiles);
+                tiles_i4::<{ I4_CHUNK / 64 }>(q, shape, scales, x, tiles, None);
             }
         }
     }
@@ -340,17 +364,380 @@ pub unsafe fn matvec_i4(
     let (quads, rest) = rest.split_at_mut(quad_rows);
     for (i, o) in quads.chunks_exact_mut(ROWS).enumerate() {
         // SAFETY: rows tiled + ROWS * i .. tiled + ROWS * (i + 1) <= rows and their scales
-        // exist (checked above).
-        let d = unsafe { rows_i4::<ROWS>(q.as_ptr(), tiled + ROWS * i, &shape, scales, x) };
+        // exist (the caller vouches).
+        let d = unsafe { rows_i4::<ROWS>(q, tiled + ROWS * i, shape, scales, x) };
         o.copy_from_slice(&d);
     }
     let done = tiled + quad_rows;
     for (r, yo) in rest.iter_mut().enumerate() {
         // SAFETY: as above, for row done + r < rows.
-        let [d] = unsafe { rows_i4::<1>(q.as_ptr(), done + r, &shape, scales, x) };
+        let [d] = unsafe { rows_i4::<1>(q, done + r, shape, scales, x) };
         *yo = d;
     }
+}
+
+/// Tiles of scales a conv layer's int4 kernel ([`conv_i4`]) keeps transposed on the stack
+/// (eight f32 each, 8 KiB): 128 rows of 16 groups.
+const CONV_SCALES: usize = 256;
+
+/// An int4 convolution over the quantised padded input `x`: for every output position `j`
+/// (`len_out` of them), `out[j rows .. (j + 1) rows]` gets what [`matvec_i4`] gives for the
+/// window `x[j step .. j step + win]` (`rows = out.len() / len_out`, the weights' rows of
+/// `win` columns). The same integer sums and f32 steps per position, so the same bits; but
+/// the scales of every tile of eight rows are transposed once for the layer, not once per
+/// position.
+///
+/// Returns `false` (nothing written) where the layout does not match (as [`matvec_i4`]),
+/// `x` is too short, or the layer is not one the narrow tiled kernel runs: groups of 32 or
+/// multiples of 64, windows of at most 512 columns, at most [`CONV_SCALES`] tiles of scales.
+///
+/// # Safety
+/// The CPU must support AVX2.
+#[allow(clippy::too_many_arguments)]
+#[target_feature(enable = "avx2")]
+pub unsafe fn conv_i4(
+    q: &[u8],
+    scales: Scales<'_>,
+    group: usize,
+    x: &[i8],
+    win: usize,
+    step: usize,
+    len_out: usize,
+    out: &mut [f32],
+) -> bool {
+    if len_out == 0 || !out.len().is_multiple_of(len_out) {
+        return false;
+    }
+    let rows = out.len() / len_out;
+    let Some(I4Layout { groups, row_bytes }) = i4_layout(q.len(), scales.len(), group, rows, win)
+    else {
+        return false;
+    };
+    let need = (len_out - 1)
+        .checked_mul(step)
+        .and_then(|v| v.checked_add(win));
+    let wide = group == I4_BLOCK || (group.is_multiple_of(64) && group <= I4_NARROW);
+    let tiles = rows / TILE;
+    if !wide || win > I4_NARROW || tiles * groups > CONV_SCALES || need.is_none_or(|n| n > x.len())
+    {
+        return false;
+    }
+    let shape = I4Shape {
+        row_bytes,
+        groups,
+        group,
+    };
+    let mut table = Align32([[0.0f32; TILE]; CONV_SCALES]);
+    let table = table.0.get_mut(..tiles * groups).unwrap_or(&mut []);
+    for (t, st) in table.chunks_exact_mut(groups.max(1)).enumerate() {
+        tile_scales(scales, t * TILE, groups, 0, groups, st);
+    }
+    for (j, y) in out.chunks_exact_mut(rows.max(1)).enumerate() {
+        let Some(xw) = x.get(j * step..j * step + win) else {
+            return false;
+        };
+        // SAFETY: AVX2; the rows and scales exist (`i4_layout` above); the table holds
+        // every tile's groups.
+        unsafe { shaped_i4(q.as_ptr(), &shape, scales, xw, y, Some(table)) };
+    }
     true
+}
+
+/// Conv windows of at most this many columns (`conv0`'s 5) take the narrow kernels
+/// ([`conv_i8_narrow`], [`conv_i4_narrow`]).
+pub const NARROW_WIN: usize = 16;
+/// Vectors of eight rows' weights (one column each) those kernels keep on the stack
+/// (8 KiB): 256 rows of windows of 8, 128 of 16.
+const NARROW_W: usize = 256;
+/// Tiles of eight rows whose scales [`conv_i4_narrow`] keeps (256 rows).
+const NARROW_TILES: usize = 32;
+
+/// An int8 convolution with narrow windows (`win <= NARROW_WIN` columns): `out[j rows + r]
+/// = (w_r . x[j step .. j step + win]) as f32` for every position `j < len_out` (`rows =
+/// out.len() / len_out`, a multiple of 8; `w` row-major `[rows, win]`), what
+/// [`matvec_i8`] gives per position. The weights are widened to i32 once per layer, eight
+/// rows in lanes per column; per position and tile of eight rows one `VPMULLD` + `VPADDD`
+/// per column (the window's inputs broadcast), instead of a call per position with
+/// scalar rows. Integer sums are exact, so the same bits.
+///
+/// Returns `false` (nothing written) where it does not apply: a wider window, rows not a
+/// multiple of 8, too many weights for its table, `w` or `x` too short.
+///
+/// # Safety
+/// The CPU must support AVX2.
+#[target_feature(enable = "avx2")]
+pub unsafe fn conv_i8_narrow(
+    w: &[i8],
+    x: &[i8],
+    win: usize,
+    step: usize,
+    len_out: usize,
+    out: &mut [f32],
+) -> bool {
+    let Some(tiles) = narrow_tiles(x, win, step, len_out, out) else {
+        return false;
+    };
+    if w.len() < tiles * TILE * win {
+        return false;
+    }
+    let mut wt = [_mm256_setzero_si256(); NARROW_W];
+    for (t, wk) in wt.chunks_exact_mut(win).take(tiles).enumerate() {
+        for (k, v) in wk.iter_mut().enumerate() {
+            let at = |l: usize| w.get((t * TILE + l) * win + k).copied().unwrap_or(0) as i32;
+            *v = _mm256_setr_epi32(at(0), at(1), at(2), at(3), at(4), at(5), at(6), at(7));
+        }
+    }
+    narrow_dots(wt.get(..tiles * win).unwrap_or(&[]), win, x, step, out, &[]);
+    true
+}
+
+/// The int4 counterpart of [`conv_i8_narrow`] (`q`, `scales`, `group` as for
+/// [`matvec_i4`]): the nibbles decoded to i32 once per layer, the window inside one group,
+/// and per tile `0 + dot as f32 * scale` in f32, exactly what [`matvec_i4`] computes for a
+/// one-group row. `false` (nothing written) where the layout does not match or the kernel
+/// does not apply.
+///
+/// # Safety
+/// The CPU must support AVX2.
+#[allow(clippy::too_many_arguments)]
+#[target_feature(enable = "avx2")]
+pub unsafe fn conv_i4_narrow(
+    q: &[u8],
+    scales: Scales<'_>,
+    group: usize,
+    x: &[i8],
+    win: usize,
+    step: usize,
+    len_out: usize,
+    out: &mut [f32],
+) -> bool {
+    let Some(tiles) = narrow_tiles(x, win, step, len_out, out) else {
+        return false;
+    };
+    let rows = tiles * TILE;
+    let Some(I4Layout { groups, row_bytes }) = i4_layout(q.len(), scales.len(), group, rows, win)
+    else {
+        return false;
+    };
+    if groups != 1 || tiles > NARROW_TILES {
+        return false;
+    }
+    let nib = |r: usize, k: usize| {
+        let b = q.get(r * row_bytes + k / 2).copied().unwrap_or(0);
+        let v = if k.is_multiple_of(2) { b << 4 } else { b };
+        ((v as i8) >> 4) as i32
+    };
+    let mut wt = [_mm256_setzero_si256(); NARROW_W];
+    let mut st = [_mm256_setzero_ps(); NARROW_TILES];
+    for (t, (wk, sc)) in wt
+        .chunks_exact_mut(win)
+        .zip(st.iter_mut())
+        .take(tiles)
+        .enumerate()
+    {
+        let r0 = t * TILE;
+        for (k, v) in wk.iter_mut().enumerate() {
+            let at = |l: usize| nib(r0 + l, k);
+            *v = _mm256_setr_epi32(at(0), at(1), at(2), at(3), at(4), at(5), at(6), at(7));
+        }
+        let s = |l: usize| scales.get(r0 + l);
+        *sc = _mm256_setr_ps(s(0), s(1), s(2), s(3), s(4), s(5), s(6), s(7));
+    }
+    let wt = wt.get(..tiles * win).unwrap_or(&[]);
+    narrow_dots(wt, win, x, step, out, st.get(..tiles).unwrap_or(&[]));
+    true
+}
+
+/// The tiles of eight rows of a narrow conv, if the narrow kernels take it: `win` in
+/// `1 ..= NARROW_WIN`, `out` a whole number of positions of a whole number of tiles, at
+/// most `NARROW_W` weight vectors, `x` long enough for every window.
+fn narrow_tiles(x: &[i8], win: usize, step: usize, len_out: usize, out: &[f32]) -> Option<usize> {
+    if win == 0 || win > NARROW_WIN || len_out == 0 || !out.len().is_multiple_of(len_out) {
+        return None;
+    }
+    let rows = out.len() / len_out;
+    let need = (len_out - 1).checked_mul(step)?.checked_add(win)?;
+    let ok = rows > 0 && rows.is_multiple_of(TILE) && rows / TILE * win <= NARROW_W;
+    (ok && need <= x.len()).then_some(rows / TILE)
+}
+
+/// The narrow kernels' loop: `wt[t win + k]` the weights of column `k` for the rows of
+/// tile `t` (lanes); per position the window's inputs broadcast, per tile the exact i32 dot,
+/// converted; with `post` (one vector per tile), `0 + dot * post[t]`.
+#[inline]
+#[target_feature(enable = "avx2")]
+fn narrow_dots(
+    wt: &[__m256i],
+    win: usize,
+    x: &[i8],
+    step: usize,
+    out: &mut [f32],
+    post: &[__m256],
+) {
+    let tiles = wt.len() / win.max(1);
+    let mut xv = [_mm256_setzero_si256(); NARROW_WIN];
+    for (j, y) in out.chunks_exact_mut((tiles * TILE).max(1)).enumerate() {
+        let Some(xw) = x.get(j * step..j * step + win) else {
+            return;
+        };
+        for (v, &xi) in xv.iter_mut().zip(xw) {
+            *v = _mm256_set1_epi32(xi as i32);
+        }
+        for (t, (yt, wk)) in y
+            .chunks_exact_mut(TILE)
+            .zip(wt.chunks_exact(win))
+            .enumerate()
+        {
+            let mut acc = _mm256_setzero_si256();
+            for (w, xk) in wk.iter().zip(&xv) {
+                acc = _mm256_add_epi32(acc, _mm256_mullo_epi32(*w, *xk));
+            }
+            let mut d = _mm256_cvtepi32_ps(acc);
+            if let Some(sc) = post.get(t) {
+                d = _mm256_add_ps(_mm256_setzero_ps(), _mm256_mul_ps(d, *sc));
+            }
+            // SAFETY: `yt` holds TILE = 8 f32.
+            unsafe { _mm256_storeu_ps(yt.as_mut_ptr(), d) };
+        }
+    }
+}
+
+/// ELU in place: [`crate::activation::elu`] on eight lanes at a time with the same f32
+/// operations in the same order (no FMA), so the same bits; the last `len % 8` values
+/// through the scalar function.
+///
+/// # Safety
+/// The CPU must support AVX2.
+#[target_feature(enable = "avx2")]
+pub unsafe fn elu_inplace(xs: &mut [f32]) {
+    let mut chunks = xs.chunks_exact_mut(8);
+    for c in &mut chunks {
+        // SAFETY: `c` holds 8 f32.
+        unsafe {
+            let x = _mm256_loadu_ps(c.as_ptr());
+            _mm256_storeu_ps(c.as_mut_ptr(), elu8(x));
+        }
+    }
+    crate::activation::elu_slice(chunks.into_remainder());
+}
+
+/// Eight lanes of `activation::elu`, i.e. `max(expm1_nonpos(min(x, 0)), x)`.
+///
+/// `MINPS` / `MAXPS` return their second operand when either is NaN (or both are zero):
+/// `min(x, 0)` is 0 for a NaN `x` and `max(x, e)` is `e`, as the scalar `min` / `max`
+/// give (the zero signs agree too: test `tests::elu_equals_scalar`).
+#[inline]
+#[target_feature(enable = "avx2")]
+fn elu8(x: __m256) -> __m256 {
+    use crate::activation::expm1_consts::{
+        C2, C3, C4, C5, C6, C7, LN2_HI, LN2_LO, LOG2E, LOW, ROUND,
+    };
+    let zero = _mm256_setzero_ps();
+    let set = _mm256_set1_ps;
+    let m = _mm256_min_ps(x, zero);
+    let m = _mm256_min_ps(_mm256_max_ps(m, set(LOW)), zero);
+    let round = set(ROUND);
+    let t = _mm256_add_ps(_mm256_mul_ps(m, set(LOG2E)), round);
+    let nf = _mm256_sub_ps(t, round);
+    let r = _mm256_sub_ps(
+        _mm256_sub_ps(m, _mm256_mul_ps(nf, set(LN2_HI))),
+        _mm256_mul_ps(nf, set(LN2_LO)),
+    );
+    let horner = |a: f32, c: __m256| _mm256_add_ps(set(a), _mm256_mul_ps(r, c));
+    let c = horner(C6, set(C7));
+    let c = horner(C5, c);
+    let c = horner(C4, c);
+    let c = horner(C3, c);
+    let c = horner(C2, c);
+    let p = _mm256_add_ps(r, _mm256_mul_ps(_mm256_mul_ps(r, r), c));
+    let n = _mm256_sub_epi32(
+        _mm256_castps_si256(t),
+        _mm256_set1_epi32(ROUND.to_bits() as i32),
+    );
+    let s = _mm256_castsi256_ps(_mm256_slli_epi32::<23>(_mm256_add_epi32(
+        n,
+        _mm256_set1_epi32(127),
+    )));
+    let e = _mm256_add_ps(_mm256_mul_ps(s, p), _mm256_sub_ps(s, set(1.0)));
+    _mm256_max_ps(x, e)
+}
+
+/// `quant::quantize` (one scale for the vector, `max |x| / 127`) in AVX2: the maximum in
+/// four vectors of eight lanes (exact in any order; NaN skipped as there), then per 32
+/// values the reference's `x * inv`, `+ copysign(0.5, x * inv)`, NaN to 0, clamp to
+/// `[-128, 127]` and truncation, packed to bytes; the last `len % 32` values through the
+/// scalar rounding. Bit-identical to the reference (test `tests::quantize_equals_reference`).
+///
+/// # Safety
+/// The CPU must support AVX2.
+#[target_feature(enable = "avx2")]
+pub unsafe fn quantize(x: &[f32], q: &mut [i8]) -> f32 {
+    let abs = _mm256_castsi256_ps(_mm256_set1_epi32(0x7fff_ffff));
+    let mut m = [_mm256_setzero_ps(); 4];
+    let mut xc = x.chunks_exact(32);
+    for c in &mut xc {
+        for (k, mk) in m.iter_mut().enumerate() {
+            // SAFETY: `c` holds 32 f32.
+            let v = unsafe { _mm256_loadu_ps(c.as_ptr().add(8 * k)) };
+            // A NaN `|v|` leaves the maximum as it was (`MAXPS` returns its second operand).
+            *mk = _mm256_max_ps(_mm256_and_ps(v, abs), *mk);
+        }
+    }
+    let mut lanes = [0.0f32; 32];
+    for (k, mk) in m.iter().enumerate() {
+        // SAFETY: `lanes` holds 32 f32.
+        unsafe { _mm256_storeu_ps(lanes.as_mut_ptr().add(8 * k), *mk) };
+    }
+    let amax = lanes
+        .iter()
+        .chain(xc.remainder())
+        .fold(0.0f32, |a, v| a.max(v.abs()));
+    let (scale, inv) = crate::quant::scale_of(amax);
+    let n = x.len().min(q.len());
+    let (Some(x), Some(q)) = (x.get(..n), q.get_mut(..n)) else {
+        return scale;
+    };
+    let inv8 = _mm256_set1_ps(inv);
+    let order = _mm256_setr_epi32(0, 4, 1, 5, 2, 6, 3, 7);
+    let mut xc = x.chunks_exact(32);
+    let mut qc = q.chunks_exact_mut(32);
+    for (xk, qk) in (&mut xc).zip(&mut qc) {
+        // SAFETY: `xk` holds 32 f32.
+        let v: [__m256i; 4] = core::array::from_fn(|k| {
+            round8(unsafe { _mm256_loadu_ps(xk.as_ptr().add(8 * k)) }, inv8)
+        });
+        // i32 -> i16 -> i8 (no saturation: the values are in [-128, 127]); the packs work
+        // per 128-bit half, so four bytes of each input vector end up in each half.
+        let b = _mm256_packs_epi16(
+            _mm256_packs_epi32(v[0], v[1]),
+            _mm256_packs_epi32(v[2], v[3]),
+        );
+        let b = _mm256_permutevar8x32_epi32(b, order);
+        // SAFETY: `qk` holds 32 bytes.
+        unsafe { _mm256_storeu_si256(qk.as_mut_ptr().cast(), b) };
+    }
+    for (qi, &xi) in qc.into_remainder().iter_mut().zip(xc.remainder()) {
+        *qi = crate::quant::round_q(xi * inv);
+    }
+    scale
+}
+
+/// Eight lanes of `quant::round_q(x * inv)` as i32 in `[-128, 127]`: clamping before the
+/// truncation gives what truncating (saturating) and clamping after gives.
+#[inline]
+#[target_feature(enable = "avx2")]
+fn round8(x: __m256, inv: __m256) -> __m256i {
+    let v = _mm256_mul_ps(x, inv);
+    let sign = _mm256_castsi256_ps(_mm256_set1_epi32(i32::MIN));
+    let half = _mm256_or_ps(_mm256_and_ps(v, sign), _mm256_set1_ps(0.5));
+    let w = _mm256_add_ps(v, half);
+    // NaN to +0 (`as i32` maps NaN to 0).
+    let w = _mm256_and_ps(w, _mm256_cmp_ps::<_CMP_ORD_Q>(w, w));
+    let w = _mm256_min_ps(
+        _mm256_max_ps(w, _mm256_set1_ps(-128.0)),
+        _mm256_set1_ps(127.0),
+    );
+    _mm256_cvttps_epi32(w)
 }
 
 /// Columns of the smallest int4 group (one block of 16 weight bytes).
@@ -376,7 +763,8 @@ const I4_NARROW: usize = 512;
 /// per group (one lane per row; groups of 32 are the two 128-bit halves of a block),
 /// `8 sum(x)` comes off it (the excess of `q + 8`), and each lane does the reference's
 /// `y += sum as f32 * scale` in group order, with the scales of every eight groups
-/// transposed to rows in lanes ([`tile_scales`]).
+/// transposed to rows in lanes ([`tile_scales`]), or taken from `pre` where the caller
+/// transposed them already (tile `t`, group `g` at `pre[t * groups + g]`: [`conv_i4`]).
 ///
 /// # Safety
 /// AVX2; `y.len()` (a multiple of [`TILE`]) rows of `s.row_bytes` bytes at `q` and
@@ -389,6 +777,7 @@ unsafe fn tiles_i4<const NB: usize>(
     scales: Scales<'_>,
     x: &[i8],
     y: &mut [f32],
+    pre: Option<&[[f32; TILE]]>,
 ) {
     let cols = x.len();
     let group = s.group;
@@ -429,12 +818,18 @@ unsafe fn tiles_i4<const NB: usize>(
             // SAFETY: `yt` holds TILE = 8 f32.
             let mut tot = unsafe { _mm256_loadu_ps(yt.as_ptr()) };
             let mut add = |gi: usize, v: __m256i| {
-                // Groups come in order: every eighth, the scales of the next eight.
-                if gi.is_multiple_of(8) {
-                    let n8 = ng.saturating_sub(gi).min(8);
-                    tile_scales(scales, first, s.groups, g0 + gi, n8, st);
-                }
-                let (Some(&xs), Some(sc)) = (xsum.get(gi), st.get(gi % 8)) else {
+                let sc = match pre {
+                    Some(p) => p.get(t * s.groups + g0 + gi),
+                    None => {
+                        // Groups come in order: every eighth, the scales of the next eight.
+                        if gi.is_multiple_of(8) {
+                            let n8 = ng.saturating_sub(gi).min(8);
+                            tile_scales(scales, first, s.groups, g0 + gi, n8, st);
+                        }
+                        st.get(gi % 8)
+                    }
+                };
+                let (Some(&xs), Some(sc)) = (xsum.get(gi), sc) else {
                     return;
                 };
                 let v = _mm256_sub_epi32(v, _mm256_set1_epi32(xs));
@@ -964,6 +1359,308 @@ mod tests {
             &|q, s, g, x, y| unsafe { super::matvec_i4(q, s, g, x, y) },
             &shapes,
         );
+    }
+
+    /// `elu_inplace` gives `activation::elu`'s bits for every value: NaN, infinities, both
+    /// zeros, subnormals, the clamp at -17.5 and values all over, in slices with and
+    /// without a ragged tail.
+    #[test]
+    fn elu_equals_scalar() {
+        if !std::is_x86_feature_detected!("avx2") {
+            return;
+        }
+        let mut s = 5u32;
+        let mut xs: Vec<f32> = vec![
+            f32::NAN,
+            -f32::NAN,
+            f32::INFINITY,
+            f32::NEG_INFINITY,
+            0.0,
+            -0.0,
+            f32::from_bits(1),
+            f32::from_bits(0x8000_0001),
+            f32::MIN_POSITIVE,
+            -f32::MIN_POSITIVE,
+            -17.5,
+            -17.500002,
+            -17.499998,
+            -0.346_573_6,
+            f32::MAX,
+            f32::MIN,
+        ];
+        for _ in 0..20_000 {
+            s = s.wrapping_mul(1_664_525).wrapping_add(1_013_904_223);
+            // Random bit patterns (every exponent), and uniform values in [-30, 10).
+            xs.push(f32::from_bits(s));
+            xs.push((s >> 8) as f32 / (1u32 << 24) as f32 * 40.0 - 30.0);
+        }
+        // Every 4099th f32 below zero.
+        let mut bits = 0x8000_0000u32;
+        while bits < 0xff80_0000 {
+            xs.push(f32::from_bits(bits));
+            bits += 4099;
+        }
+        for len in [xs.len(), 7, 8, 9, 0] {
+            let mut got = xs[..len].to_vec();
+            // SAFETY: AVX2 checked above.
+            unsafe { super::elu_inplace(&mut got) };
+            for (x, g) in xs.iter().zip(&got) {
+                let want = crate::activation::elu(*x);
+                assert_eq!(
+                    g.to_bits(),
+                    want.to_bits(),
+                    "elu({x:e}, {:#x})",
+                    x.to_bits()
+                );
+            }
+        }
+    }
+
+    /// `quantize` gives `quant::quantize`'s bytes and scale: random vectors of every
+    /// length class (under, at and over 32), values at the rounding ties, NaN and
+    /// infinities among them, a maximum so small that `127 / max` overflows, all zeros,
+    /// and an output shorter than the input.
+    #[test]
+    fn quantize_equals_reference() {
+        if !std::is_x86_feature_detected!("avx2") {
+            return;
+        }
+        let mut s = 77u32;
+        let mut r = || {
+            s = s.wrapping_mul(1_664_525).wrapping_add(1_013_904_223);
+            (s >> 8) as f32 / (1u32 << 24) as f32 * 2.0 - 1.0
+        };
+        let mut cases: Vec<Vec<f32>> = Vec::new();
+        for n in [0usize, 1, 5, 31, 32, 33, 64, 100, 365, 5888, 11_520] {
+            cases.push((0..n).map(|_| r() * 3.0).collect());
+        }
+        // Exact ties: max 127, so inv is 1 and x + 0.5 lands on .5 boundaries.
+        cases.push(
+            (0..200)
+                .map(|i| i as f32 * 0.5 - 50.0)
+                .chain([127.0])
+                .collect(),
+        );
+        // Just below and above the ties, and values rounding up into the next integer.
+        cases.push(
+            (0..300)
+                .map(|i| {
+                    let v = (i as f32 - 150.0) * 0.5;
+                    [v.next_down(), v, v.next_up()][i % 3]
+                })
+                .chain([-127.0, 0.49999997, -0.49999997])
+                .collect(),
+        );
+        let mut specials: Vec<f32> = (0..70).map(|_| r()).collect();
+        for (i, v) in [f32::NAN, f32::INFINITY, f32::NEG_INFINITY, -0.0, -f32::NAN]
+            .into_iter()
+            .enumerate()
+        {
+            specials[7 + 13 * i] = v;
+        }
+        cases.push(specials.clone());
+        // NaN only where the maximum is finite.
+        specials.retain(|v| !v.is_infinite());
+        cases.push(specials);
+        // A subnormal maximum: 127 / max is infinite, products are NaN or infinite.
+        cases.push(
+            (0..40)
+                .map(|i| f32::from_bits(i % 3) * if i % 2 == 0 { 1.0 } else { -1.0 })
+                .collect(),
+        );
+        cases.push(vec![0.0; 45]);
+        cases.push(vec![-0.0; 33]);
+        for x in &cases {
+            for qlen in [x.len(), x.len().saturating_sub(3), x.len() / 2] {
+                let mut want = vec![99i8; qlen];
+                let mut got = vec![99i8; qlen];
+                let sw = crate::quant::quantize(x, &mut want);
+                // SAFETY: AVX2 checked above.
+                let sg = unsafe { super::quantize(x, &mut got) };
+                assert_eq!(sg.to_bits(), sw.to_bits(), "scale, {} values", x.len());
+                assert_eq!(got, want, "{} values, {qlen} out", x.len());
+            }
+        }
+    }
+
+    /// `conv_i4` gives `matvec_i4`'s bits at every position: the paper's three convs with
+    /// groups of 32 (f32 scales) and 64 (f16), rows in whole tiles and with four and
+    /// three left over, windows that do not fill a group; and it refuses what it cannot
+    /// run (nothing written).
+    #[test]
+    fn conv_i4_equals_matvec_per_position() {
+        use crate::scales::Scales;
+        if !crate::Kernels::Avx2.supported() {
+            return;
+        }
+        let mut s = 43u32;
+        let mut r = || {
+            s = s.wrapping_mul(1_664_525).wrapping_add(1_013_904_223);
+            s >> 8
+        };
+        for (rows, c_in, k, stride, len_out) in [
+            (32usize, 1usize, 5usize, 2usize, 180usize),
+            (64, 32, 5, 2, 90),
+            (128, 64, 3, 1, 90),
+            (20, 3, 3, 1, 11),
+            (11, 6, 5, 2, 4),
+            (8, 48, 3, 2, 7),
+        ] {
+            let win = k * c_in;
+            let step = stride * c_in;
+            for group in [32usize, 64] {
+                let groups = win.div_ceil(group);
+                let q: Vec<u8> = (0..rows * groups * group / 2).map(|_| r() as u8).collect();
+                let s32: Vec<f32> = (0..rows * groups)
+                    .map(|_| (r() % 1000) as f32 * 1e-5 + 1e-4)
+                    .collect();
+                let s16: Vec<u16> = s32.iter().map(|&v| crate::half::f32_to_f16(v)).collect();
+                let x: Vec<i8> = (0..(len_out - 1) * step + win)
+                    .map(|_| (r() % 255) as i32 as i8)
+                    .collect();
+                let sc = if group == 32 {
+                    Scales::F32(&s32)
+                } else {
+                    Scales::F16(&s16)
+                };
+                let mut want = vec![0.0f32; len_out * rows];
+                for (j, y) in want.chunks_exact_mut(rows).enumerate() {
+                    // SAFETY: AVX2 checked above.
+                    assert!(unsafe {
+                        super::matvec_i4(&q, sc, group, &x[j * step..j * step + win], y)
+                    });
+                }
+                let mut got = vec![f32::NAN; len_out * rows];
+                // SAFETY: as above.
+                assert!(unsafe { super::conv_i4(&q, sc, group, &x, win, step, len_out, &mut got) });
+                let same = got
+                    .iter()
+                    .zip(&want)
+                    .all(|(g, w)| g.to_bits() == w.to_bits());
+                assert!(
+                    same,
+                    "rows {rows} c_in {c_in} k {k} stride {stride} group {group}"
+                );
+                let mut none = vec![0.0f32; len_out * rows];
+                // SAFETY: as above. Input one short; weights one short; an odd group.
+                unsafe {
+                    let cut = &x[..x.len() - 1];
+                    assert!(!super::conv_i4(
+                        &q, sc, group, cut, win, step, len_out, &mut none
+                    ));
+                    let qc = &q[..q.len() - 1];
+                    assert!(!super::conv_i4(
+                        qc, sc, group, &x, win, step, len_out, &mut none
+                    ));
+                    assert!(!super::conv_i4(
+                        &q, sc, 48, &x, win, step, len_out, &mut none
+                    ));
+                }
+                assert!(none.iter().all(|&v| v == 0.0));
+            }
+        }
+    }
+
+    /// The narrow conv kernels give `matvec_i8` / `matvec_i4`'s bits at every position
+    /// (`conv0`'s shape, windows of 1 to 16 columns, strides 1 to 3, weights and inputs
+    /// over their whole ranges including -128, f32 and f16 scales, groups of 32 and 64),
+    /// and refuse what they cannot run, writing nothing.
+    #[test]
+    fn narrow_convs_equal_matvec_per_position() {
+        use crate::scales::Scales;
+        if !crate::Kernels::Avx2.supported() {
+            return;
+        }
+        let mut s = 47u32;
+        let mut r = || {
+            s = s.wrapping_mul(1_664_525).wrapping_add(1_013_904_223);
+            s >> 8
+        };
+        for (rows, c_in, k, stride, len_out) in [
+            (32usize, 1usize, 5usize, 2usize, 180usize),
+            (8, 3, 5, 2, 30),
+            (16, 1, 1, 1, 9),
+            (24, 2, 8, 3, 13),
+            (8, 16, 1, 1, 5),
+            (256, 1, 8, 1, 3),
+        ] {
+            let win = k * c_in;
+            let step = stride * c_in;
+            let x: Vec<i8> = (0..(len_out - 1) * step + win)
+                .map(|_| (r() % 256) as u8 as i8)
+                .collect();
+            let w: Vec<i8> = (0..rows * win).map(|_| (r() % 256) as u8 as i8).collect();
+            let mut want = vec![0.0f32; len_out * rows];
+            for (j, y) in want.chunks_exact_mut(rows).enumerate() {
+                // SAFETY: AVX2 checked above.
+                assert!(unsafe { super::matvec_i8(&w, &x[j * step..j * step + win], y) });
+            }
+            let mut got = vec![f32::NAN; len_out * rows];
+            // SAFETY: as above.
+            assert!(unsafe { super::conv_i8_narrow(&w, &x, win, step, len_out, &mut got) });
+            assert_eq!(got, want, "int8 rows {rows} win {win} step {step}");
+            for group in [32usize, 64] {
+                let q: Vec<u8> = (0..rows * group / 2).map(|_| r() as u8).collect();
+                let s32: Vec<f32> = (0..rows)
+                    .map(|_| (r() % 1000) as f32 * 1e-5 + 1e-4)
+                    .collect();
+                let s16: Vec<u16> = s32.iter().map(|&v| crate::half::f32_to_f16(v)).collect();
+                for sc in [Scales::F32(&s32), Scales::F16(&s16)] {
+                    let mut want = vec![0.0f32; len_out * rows];
+                    for (j, y) in want.chunks_exact_mut(rows).enumerate() {
+                        let xw = &x[j * step..j * step + win];
+                        // SAFETY: AVX2 checked above.
+                        assert!(unsafe { super::matvec_i4(&q, sc, group, xw, y) });
+                    }
+                    let mut got = vec![f32::NAN; len_out * rows];
+                    // SAFETY: as above.
+                    let ok = unsafe {
+                        super::conv_i4_narrow(&q, sc, group, &x, win, step, len_out, &mut got)
+                    };
+                    assert!(ok);
+                    let same = got
+                        .iter()
+                        .zip(&want)
+                        .all(|(g, w)| g.to_bits() == w.to_bits());
+                    assert!(same, "int4 rows {rows} win {win} group {group}");
+                }
+            }
+        }
+        // Refused: a window of 17, rows not a multiple of 8, input or weights short.
+        let x = vec![1i8; 64];
+        let w = vec![1i8; 8 * 17];
+        let mut none = vec![0.0f32; 8 * 4];
+        // SAFETY: AVX2 checked above.
+        unsafe {
+            assert!(!super::conv_i8_narrow(&w, &x, 17, 1, 4, &mut none));
+            assert!(!super::conv_i8_narrow(&w, &x, 5, 1, 8, &mut none));
+            assert!(!super::conv_i8_narrow(&w, &x[..6], 5, 1, 4, &mut none));
+            assert!(!super::conv_i8_narrow(&w[..39], &x, 5, 1, 4, &mut none));
+            let q = vec![0u8; 8 * 16];
+            let sc = vec![1.0f32; 8];
+            let sc = Scales::F32(&sc);
+            assert!(!super::conv_i4_narrow(
+                &q[..127],
+                sc,
+                32,
+                &x,
+                5,
+                1,
+                4,
+                &mut none
+            ));
+            assert!(!super::conv_i4_narrow(
+                &q,
+                sc,
+                32,
+                &x[..6],
+                5,
+                1,
+                4,
+                &mut none
+            ));
+        }
+        assert!(none.iter().all(|&v| v == 0.0));
     }
 
     /// Times the int8, int4 and int4g64 kernels alone on the paper network's layer shapes

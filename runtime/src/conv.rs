@@ -55,6 +55,20 @@ impl Conv<'_> {
                 return self.len_out * c_out * win;
             }
         }
+        #[cfg(all(feature = "std", target_arch = "x86_64"))]
+        if let (Weights::Int8 { q, scales }, Kernels::Avx2 | Kernels::Avx512Vnni) =
+            (self.lin.w, qs.k.get())
+        {
+            if let Some(done) = self.forward_i8_narrow_avx2(q, scales, padded, out, qs) {
+                return done;
+            }
+        }
+        #[cfg(all(feature = "std", target_arch = "x86_64"))]
+        if let (Weights::Int4 { q, scales, group }, Kernels::Avx2) = (self.lin.w, qs.k.get()) {
+            if let Some(done) = self.forward_i4_avx2(q, scales, group, padded, out, qs) {
+                return done;
+            }
+        }
         let outs = out.chunks_exact_mut(c_out.max(1)).take(self.len_out);
         match self.lin.w {
             Weights::F32(w) => {
@@ -102,6 +116,89 @@ impl Conv<'_> {
     }
 }
 
+#[cfg(all(feature = "std", target_arch = "x86_64"))]
+impl Conv<'_> {
+    /// int4 weights on AVX2: the input quantised once, then every position through
+    /// `avx2::conv_i4` (the scales transposed once for the layer, not per position) and
+    /// the same `y * sx + b` as `Linear::forward_q`; `None` (nothing done) where that
+    /// kernel does not take the layer.
+    fn forward_i4_avx2(
+        &self,
+        q: &[u8],
+        scales: crate::scales::Scales<'_>,
+        group: usize,
+        padded: &[f32],
+        out: &mut [f32],
+        qs: &mut QScratch<'_>,
+    ) -> Option<usize> {
+        let win = self.kernel * self.c_in;
+        let step = self.stride * self.c_in;
+        let c_out = self.lin.rows;
+        if self.lin.cols != win || self.lin.b.len() != c_out || c_out == 0 {
+            return None;
+        }
+        let n = self.len_out.checked_mul(c_out)?;
+        let y = out.get_mut(..n)?;
+        let (xq, _, sx) = qs.load_unpacked(padded);
+        let len_out = self.len_out;
+        // SAFETY: `Kernels::Avx2` is only chosen when the CPU has AVX2 and FMA (`Choice`
+        // holds supported kernels only).
+        let ran = unsafe {
+            (win <= crate::avx2::NARROW_WIN
+                && crate::avx2::conv_i4_narrow(q, scales, group, xq, win, step, len_out, y))
+                || crate::avx2::conv_i4(q, scales, group, xq, win, step, len_out, y)
+        };
+        if !ran {
+            return None;
+        }
+        for yj in y.chunks_exact_mut(c_out) {
+            for (yo, &b) in yj.iter_mut().zip(self.lin.b) {
+                *yo = *yo * sx + b;
+            }
+        }
+        Some(n * win)
+    }
+
+    /// int8 weights with narrow windows (`conv0`'s 5 columns) on AVX2: the input quantised
+    /// once, every position through `avx2::conv_i8_narrow`, then the same
+    /// `dot * (s * sx) + b` as `Linear::forward_q`; `None` (nothing done) where that kernel
+    /// does not take the layer.
+    fn forward_i8_narrow_avx2(
+        &self,
+        q: &[i8],
+        scales: &[f32],
+        padded: &[f32],
+        out: &mut [f32],
+        qs: &mut QScratch<'_>,
+    ) -> Option<usize> {
+        let win = self.kernel * self.c_in;
+        let step = self.stride * self.c_in;
+        let c_out = self.lin.rows;
+        if win > crate::avx2::NARROW_WIN
+            || self.lin.cols != win
+            || self.lin.b.len() != c_out
+            || scales.len() != c_out
+            || c_out == 0
+        {
+            return None;
+        }
+        let n = self.len_out.checked_mul(c_out)?;
+        let y = out.get_mut(..n)?;
+        let (xq, _, sx) = qs.load_unpacked(padded);
+        // SAFETY: `Kernels::Avx2` and `Kernels::Avx512Vnni` are only chosen when the CPU
+        // has AVX2 (`Choice` holds supported kernels only).
+        if !unsafe { crate::avx2::conv_i8_narrow(q, xq, win, step, self.len_out, y) } {
+            return None;
+        }
+        for yj in y.chunks_exact_mut(c_out) {
+            for ((yo, &s), &b) in yj.iter_mut().zip(scales).zip(self.lin.b) {
+                *yo = *yo * (s * sx) + b;
+            }
+        }
+        Some(n * win)
+    }
+}
+
 /// Fills the circular pads of a channels-last buffer holding `len` positions of `c`
 /// channels in its middle (`pad` positions of room on each side).
 pub(crate) fn wrap_pad(buf: &mut [f32], len: usize, c: usize, pad: usize) {
@@ -132,8 +229,10 @@ mod tests {
             s = s.wrapping_mul(1_664_525).wrapping_add(1_013_904_223);
             (s >> 8) as f32 / (1u32 << 24) as f32 * 2.0 - 1.0
         };
-        for (c_in, k, stride) in [(32usize, 5usize, 2usize), (64, 3, 1), (1, 5, 2), (6, 3, 1)] {
-            let (c_out, len_in) = (8usize, 40usize);
+        let shapes = [(32usize, 5usize, 2usize), (64, 3, 1), (1, 5, 2), (6, 3, 1)];
+        // Rows in whole tiles of eight, and with some left over (the AVX2 conv kernels).
+        for ((c_in, k, stride), c_out) in shapes.into_iter().flat_map(|s| [(s, 8), (s, 20)]) {
+            let len_in = 40usize;
             let len_out = len_in.div_ceil(stride);
             let cols = k * c_in;
             let q: Vec<i8> = (0..c_out * cols).map(|_| (r() * 127.0) as i8).collect();

@@ -9,19 +9,45 @@
 /// non-finite maximum yields scale 0 and all-zero `q` (the layer then outputs its bias).
 pub fn quantize(x: &[f32], q: &mut [i8]) -> f32 {
     let amax = x.iter().fold(0.0f32, |m, v| m.max(v.abs()));
-    let (scale, inv) = if amax > 0.0 && amax.is_finite() {
+    let (scale, inv) = scale_of(amax);
+    for (qi, &xi) in q.iter_mut().zip(x) {
+        *qi = round_q(xi * inv);
+    }
+    scale
+}
+
+/// [`quantize`] through the SIMD copy of `k` where there is one (AVX2 on x86-64 hosts,
+/// bit-identical: test `avx2::tests::quantize_equals_reference`), else [`quantize`].
+#[inline]
+pub(crate) fn quantize_with(x: &[f32], q: &mut [i8], k: Choice) -> f32 {
+    #[cfg(all(feature = "std", target_arch = "x86_64"))]
+    if let crate::kernels::Kernels::Avx2 | crate::kernels::Kernels::Avx512Vnni = k.get() {
+        // SAFETY: these kernels are only chosen when the CPU has AVX2 (`Choice` holds
+        // supported kernels only).
+        return unsafe { crate::avx2::quantize(x, q) };
+    }
+    let _ = k;
+    quantize(x, q)
+}
+
+/// `(scale, 1 / scale)` for the largest magnitude `amax`: `(amax / 127, 127 / amax)`, or
+/// `(0, 0)` when `amax` is zero or not finite.
+#[inline(always)]
+pub(crate) fn scale_of(amax: f32) -> (f32, f32) {
+    if amax > 0.0 && amax.is_finite() {
         (amax / 127.0, 127.0 / amax)
     } else {
         (0.0, 0.0)
-    };
-    for (qi, &xi) in q.iter_mut().zip(x) {
-        let v = xi * inv;
-        // Round half away from zero; `as` saturates and maps NaN to 0. Through i32 and an
-        // integer clamp this is exactly `as i8`, in fewer instructions on the Cortex-M
-        // (`VCVT` saturates to i32 and maps NaN to 0 by itself, the clamp is one `SSAT`).
-        *qi = ((v + 0.5f32.copysign(v)) as i32).clamp(-128, 127) as i8;
     }
-    scale
+}
+
+/// One scaled value `v = x / scale` to int8.
+#[inline(always)]
+pub(crate) fn round_q(v: f32) -> i8 {
+    // Round half away from zero; `as` saturates and maps NaN to 0. Through i32 and an
+    // integer clamp this is exactly `as i8`, in fewer instructions on the Cortex-M
+    // (`VCVT` saturates to i32 and maps NaN to 0 by itself, the clamp is one `SSAT`).
+    ((v + 0.5f32.copysign(v)) as i32).clamp(-128, 127) as i8
 }
 
 use crate::kernels::Choice;
@@ -55,7 +81,7 @@ impl QScratch<'_> {
     pub fn load(&mut self, x: &[f32], packing: Packing) -> (&[i8], &[u32], f32) {
         let n = x.len().min(self.q.len());
         let (q, _) = self.q.split_at_mut(n);
-        let sx = quantize(x, q);
+        let sx = quantize_with(x, q, self.k);
         // Unit tests pack on the host too so the DSP path is checked against the portable one.
         let words = match packing {
             _ if !cfg!(any(target_arch = "arm", test)) => 0,
@@ -79,7 +105,7 @@ impl QScratch<'_> {
     pub fn load_unpacked(&mut self, x: &[f32]) -> (&[i8], &mut [u32], f32) {
         let n = x.len().min(self.q.len());
         let (q, _) = self.q.split_at_mut(n);
-        let sx = quantize(x, q);
+        let sx = quantize_with(x, q, self.k);
         (q, &mut *self.p, sx)
     }
 }

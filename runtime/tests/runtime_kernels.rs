@@ -38,13 +38,18 @@ fn kernels_step_like_the_portable_loops() {
         Kernels::Neon,
         Kernels::NeonDot,
     ];
-    for precision in [
+    // PAPER, and TINY, whose convs have 4 and 8 rows (the AVX2 conv kernels' tiles of
+    // eight rows whole, or not at all: the per-position fallback).
+    let cases = [
         Precision::Int8,
         Precision::Int4,
         Precision::Int4G64,
         Precision::F32,
-    ] {
-        let mut w = ModelWriter::random(Arch::PAPER, Heads::NONE, 3).expect("writer");
+    ]
+    .into_iter()
+    .flat_map(|p| [(Arch::PAPER, p), (Arch::TINY, p)]);
+    for (arch, precision) in cases {
+        let mut w = ModelWriter::random(arch, Heads::NONE, 3).expect("writer");
         w.set_precision(precision);
         let bytes = w.to_aligned().expect("bytes");
         let model = Model::from_bytes(&bytes).expect("model");
