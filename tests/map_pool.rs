@@ -48,6 +48,15 @@ fn the_same_seed_and_index_give_the_same_cells_and_others_differ() {
 }
 
 #[test]
+fn a_box_that_fills_its_room_to_rounding_is_skipped_not_a_panic() {
+    // Map 112 of seed 0 draws a box whose size check passes in exact arithmetic while the
+    // placement range left over is empty by one rounding step.
+    let m = floorplan::generate(0, 112);
+    assert_eq!(m.name(), "gen-0112");
+    assert!(!robot_regions(&m, 0.2).is_empty());
+}
+
+#[test]
 fn fifty_generated_maps_are_connected_have_doors_in_range_and_run() {
     let cfg = FloorplanConfig::default();
     let mut kinds = std::collections::HashSet::new();

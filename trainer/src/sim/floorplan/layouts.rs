@@ -438,10 +438,16 @@ pub(super) fn furnish(plan: &mut Plan, cfg: &FloorplanConfig, rng: &mut ChaCha8R
                         _ => (room.x1 - bw, rng.random_range(room.y0..=room.y1 - bh)),
                     }
                 } else {
-                    (
-                        rng.random_range(room.x0 + 0.7..=room.x1 - 0.7 - bw),
-                        rng.random_range(room.y0 + 0.7..=room.y1 - 0.7 - bh),
-                    )
+                    let (xs, ys) = (
+                        room.x0 + 0.7..=room.x1 - 0.7 - bw,
+                        room.y0 + 0.7..=room.y1 - 0.7 - bh,
+                    );
+                    // The size check above holds in exact arithmetic; rounding can still
+                    // leave an empty range when the box fills the room to the last bit.
+                    if xs.is_empty() || ys.is_empty() {
+                        continue;
+                    }
+                    (rng.random_range(xs), rng.random_range(ys))
                 };
                 let (x0, y0) = (snap(x0), snap(y0));
                 let r = Rect::new(x0, y0, x0 + bw, y0 + bh);
