@@ -243,7 +243,8 @@ pub struct AgentConfig {
     /// Stability switch `actor_out_scale`: the actor's output layer starts at this fraction
     /// of its He initialisation, so the first policy is not saturated (1: plain He).
     pub actor_out_scale: f64,
-    /// Evaluate the deterministic actor every this many environment steps (0: never).
+    /// Evaluate the deterministic actor every this many environment steps once the prefill
+    /// is over (0: never).
     pub eval_every: usize,
     /// Episodes per evaluation (on seeds never used for training).
     pub eval_episodes: usize,

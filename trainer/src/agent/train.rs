@@ -534,7 +534,9 @@ impl AgentTrainer {
                 write(serde_json::Value::Object(rec))?;
                 progress.terms = terms;
             }
-            if crossed(a.eval_every, prev, steps) {
+            // An evaluation before the first update would only measure the untrained actor
+            // (and could be kept as the best weights for colliding least).
+            if steps as usize >= t.prefill && crossed(a.eval_every, prev, steps) {
                 let ms = self.evaluate(&pool, env, a.eval_episodes)?;
                 let r: Vec<f64> = ms.iter().map(|m| m.ret).collect();
                 let c: Vec<f64> = ms.iter().map(|m| m.coverage).collect();
