@@ -203,11 +203,11 @@ fn tiny_suite_writes_every_table_resumes_and_refuses_to_mix() {
         .iter()
         .any(|r| r["name"] == "dreamer-h5-s0"));
 
-    // Robustness: (2 trained + 3 explorers) x 3 perturbations.
+    // Robustness: (2 trained + 3 explorers) x 4 perturbations.
     let rob = json(&out.join("robustness.json"));
     let rows = rob["rows"].as_array().unwrap();
     let md = md_rows(&out.join("robustness.md"));
-    assert_eq!(rows.len(), 15);
+    assert_eq!(rows.len(), 20);
     for (r, m) in rows.iter().zip(&md) {
         check_cell(&m[2], &r["clean"], 1);
         check_cell(&m[3], &r["perturbed"]["return"], 1);

@@ -213,8 +213,12 @@ impl From<EnvSpec> for EnvArgs {
     }
 }
 
+/// Share of pool episodes with moving obstacles unless `--dynamic-fraction` says otherwise.
+pub const DYNAMIC_FRACTION: f64 = 0.25;
+
 /// Training or evaluating on a pool of maps instead of one (`vxs train`, `vxs eval`).
-#[derive(Debug, Clone, Default, Args)]
+/// `Default` is what the command line gives without these flags (no pool).
+#[derive(Debug, Clone, Args)]
 pub struct PoolArgs {
     /// Use a pool holding N procedurally generated floor plans (built in memory; `vxs
     /// make-maps --generated N --seed S` writes the same maps). Each episode draws its map
@@ -230,12 +234,24 @@ pub struct PoolArgs {
     pub maps: Vec<PathBuf>,
     /// Fraction of pool episodes (drawn from their seeds) with 6 moving obstacles, as on
     /// dynamic; the others have --obstacles (default 0).
-    #[arg(long, value_name = "F", default_value_t = 0.25)]
+    #[arg(long, value_name = "F", default_value_t = DYNAMIC_FRACTION)]
     pub dynamic_fraction: f64,
     /// Keep maps with the same cells as a built-in map (simple, complex, maze, dynamic) in
     /// the pool; by default they are dropped with a warning so those maps stay unseen.
     #[arg(long)]
     pub include_builtin: bool,
+}
+
+impl Default for PoolArgs {
+    fn default() -> Self {
+        Self {
+            generated: None,
+            map_seed: 0,
+            maps: vec![],
+            dynamic_fraction: DYNAMIC_FRACTION,
+            include_builtin: false,
+        }
+    }
 }
 
 impl PoolArgs {

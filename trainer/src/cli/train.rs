@@ -14,6 +14,7 @@ use crate::agent::train::eval_seed;
 use crate::agent::AgentTrainer;
 use crate::config::Config;
 use crate::episode::run_episode;
+use crate::experiment::{Ablation, Learner};
 use crate::sim::{Env, EnvConfig, MapPool, PoolSpec};
 use crate::trained::policy_from_spec;
 
@@ -22,8 +23,8 @@ use crate::trained::policy_from_spec;
 pub struct TrainArgs {
     /// Which agent: dreamer (DREAMer-VXS, the default), sac or td3 (off-policy baselines,
     /// docs/baselines.md; the ablation flags apply to dreamer only).
-    #[arg(long, default_value = "dreamer")]
-    pub agent: String,
+    #[arg(long, value_enum, default_value_t = Learner::Dreamer)]
+    pub agent: Learner,
     /// The world and its perturbations.
     #[command(flatten)]
     pub env: EnvArgs,
@@ -50,21 +51,9 @@ pub struct TrainArgs {
     /// Continue the run saved in --out exactly where it stopped.
     #[arg(long)]
     pub resume: bool,
-    /// Ablation: no curiosity (alpha = 0).
-    #[arg(long)]
-    pub no_curiosity: bool,
-    /// Ablation: deterministic model (no z).
-    #[arg(long)]
-    pub deterministic: bool,
-    /// Ablation: no recurrent state (no h).
-    #[arg(long)]
-    pub no_recurrent: bool,
-    /// Ablation: KL weight beta (paper 1.5; the ablation uses 1).
-    #[arg(long)]
-    pub beta: Option<f64>,
-    /// Ablation: imagination horizon H (paper 15; the ablation uses 5).
-    #[arg(long)]
-    pub horizon: Option<usize>,
+    /// The ablation switches (DREAMer-VXS only).
+    #[command(flatten)]
+    pub ablation: Ablation,
     /// Replay capacity in transitions (default: the config's `replay.capacity`). With
     /// `--resume` it replaces the checkpoint's: a larger buffer keeps every stored episode, a
     /// smaller one evicts the oldest. DREAMer-VXS only (SAC/TD3: `off_policy` in --config).
@@ -80,11 +69,10 @@ fn other(e: impl std::fmt::Display) -> CliError {
 /// applied, `--steps` included), for either agent kind; `--resume` is ignored. The
 /// experiment runner compares it with a run directory's saved config before adopting it.
 pub fn fresh_config(a: &TrainArgs) -> Result<Config, CliError> {
-    match a.agent.as_str() {
-        "dreamer" => resolve(a),
-        name => {
+    match a.agent.algo() {
+        None => resolve(a),
+        Some(algo) => {
             check_baseline_flags(a)?;
-            let algo = parse_algo(name)?;
             let mut cfg = super::baseline::run_config(algo, &a.preset, a.config.as_deref(), a.seed)
                 .map_err(other)?;
             if let Some(s) = a.steps {
@@ -95,21 +83,8 @@ pub fn fresh_config(a: &TrainArgs) -> Result<Config, CliError> {
     }
 }
 
-fn parse_algo(name: &str) -> Result<crate::baselines::Algo, CliError> {
-    name.parse().map_err(|_| {
-        other(format!(
-            "unknown --agent `{name}` (expected dreamer, sac or td3)"
-        ))
-    })
-}
-
 fn check_baseline_flags(a: &TrainArgs) -> Result<(), CliError> {
-    let ablation = a.no_curiosity
-        || a.deterministic
-        || a.no_recurrent
-        || a.beta.is_some()
-        || a.horizon.is_some();
-    if ablation {
+    if a.ablation.any() {
         return Err(other(
             "the ablation flags apply to --agent dreamer only".to_string(),
         ));
@@ -130,15 +105,16 @@ fn resolve(a: &TrainArgs) -> Result<Config, CliError> {
     if let Some(s) = a.steps {
         cfg.train.total_steps = s;
     }
-    if a.no_curiosity {
+    let ab = &a.ablation;
+    if ab.no_curiosity {
         cfg.world_model.curiosity_alpha = 0.0;
     }
-    cfg.world_model.deterministic |= a.deterministic;
-    cfg.world_model.no_recurrent |= a.no_recurrent;
-    if let Some(b) = a.beta {
+    cfg.world_model.deterministic |= ab.deterministic;
+    cfg.world_model.no_recurrent |= ab.no_recurrent;
+    if let Some(b) = ab.beta {
         cfg.world_model.beta = b;
     }
-    if let Some(h) = a.horizon {
+    if let Some(h) = ab.horizon {
         cfg.agent.horizon = h;
     }
     if let Some(c) = a.replay_capacity {
@@ -294,10 +270,9 @@ pub fn run_maps(a: &TrainArgs) -> Result<(MapPool, EnvConfig), CliError> {
 
 /// Runs `vxs train`.
 pub fn run(a: &TrainArgs) -> Result<(), CliError> {
-    match a.agent.as_str() {
-        "dreamer" => {}
-        name => {
-            let algo = parse_algo(name)?;
+    match a.agent.algo() {
+        None => {}
+        Some(algo) => {
             check_baseline_flags(a)?;
             let (pool, env_cfg) = run_maps(a)?;
             return super::baseline::train(

@@ -75,70 +75,174 @@ impl Suite {
     }
 }
 
-/// A trained agent of the runner: its run-directory name and the `vxs train` flags that make
-/// it.
+/// The map the runner's suites train on (the paper's setup).
+pub const TRAIN_ENV: crate::sim::BuiltinEnv = crate::sim::BuiltinEnv::Complex;
+
+/// What `vxs train --agent` trains.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+pub enum Learner {
+    /// DREAMer-VXS (docs/agent.md).
+    Dreamer,
+    /// Soft actor-critic (docs/baselines.md).
+    Sac,
+    /// Twin delayed DDPG (docs/baselines.md).
+    Td3,
+}
+
+impl Learner {
+    /// The `--agent` spelling.
+    pub fn name(self) -> &'static str {
+        match self {
+            Learner::Dreamer => "dreamer",
+            Learner::Sac => "sac",
+            Learner::Td3 => "td3",
+        }
+    }
+
+    /// The off-policy algorithm, `None` for DREAMer-VXS.
+    pub fn algo(self) -> Option<crate::config::Algo> {
+        match self {
+            Learner::Dreamer => None,
+            Learner::Sac => Some(crate::config::Algo::Sac),
+            Learner::Td3 => Some(crate::config::Algo::Td3),
+        }
+    }
+}
+
+/// The ablation switches of a DREAMer-VXS run (`vxs train` flags; docs/agent.md,
+/// "Ablations"); [`Ablation::NONE`] is the full model.
+#[derive(Clone, Copy, Debug, Default, PartialEq, clap::Args)]
+pub struct Ablation {
+    /// Ablation: deterministic model (no z).
+    #[arg(long)]
+    pub deterministic: bool,
+    /// Ablation: no curiosity (alpha = 0).
+    #[arg(long)]
+    pub no_curiosity: bool,
+    /// Ablation: no recurrent state (no h).
+    #[arg(long)]
+    pub no_recurrent: bool,
+    /// Ablation: KL weight beta (paper 1.5; the ablation uses 1).
+    #[arg(long)]
+    pub beta: Option<f64>,
+    /// Ablation: imagination horizon H (paper 15; the ablation uses 5).
+    #[arg(long)]
+    pub horizon: Option<usize>,
+}
+
+impl Ablation {
+    /// The full model.
+    pub const NONE: Ablation = Ablation {
+        deterministic: false,
+        no_curiosity: false,
+        no_recurrent: false,
+        beta: None,
+        horizon: None,
+    };
+
+    /// Whether any switch is on.
+    pub fn any(&self) -> bool {
+        *self != Ablation::NONE
+    }
+
+    /// The `vxs train` flags that ask for it, empty for [`Ablation::NONE`].
+    pub fn flags(&self) -> Vec<String> {
+        let mut v: Vec<String> = [
+            (self.deterministic, "--deterministic"),
+            (self.no_curiosity, "--no-curiosity"),
+            (self.no_recurrent, "--no-recurrent"),
+        ]
+        .iter()
+        .filter(|(on, _)| *on)
+        .map(|(_, f)| f.to_string())
+        .collect();
+        if let Some(b) = self.beta {
+            v.extend(["--beta".into(), b.to_string()]);
+        }
+        if let Some(h) = self.horizon {
+            v.extend(["--horizon".into(), h.to_string()]);
+        }
+        v
+    }
+}
+
+/// A trained agent of the runner: its run-directory name, what it trains and its ablation.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct AgentSpec {
     /// Name in `DIR/runs/<name>-s<seed>/` and in `--agents`.
     pub name: &'static str,
-    /// `vxs train --agent` value: dreamer, sac or td3.
-    pub base: &'static str,
+    /// What it trains.
+    pub base: Learner,
     /// Label in the tables.
     pub label: &'static str,
-    /// The ablation flags (`vxs train` spelling), empty for none.
-    pub flags: &'static [&'static str],
+    /// The ablation (DREAMer-VXS only).
+    pub ablation: Ablation,
+}
+
+const fn spec(
+    name: &'static str,
+    base: Learner,
+    label: &'static str,
+    ablation: Ablation,
+) -> AgentSpec {
+    AgentSpec {
+        name,
+        base,
+        label,
+        ablation,
+    }
 }
 
 /// Every trained agent the runner knows.
 pub const AGENTS: [AgentSpec; 8] = [
-    AgentSpec {
-        name: "td3",
-        base: "td3",
-        label: "TD3",
-        flags: &[],
-    },
-    AgentSpec {
-        name: "sac",
-        base: "sac",
-        label: "SAC",
-        flags: &[],
-    },
-    AgentSpec {
-        name: "dreamer",
-        base: "dreamer",
-        label: "DREAMer-VXS",
-        flags: &[],
-    },
-    AgentSpec {
-        name: "dreamer-deterministic",
-        base: "dreamer",
-        label: "Deterministic model",
-        flags: &["--deterministic"],
-    },
-    AgentSpec {
-        name: "dreamer-no-curiosity",
-        base: "dreamer",
-        label: "No curiosity",
-        flags: &["--no-curiosity"],
-    },
-    AgentSpec {
-        name: "dreamer-beta1",
-        base: "dreamer",
-        label: "Fixed beta = 1",
-        flags: &["--beta", "1"],
-    },
-    AgentSpec {
-        name: "dreamer-h5",
-        base: "dreamer",
-        label: "Shorter horizon (H = 5)",
-        flags: &["--horizon", "5"],
-    },
-    AgentSpec {
-        name: "dreamer-no-recurrent",
-        base: "dreamer",
-        label: "No recurrent state",
-        flags: &["--no-recurrent"],
-    },
+    spec("td3", Learner::Td3, "TD3", Ablation::NONE),
+    spec("sac", Learner::Sac, "SAC", Ablation::NONE),
+    spec("dreamer", Learner::Dreamer, "DREAMer-VXS", Ablation::NONE),
+    spec(
+        "dreamer-deterministic",
+        Learner::Dreamer,
+        "Deterministic model",
+        Ablation {
+            deterministic: true,
+            ..Ablation::NONE
+        },
+    ),
+    spec(
+        "dreamer-no-curiosity",
+        Learner::Dreamer,
+        "No curiosity",
+        Ablation {
+            no_curiosity: true,
+            ..Ablation::NONE
+        },
+    ),
+    spec(
+        "dreamer-beta1",
+        Learner::Dreamer,
+        "Fixed beta = 1",
+        Ablation {
+            beta: Some(1.0),
+            ..Ablation::NONE
+        },
+    ),
+    spec(
+        "dreamer-h5",
+        Learner::Dreamer,
+        "Shorter horizon (H = 5)",
+        Ablation {
+            horizon: Some(5),
+            ..Ablation::NONE
+        },
+    ),
+    spec(
+        "dreamer-no-recurrent",
+        Learner::Dreamer,
+        "No recurrent state",
+        Ablation {
+            no_recurrent: true,
+            ..Ablation::NONE
+        },
+    ),
 ];
 
 /// The trained agents of Table II (paper order).
@@ -183,16 +287,20 @@ pub struct Perturbation {
     pub actuator_noise: f64,
     /// `--occlusion` (fraction of beams).
     pub occlusion: f64,
+    /// `--odom-drift` (relative error of the odometry's distance and turn; only agents that
+    /// read the pose, the map models and the map follower, see it).
+    pub odom_drift: f64,
 }
 
-/// Sensor noise 0.1 m, actuator noise 0.1, 20% of the beams occluded.
-pub const PERTURBATIONS: [Perturbation; 3] = [
+/// Sensor noise 0.1 m, actuator noise 0.1, 20% of the beams occluded, 3 % odometry drift.
+pub const PERTURBATIONS: [Perturbation; 4] = [
     Perturbation {
         name: "sensor-noise",
         label: "sensor noise 0.1 m",
         sensor_noise: 0.1,
         actuator_noise: 0.0,
         occlusion: 0.0,
+        odom_drift: 0.0,
     },
     Perturbation {
         name: "actuator-noise",
@@ -200,6 +308,7 @@ pub const PERTURBATIONS: [Perturbation; 3] = [
         sensor_noise: 0.0,
         actuator_noise: 0.1,
         occlusion: 0.0,
+        odom_drift: 0.0,
     },
     Perturbation {
         name: "occlusion",
@@ -207,6 +316,15 @@ pub const PERTURBATIONS: [Perturbation; 3] = [
         sensor_noise: 0.0,
         actuator_noise: 0.0,
         occlusion: 0.2,
+        odom_drift: 0.0,
+    },
+    Perturbation {
+        name: "odom-drift",
+        label: "odometry drift 3 %",
+        sensor_noise: 0.0,
+        actuator_noise: 0.0,
+        occlusion: 0.0,
+        odom_drift: 0.03,
     },
 ];
 
@@ -444,6 +562,9 @@ pub(super) mod tests {
         for n in MAIN_AGENTS.iter().chain(ABLATION_AGENTS.iter()) {
             assert!(agent(n).is_some(), "{n}");
         }
-        assert_eq!(agent("dreamer-beta1").unwrap().flags, &["--beta", "1"]);
+        assert_eq!(
+            agent("dreamer-beta1").unwrap().ablation.flags(),
+            ["--beta", "1"]
+        );
     }
 }

@@ -6,7 +6,7 @@ use std::path::PathBuf;
 use super::runner::Runner;
 use super::{err, io};
 use crate::cli::CliError;
-use crate::experiment::{self as ex, AgentSpec, Curve, Suite};
+use crate::experiment::{self as ex, AgentSpec, Curve, Learner, Suite};
 use crate::sim::BuiltinEnv;
 
 impl Runner<'_> {
@@ -18,9 +18,9 @@ impl Runner<'_> {
         spec: &'static AgentSpec,
         seed: u64,
     ) -> Result<(f64, Vec<u64>), CliError> {
-        let targs = self.train_request(spec, seed).args(false)?;
+        let targs = self.train_request(spec, seed).args(false);
         let cfg = crate::cli::train::fresh_config(&targs)?;
-        let seeds = if spec.base == "dreamer" {
+        let seeds = if spec.base == Learner::Dreamer {
             crate::agent::train::eval_episode_seeds(cfg.seed, cfg.agent.eval_episodes)
         } else {
             crate::baselines::train::eval_episode_seeds(cfg.off_policy.eval_episodes)

@@ -58,7 +58,7 @@ impl Executor for Local {
         let runs = t.dir.parent().unwrap_or(Path::new(".")).to_path_buf();
         std::fs::create_dir_all(&runs).map_err(io(&runs))?;
         let _lock = Lock::take(runs.join(format!("{}.lock", t.name())))?;
-        let targs = t.args(resume)?;
+        let targs = t.args(resume);
         let mut argv = t.argv();
         if resume {
             argv.push("--resume".into());

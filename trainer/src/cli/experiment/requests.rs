@@ -3,24 +3,29 @@
 //! its scheduler job and of its files under `DIR/jobs/`) and its `vxs` command line, the
 //! reproducible command recorded beside the result and run by a cluster job.
 //!
-//! In-process, a request becomes `train::TrainArgs` / `eval::EvalArgs` through the same
-//! clap parser the command line uses, so the in-process run and the recorded command can
-//! never disagree.
+//! In-process, a request builds its `train::TrainArgs` / `eval::EvalArgs` directly; the
+//! command line is written from the same fields, and a test parses every request's command
+//! back and checks it gives the same arguments.
 
 use std::path::PathBuf;
 
-use clap::Parser;
-
 use super::{err, io, shell};
-use crate::cli::{CliError, Command};
+use crate::cli::eval::EvalArgs;
+use crate::cli::train::TrainArgs;
+use crate::cli::{CliError, EnvArgs, HygieneArgs, PoolArgs};
 use crate::experiment::{AgentSpec, Perturbation};
 use crate::sim::BuiltinEnv;
 
-/// One training run: agent `spec`, seed `seed`, to `budget` env steps on Complex.
+/// Episode length limit of the training runs (the `vxs train --max-steps` default).
+const TRAIN_MAX_STEPS: usize = 1000;
+
+/// One training run: agent `spec`, seed `seed`, to `budget` env steps on `env`.
 #[derive(Clone, Debug)]
 pub struct TrainRequest {
     /// The agent.
     pub spec: &'static AgentSpec,
+    /// The training map.
+    pub env: BuiltinEnv,
     /// Training seed.
     pub seed: u64,
     /// Env steps to train for.
@@ -46,30 +51,25 @@ impl TrainRequest {
 
     /// The `vxs train` arguments (without `--resume`).
     pub fn argv(&self) -> Vec<String> {
-        let mut v: Vec<String> = [
-            "train",
-            "--agent",
-            self.spec.base,
-            "--env",
-            "complex",
-            "--preset",
-            &self.preset,
-        ]
-        .iter()
-        .map(|s| s.to_string())
-        .collect();
-        v.extend([
+        let mut v: Vec<String> = vec![
+            "train".into(),
+            "--agent".into(),
+            self.spec.base.name().into(),
+            "--env".into(),
+            self.env.name().into(),
+            "--preset".into(),
+            self.preset.clone(),
             "--seed".into(),
             self.seed.to_string(),
             "--steps".into(),
             self.budget.to_string(),
             "--out".into(),
             self.dir.display().to_string(),
-        ]);
+        ];
         if let Some(c) = &self.config {
             v.extend(["--config".into(), c.display().to_string()]);
         }
-        v.extend(self.spec.flags.iter().map(|s| s.to_string()));
+        v.extend(self.spec.ablation.flags());
         v
     }
 
@@ -78,15 +78,20 @@ impl TrainRequest {
         shell(&self.argv())
     }
 
-    /// The parsed `vxs train` arguments, with `--resume` when `resume`.
-    pub fn args(&self, resume: bool) -> Result<crate::cli::train::TrainArgs, CliError> {
-        let mut argv = self.argv();
-        if resume {
-            argv.push("--resume".into());
-        }
-        match parse_command(&argv)? {
-            Command::Train(t) => Ok(t),
-            _ => Err(err("internal: not a train command")),
+    /// The `vxs train` arguments, with `--resume` when `resume`.
+    pub fn args(&self, resume: bool) -> TrainArgs {
+        TrainArgs {
+            agent: self.spec.base,
+            env: EnvArgs::builtin(self.env, TRAIN_MAX_STEPS),
+            pool: PoolArgs::default(),
+            preset: self.preset.clone(),
+            config: self.config.clone(),
+            seed: self.seed,
+            out: self.dir.clone(),
+            steps: Some(self.budget as usize),
+            resume,
+            ablation: self.spec.ablation,
+            replay_capacity: None,
         }
     }
 }
@@ -166,6 +171,7 @@ impl EvalRequest {
                 ("--sensor-noise", p.sensor_noise),
                 ("--actuator-noise", p.actuator_noise),
                 ("--occlusion", p.occlusion),
+                ("--odom-drift", p.odom_drift),
             ] {
                 if v != 0.0 {
                     argv.extend([flag.to_string(), v.to_string()]);
@@ -181,16 +187,29 @@ impl EvalRequest {
         shell(&self.argv())
     }
 
-    /// The parsed `vxs eval` arguments.
-    pub fn args(&self) -> Result<crate::cli::eval::EvalArgs, CliError> {
+    /// The `vxs eval` arguments.
+    pub fn args(&self) -> EvalArgs {
         self.args_into(&self.dir)
     }
 
-    /// The parsed `vxs eval` arguments with `--out out`.
-    pub fn args_into(&self, out: &std::path::Path) -> Result<crate::cli::eval::EvalArgs, CliError> {
-        match parse_command(&self.argv_into(out))? {
-            Command::Eval(e) => Ok(e),
-            _ => Err(err("internal: not an eval command")),
+    /// The `vxs eval` arguments with `--out out`.
+    pub fn args_into(&self, out: &std::path::Path) -> EvalArgs {
+        let mut env = EnvArgs::builtin(self.env, self.max_steps);
+        if let Some(p) = &self.pert {
+            env.sensor_noise = p.sensor_noise;
+            env.actuator_noise = p.actuator_noise;
+            env.occlusion = p.occlusion;
+            env.odom_drift = p.odom_drift;
+        }
+        EvalArgs {
+            env,
+            pool: PoolArgs::default(),
+            policy: self.policy.clone(),
+            episodes: self.episodes,
+            seed: self.seed,
+            out: Some(out.to_path_buf()),
+            suite: None,
+            hygiene: HygieneArgs::default(),
         }
     }
 
@@ -201,7 +220,7 @@ impl EvalRequest {
         if stage.exists() {
             std::fs::remove_dir_all(&stage).map_err(io(&stage))?;
         }
-        let res = crate::cli::eval::run(&self.args_into(&stage)?)
+        let res = crate::cli::eval::run(&self.args_into(&stage))
             .and_then(|()| publish(&stage, &self.dir));
         let _ = std::fs::remove_dir_all(&stage);
         res
@@ -228,10 +247,4 @@ fn publish(stage: &std::path::Path, dir: &std::path::Path) -> Result<(), CliErro
         std::fs::rename(&from, &to).map_err(io(&from))?;
     }
     Ok(())
-}
-
-fn parse_command(argv: &[String]) -> Result<Command, CliError> {
-    crate::cli::Cli::try_parse_from(std::iter::once("vxs".to_string()).chain(argv.iter().cloned()))
-        .map(|c| c.command)
-        .map_err(|e| err(format!("internal command line `{}`: {e}", shell(argv))))
 }

@@ -17,7 +17,9 @@ use super::{err, io, ExperimentArgs};
 use crate::checkpoint::Checkpoint;
 use crate::cli::CliError;
 use crate::config::Config;
-use crate::experiment::{self as ex, AgentSpec, EpisodeValues, Perturbation, WeightsUsed};
+use crate::experiment::{
+    self as ex, AgentSpec, EpisodeValues, Learner, Perturbation, WeightsUsed, TRAIN_ENV,
+};
 use crate::sim::BuiltinEnv;
 
 /// How long after the last log line an unfinished run counts as possibly still training.
@@ -138,8 +140,8 @@ pub fn config_diff(saved: &Config, want: &Config) -> Vec<String> {
 }
 
 /// The step budget a config asks for, for agent kind `base`.
-pub fn total_steps(c: &Config, base: &str) -> u64 {
-    if base == "dreamer" {
+pub fn total_steps(c: &Config, base: Learner) -> u64 {
+    if base == Learner::Dreamer {
         c.train.total_steps as u64
     } else {
         c.off_policy.total_steps as u64
@@ -155,6 +157,7 @@ impl Runner<'_> {
     pub fn train_request(&self, spec: &'static AgentSpec, seed: u64) -> TrainRequest {
         TrainRequest {
             spec,
+            env: TRAIN_ENV,
             seed,
             budget: self.a.budget,
             preset: self.a.preset.clone(),
@@ -185,7 +188,7 @@ impl Runner<'_> {
         }
         let t = self.train_request(spec, seed);
         let dir = t.dir.clone();
-        let want = crate::cli::train::fresh_config(&t.args(false)?)?;
+        let want = crate::cli::train::fresh_config(&t.args(false))?;
         let budget = self.a.budget;
         let ckdir = dir.join("checkpoint");
         let mut rec = RunRecord {

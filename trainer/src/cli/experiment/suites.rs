@@ -8,7 +8,7 @@ use super::runner::{RunRecord, Runner, Weights};
 use super::{err, io, shell};
 use crate::cli::CliError;
 use crate::experiment::{
-    self as ex, aggregate, AgentSpec, Perturbation, RobustRow, Row, Suite, PERTURBATIONS,
+    self as ex, aggregate, AgentSpec, Learner, Perturbation, RobustRow, Row, Suite, PERTURBATIONS,
 };
 use crate::sim::BuiltinEnv;
 
@@ -66,7 +66,7 @@ impl Runner<'_> {
         }
         // A queued run's final weights are known in advance; its best ones are not (they
         // are evaluated once it is done).
-        if self.weights == Weights::Final || spec.base != "dreamer" {
+        if self.weights == Weights::Final || spec.base != Learner::Dreamer {
             for r in &queued {
                 let dir = PathBuf::from(&r.dir);
                 let e = self.eval_request(

@@ -24,6 +24,66 @@ fn shell_quotes_what_needs_it() {
     assert_eq!(shell(&v), "vxs eval 'a b' x/y.toml");
 }
 
+#[test]
+fn every_request_runs_the_arguments_its_recorded_command_parses_to() {
+    use super::requests::{EvalRequest, TrainRequest};
+    use crate::cli::{Cli, Command};
+    use crate::experiment::{AGENTS, PERTURBATIONS, TRAIN_ENV};
+    use crate::sim::BuiltinEnv;
+    use clap::Parser;
+
+    let parse = |argv: Vec<String>| {
+        Cli::try_parse_from(std::iter::once("vxs".to_string()).chain(argv))
+            .unwrap_or_else(|e| panic!("{e}"))
+            .command
+    };
+    for spec in AGENTS.iter() {
+        for (config, resume) in [(None, false), (Some("over lay.toml".into()), true)] {
+            let t = TrainRequest {
+                spec,
+                env: TRAIN_ENV,
+                seed: 3,
+                budget: 1500,
+                preset: "debug".into(),
+                config,
+                dir: format!("runs x/{}-s3", spec.name).into(),
+            };
+            let mut argv = t.argv();
+            if resume {
+                argv.push("--resume".into());
+            }
+            match parse(argv) {
+                Command::Train(p) => {
+                    assert_eq!(
+                        format!("{p:?}"),
+                        format!("{:?}", t.args(resume)),
+                        "{}",
+                        spec.name
+                    )
+                }
+                _ => panic!("{}: not a train command", spec.name),
+            }
+        }
+    }
+    let perts = std::iter::once(None).chain(PERTURBATIONS.iter().cloned().map(Some));
+    for (pert, env) in perts.zip([BuiltinEnv::Complex, BuiltinEnv::Maze].into_iter().cycle()) {
+        let e = EvalRequest {
+            subject: "dreamer-s0".into(),
+            policy: "checkpoint:runs x/dreamer-s0".into(),
+            env,
+            pert,
+            episodes: 7,
+            seed: 100,
+            max_steps: 400,
+            dir: "eval x/dreamer-s0/complex".into(),
+        };
+        match parse(e.argv()) {
+            Command::Eval(p) => assert_eq!(format!("{p:?}"), format!("{:?}", e.args())),
+            _ => panic!("not an eval command"),
+        }
+    }
+}
+
 mod slurm_tests {
     use std::cell::RefCell;
     use std::collections::BTreeMap;
@@ -133,6 +193,7 @@ mod slurm_tests {
     fn train(out: &Path, seed: u64) -> TrainRequest {
         TrainRequest {
             spec: agent("sac").unwrap(),
+            env: crate::sim::BuiltinEnv::Complex,
             seed,
             budget: 500,
             preset: "debug".into(),
