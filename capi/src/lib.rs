@@ -15,7 +15,7 @@
 //!
 //! Panics and allocation. The crate is `#![no_std]` like the runtime and has no code path
 //! that panics or allocates on any input. A static or dynamic library must still name a
-//! panic handler (and, because faer references `alloc`, a global allocator):
+//! panic handler (and, so that nothing linked with it can allocate, a global allocator):
 //! - on a host (any target with an operating system) the library links `std` for exactly
 //!   these two, and nothing else of `std` is used; a `#![no_std]` cdylib with its own panic
 //!   handler does not link on a host, whose precompiled `core` expects unwinding;

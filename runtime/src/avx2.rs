@@ -140,7 +140,7 @@ pub unsafe fn matvec_i8(w: &[i8], x: &[i8], y: &mut [f32]) -> bool {
 }
 
 /// `y[r] = w_r . x + b[r]` for the row-major f32 matrix `w` (`y.len()` rows of `x.len()`
-/// columns), summed in the order of `kernels::dot_f32_lanes` (16 lanes in two `VFMADD`
+/// columns), summed in the order of `lanes::dot_f32` (16 lanes in two `VFMADD`
 /// accumulators per row, four rows sharing every input load), so bit-identical to it and
 /// to the NEON kernel. Returns `false` (nothing written) if `w` or `b` is too short.
 ///

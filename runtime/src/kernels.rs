@@ -1,16 +1,14 @@
 //! Which matrix-vector kernels a [`crate::Policy`] runs, chosen once when it is created.
 //!
-//! Every choice computes the same integer sums (int8, int4), so the integer precisions give
-//! bit-identical steps whatever the CPU. The f32 SIMD kernels ([`Kernels::Avx2`],
-//! [`Kernels::Neon`] and up) share one fixed summation order (16 lanes per row, fused
-//! multiply-adds, one reduction tree: [`dot_f32_lanes`]), so x86-64 and AArch64 hosts agree
-//! with each other bit for bit; [`Kernels::Portable`] sums f32 through faer.
+//! Every choice computes the same integer sums (int8, int4) and sums f32 in one fixed order
+//! (16 lanes per row, fused multiply-adds, one reduction tree: `lanes::dot_f32`), so every
+//! precision gives bit-identical steps whatever the CPU: x86-64, AArch64 and the Cortex-M.
 
 /// A family of matrix-vector kernels.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
 #[non_exhaustive]
 pub enum Kernels {
-    /// Plain Rust loops (on 32-bit ARM: the Cortex-M DSP assembly), f32 through faer.
+    /// Plain Rust loops (on 32-bit ARM: the Cortex-M DSP and FPU assembly).
     Portable,
     /// x86-64 AVX2 and FMA: f32, int8 (`VPMADDUBSW`) and int4 (nibble unpack).
     Avx2,
@@ -113,28 +111,6 @@ fn dotprod() -> bool {
     cfg!(all(target_arch = "aarch64", target_feature = "dotprod"))
 }
 
-/// The f32 row dot product of the SIMD kernels, in their order: lane `l` of 16 accumulates
-/// `fma(w[c], x[c], acc)` over the columns `c = l (mod 16)` of the whole blocks of 16, the
-/// lanes are added `l + 8`, then `l + 4`, then `l + 2`, then `l + 1`, and the last
-/// `cols % 16` columns are fused-multiply-added onto that sum in order. The kernels must
-/// equal it bit for bit (the tests hold them to it).
-#[cfg(test)]
-pub(crate) fn dot_f32_lanes(w: &[f32], x: &[f32]) -> f32 {
-    let n = w.len().min(x.len());
-    let n16 = n / 16 * 16;
-    let mut a = [0.0f32; 16];
-    for c in 0..n16 {
-        a[c % 16] = libm::fmaf(w[c], x[c], a[c % 16]);
-    }
-    let s: [f32; 8] = core::array::from_fn(|i| a[i] + a[i + 8]);
-    let t: [f32; 4] = core::array::from_fn(|i| s[i] + s[i + 4]);
-    let mut acc = (t[0] + t[2]) + (t[1] + t[3]);
-    for c in n16..n {
-        acc = libm::fmaf(w[c], x[c], acc);
-    }
-    acc
-}
-
 /// An f32 matrix-vector kernel under test: `(w, x, b, y) -> done`.
 #[cfg(test)]
 pub(crate) type F32Kernel<'k> = dyn Fn(&[f32], &[f32], &[f32], &mut [f32]) -> bool + 'k;
@@ -144,7 +120,7 @@ pub(crate) type F32Kernel<'k> = dyn Fn(&[f32], &[f32], &[f32], &mut [f32]) -> bo
 pub(crate) type I4Kernel<'k> =
     dyn Fn(&[u8], crate::scales::Scales<'_>, usize, &[i8], &mut [f32]) -> bool + 'k;
 
-/// Checks an f32 matrix-vector kernel (`y = W x + b`) against [`dot_f32_lanes`] plus the
+/// Checks an f32 matrix-vector kernel (`y = W x + b`) against `lanes::dot_f32_loop` plus the
 /// bias, exactly, on random shapes (rows not a multiple of 4, columns not of 16, 5-column
 /// conv windows, the paper's widest layer).
 #[cfg(test)]
@@ -171,7 +147,7 @@ pub(crate) fn check_matvec_f32(kernel: &F32Kernel<'_>) {
         let mut y = vec![f32::NAN; rows];
         assert!(kernel(&w, &x, &b, &mut y), "{rows} x {cols}");
         for (i, yv) in y.iter().enumerate() {
-            let want = dot_f32_lanes(&w[i * cols..(i + 1) * cols], &x) + b[i];
+            let want = crate::lanes::dot_f32_loop(&w[i * cols..(i + 1) * cols], &x) + b[i];
             assert_eq!(yv.to_bits(), want.to_bits(), "{rows} x {cols} row {i}");
         }
         // Too few weights: refused, output untouched.

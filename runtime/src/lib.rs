@@ -36,6 +36,12 @@ pub mod format;
 mod gru;
 mod half;
 mod kernels;
+/// The f32 dot product in the one order every f32 kernel uses (feature `kernels`: public
+/// for the MCU demo's `kernels` image, which checks its Cortex-M assembly).
+#[cfg(feature = "kernels")]
+pub mod lanes;
+#[cfg(not(feature = "kernels"))]
+mod lanes;
 mod layout;
 mod linear;
 pub mod mapper;

@@ -1,10 +1,7 @@
 //! Linear layers `y = W x + b` over weights borrowed from the model file.
 //!
-//! One matrix-vector product per call: f32 through faer's row-major matvec (which does not
-//! allocate), int8 / int4 through hand-written integer loops.
-
-use faer::linalg::matmul::matmul;
-use faer::{Accum, ColMut, ColRef, MatRef, Par};
+//! One matrix-vector product per call: f32 in the summation order of `lanes` (SIMD where
+//! the CPU has it), int8 / int4 through hand-written integer loops.
 
 use crate::dsp::{dot2_packed, I4_BLOCK};
 use crate::kernels::Choice;
@@ -77,9 +74,8 @@ impl<'a> Linear<'a> {
         }
     }
 
-    /// f32 product: the SIMD kernels of `k` (AVX2 + FMA, NEON), else faer (row-major `W`
-    /// times a contiguous column is faer's `matvec_rowmajor` path: dot products, no
-    /// allocation, sequential).
+    /// f32 product: the SIMD kernels of `k` (AVX2 + FMA, NEON), else `lanes::matvec_f32`
+    /// (the Cortex-M FPU assembly, or the plain loop); all in one order, so bit-identical.
     pub fn forward_f32(&self, w: &[f32], x: &[f32], y: &mut [f32], k: Choice) -> usize {
         if w.len() != self.rows * self.cols
             || x.len() != self.cols
@@ -104,18 +100,9 @@ impl<'a> Linear<'a> {
             }
         }
         let _ = k;
-        y.copy_from_slice(self.b);
-        let lhs = MatRef::from_row_major_slice(w, self.rows, self.cols);
-        let rhs = ColRef::from_slice(x);
-        let dst = ColMut::from_slice_mut(y);
-        matmul(
-            dst.as_mat_mut(),
-            Accum::Add,
-            lhs,
-            rhs.as_mat(),
-            1.0f32,
-            Par::Seq,
-        );
+        if !crate::lanes::matvec_f32(w, x, self.b, y) {
+            return 0;
+        }
         self.rows * self.cols
     }
 

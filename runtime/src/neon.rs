@@ -7,7 +7,7 @@
 //! [`crate::Kernels`] of the policy say the CPU has it. Four rows share every input load.
 //!
 //! - f32: 16 lanes per row in four `FMLA` accumulators, the reduction tree and tail of
-//!   `kernels::dot_f32_lanes` (bit-identical to it, and to the AVX2 kernel).
+//!   `lanes::dot_f32` (bit-identical to it, and to the AVX2 kernel).
 //! - int8, plain: per 16 columns and row `LD1`, `SMULL`, `SMLAL2` (two products per 16-bit
 //!   lane, at most 2 * 128 * 127 = 32,512 in magnitude while the inputs stay in
 //!   `[-127, 127]`, what `quant::quantize` produces), `SADALP` into 32-bit lanes. An input of
@@ -64,7 +64,7 @@ fn fma1(w: f32, x: f32, acc: f32) -> f32 {
 }
 
 /// `y[r] = w_r . x + b[r]` for the row-major f32 matrix `w` (`y.len()` rows of `x.len()`
-/// columns), summed in the order of `kernels::dot_f32_lanes`. Returns `false` (nothing
+/// columns), summed in the order of `lanes::dot_f32`. Returns `false` (nothing
 /// written) if `w` or `b` is too short.
 pub fn matvec_f32(w: &[f32], x: &[f32], b: &[f32], y: &mut [f32]) -> bool {
     let (rows, cols) = (y.len(), x.len());

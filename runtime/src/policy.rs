@@ -97,8 +97,8 @@ impl<'a> Policy<'a> {
     }
 
     /// [`Policy::new`] with the given kernels, or [`Kernels::Portable`] if this CPU cannot
-    /// run them (see [`Policy::kernels`]). The integer precisions step bit-identically with
-    /// every choice; f32 sums in a different order with [`Kernels::Portable`].
+    /// run them (see [`Policy::kernels`]). Every precision steps bit-identically with every
+    /// choice.
     pub fn with_kernels(
         model: &'a Model<'a>,
         workspace: &'a mut [f32],

@@ -1,6 +1,7 @@
-//! Every kernel family this CPU runs steps the integer precisions bit-identically with the
-//! portable loops (the choice made once per `Policy`), on the paper-size network and a scan
-//! sequence, and f32 within rounding of them (the SIMD kernels sum in another order).
+//! Every kernel family this CPU runs steps every precision bit-identically with the portable
+//! loops (the choice made once per `Policy`), on the paper-size network and a scan sequence:
+//! integer sums are exact and f32 is summed in one order everywhere, so a model with an f32
+//! layer among integer ones (what the exporter writes) steps identically too.
 
 use vxs_runtime::{Arch, Heads, Kernels, Model, ModelWriter, Policy, Precision};
 
@@ -47,24 +48,24 @@ fn kernels_step_like_the_portable_loops() {
         Precision::F32,
     ]
     .into_iter()
-    .flat_map(|p| [(Arch::PAPER, p), (Arch::TINY, p)]);
-    for (arch, precision) in cases {
+    .flat_map(|p| [(Arch::PAPER, p, false), (Arch::TINY, p, false)])
+    // The exporter's default plan: int8 with the first conv in f32.
+    .chain([(Arch::PAPER, Precision::Int8, true)]);
+    for (arch, precision, f32_conv0) in cases {
         let mut w = ModelWriter::random(arch, Heads::NONE, 3).expect("writer");
         w.set_precision(precision);
+        if f32_conv0 {
+            w.set_tensor_precision("enc.conv0.weight", Precision::F32);
+        }
         let bytes = w.to_aligned().expect("bytes");
         let model = Model::from_bytes(&bytes).expect("model");
         let (_, want, want_h) = run(&model, Kernels::Portable, &inputs);
         for k in all.into_iter().filter(|k| k.supported()) {
             let (got_k, acts, h) = run(&model, k, &inputs);
             assert_eq!(got_k, k);
-            if precision == Precision::F32 {
-                for (a, b) in h.iter().zip(&want_h) {
-                    assert!((a - b).abs() <= 1e-4 * (1.0 + b.abs()), "{k:?}: {a} vs {b}");
-                }
-            } else {
-                assert_eq!(acts, want, "{k:?} {precision:?}");
-                assert_eq!(h, want_h, "{k:?} {precision:?}");
-            }
+            // Every precision, f32 included: one summation order everywhere.
+            assert_eq!(acts, want, "{k:?} {precision:?} f32 conv0 {f32_conv0}");
+            assert_eq!(h, want_h, "{k:?} {precision:?} f32 conv0 {f32_conv0}");
         }
     }
     // An unsupported choice falls back to the portable loops.

@@ -411,6 +411,9 @@ impl Replay {
         let lut: Vec<f32> = (0..=u16::MAX)
             .map(|mm| preprocess_range(mm as f32 / 1000.0, max_range))
             .collect();
+        if let Some(st) = streams.as_deref_mut() {
+            st.next.resize(batch, None);
+        }
         for row in 0..batch {
             let (mut e, mut k, fresh) = match streams.as_deref_mut() {
                 None => {
@@ -453,9 +456,8 @@ impl Replay {
                     };
                 }
             }
-            if let Some(st) = streams.as_deref_mut() {
-                st.next.resize(batch, None);
-                st.next[row] = Some(StreamPos {
+            if let Some(slot) = streams.as_deref_mut().and_then(|st| st.next.get_mut(row)) {
+                *slot = Some(StreamPos {
                     episode: self.added.saturating_sub(self.episodes.len() as u64) + e as u64,
                     step: k,
                 });

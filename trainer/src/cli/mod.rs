@@ -100,7 +100,7 @@ pub struct EnvArgs {
     #[arg(long, value_name = "FILE.yaml")]
     pub map: Option<PathBuf>,
     /// Episode length limit (steps of 0.1 s).
-    #[arg(long, default_value_t = 1000)]
+    #[arg(long, default_value_t = crate::sim::env::MAX_STEPS)]
     pub max_steps: usize,
     /// Std (m) of Gaussian noise on each LiDAR range.
     #[arg(long, default_value_t = 0.0)]
@@ -213,9 +213,6 @@ impl From<EnvSpec> for EnvArgs {
     }
 }
 
-/// Share of pool episodes with moving obstacles unless `--dynamic-fraction` says otherwise.
-pub const DYNAMIC_FRACTION: f64 = 0.25;
-
 /// Training or evaluating on a pool of maps instead of one (`vxs train`, `vxs eval`).
 /// `Default` is what the command line gives without these flags (no pool).
 #[derive(Debug, Clone, Args)]
@@ -234,7 +231,7 @@ pub struct PoolArgs {
     pub maps: Vec<PathBuf>,
     /// Fraction of pool episodes (drawn from their seeds) with 6 moving obstacles, as on
     /// dynamic; the others have --obstacles (default 0).
-    #[arg(long, value_name = "F", default_value_t = DYNAMIC_FRACTION)]
+    #[arg(long, value_name = "F", default_value_t = crate::sim::pool::DYNAMIC_FRACTION)]
     pub dynamic_fraction: f64,
     /// Keep maps with the same cells as a built-in map (simple, complex, maze, dynamic) in
     /// the pool; by default they are dropped with a warning so those maps stay unseen.
@@ -248,7 +245,7 @@ impl Default for PoolArgs {
             generated: None,
             map_seed: 0,
             maps: vec![],
-            dynamic_fraction: DYNAMIC_FRACTION,
+            dynamic_fraction: crate::sim::pool::DYNAMIC_FRACTION,
             include_builtin: false,
         }
     }

@@ -46,10 +46,14 @@ pub struct EnvConfig {
     pub map_features: bool,
 }
 
+/// Episode length limit (steps of 0.1 s) of the paper's evaluations and of training, unless
+/// a configuration or `--max-steps` says otherwise.
+pub const MAX_STEPS: usize = 1000;
+
 impl Default for EnvConfig {
     fn default() -> Self {
         Self {
-            max_steps: 1000,
+            max_steps: MAX_STEPS,
             sensor_noise: 0.0,
             actuator_noise: 0.0,
             occlusion: 0.0,

@@ -525,6 +525,20 @@ fn remove_blobs(class: &mut [Cell], w: usize, h: usize, kind: Cell, max: usize) 
     }
 }
 
+/// The 4-neighbours of cell `c` of a row-major `w x h` grid: left, right, above, below (the
+/// order every flood fill here visits them in).
+pub(crate) fn neighbours4(c: usize, w: usize, h: usize) -> impl Iterator<Item = usize> {
+    let (x, y) = (c % w, c / w);
+    [
+        (x > 0).then(|| c - 1),
+        (x + 1 < w).then(|| c + 1),
+        (y > 0).then(|| c - w),
+        (y + 1 < h).then(|| c + w),
+    ]
+    .into_iter()
+    .flatten()
+}
+
 /// Frees the 4-connected unknown regions that do not touch the image border.
 fn free_enclosed_unknown(class: &mut [Cell], w: usize, h: usize) {
     let mut outside = vec![false; w * h];
@@ -538,24 +552,11 @@ fn free_enclosed_unknown(class: &mut [Cell], w: usize, h: usize) {
         outside[i] = true;
     }
     while let Some(i) = stack.pop() {
-        let (x, y) = (i % w, i / w);
-        let mut visit = |j: usize| {
+        for j in neighbours4(i, w, h) {
             if class[j] == Cell::Unknown && !outside[j] {
                 outside[j] = true;
                 stack.push(j);
             }
-        };
-        if x > 0 {
-            visit(i - 1);
-        }
-        if x + 1 < w {
-            visit(i + 1);
-        }
-        if y > 0 {
-            visit(i - w);
-        }
-        if y + 1 < h {
-            visit(i + w);
         }
     }
     for (c, o) in class.iter_mut().zip(&outside) {

@@ -63,13 +63,17 @@ pub struct PoolSpec {
     pub hold_out_builtin: bool,
 }
 
+/// Share of pool episodes with moving obstacles unless a spec says otherwise (the command
+/// line's `--dynamic-fraction` default).
+pub const DYNAMIC_FRACTION: f64 = 0.25;
+
 impl Default for PoolSpec {
     fn default() -> Self {
         Self {
             generated: 0,
             map_seed: 0,
             maps: vec![],
-            dynamic_fraction: 0.25,
+            dynamic_fraction: DYNAMIC_FRACTION,
             dynamic_obstacles: DYNAMIC_OBSTACLES,
             hold_out_builtin: true,
         }

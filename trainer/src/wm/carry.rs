@@ -9,7 +9,7 @@
 use super::{Batch, RssmState, WorldModel};
 use crate::replay::{Replay, ReplayError, Streams};
 use crate::rng::Rng;
-use candle_core::Device;
+use candle_core::{Device, Tensor};
 
 /// Streams over the replay and the state each row ended its last chunk in.
 #[derive(Debug)]
@@ -46,9 +46,16 @@ impl Carry {
         Ok((batch, start))
     }
 
-    /// Keeps `last`, the state after the chunk's last step, for the next chunk.
+    /// Keeps `last`, the state after the chunk's last step, for the next chunk. A state with
+    /// a NaN or infinity (from an update the trainer then skips) is dropped instead, so the
+    /// next chunks start from zeros rather than carrying it into every later batch.
     pub fn advance(&mut self, last: &RssmState) {
-        self.state = Some(last.detach());
+        let finite = |t: &Tensor| {
+            t.sum_all()
+                .and_then(|s| s.to_scalar::<f32>())
+                .is_ok_and(f32::is_finite)
+        };
+        self.state = (finite(&last.h) && finite(&last.z)).then(|| last.detach());
     }
 }
 
@@ -58,7 +65,6 @@ mod tests {
     use crate::config::Config;
     use crate::rng::seeded;
     use crate::wm::synthetic::SyntheticRoom;
-    use candle_core::Tensor;
 
     #[test]
     fn two_carried_chunks_equal_one_long_sequence() {
@@ -108,5 +114,51 @@ mod tests {
         let fresh = model.observe_from(&b2, None, None).unwrap();
         let d0 = max_diff(&fresh.h, &o2.h);
         assert!(d0 > 1e-3, "the carried state must matter: {d0}");
+    }
+
+    #[test]
+    fn a_non_finite_state_is_not_carried() {
+        let config = Config::preset("debug").unwrap();
+        let dev = Device::Cpu;
+        let mut rng = seeded(5);
+        let (_vars, model) =
+            WorldModel::build(&config.arch, &config.world_model, &dev, &mut rng).unwrap();
+        let mut room = SyntheticRoom::new(config.arch, 8.0, 6.0);
+        let mut replay = Replay::for_arch(&config.arch, 10_000);
+        for _ in 0..2 {
+            replay.add(room.episode(&mut rng)).unwrap();
+        }
+        let mut carry = Carry::new(2);
+        let (b1, s1) = carry
+            .sample(&replay, &model, 6, 5.0, &mut rng, &dev)
+            .unwrap();
+        let o1 = model.observe_from(&b1, Some(&s1), None).unwrap();
+        let sum = |t: &Tensor| {
+            t.abs()
+                .unwrap()
+                .sum_all()
+                .unwrap()
+                .to_scalar::<f32>()
+                .unwrap()
+        };
+        carry.advance(&o1.last);
+        let (_, kept) = carry
+            .sample(&replay, &model, 6, 5.0, &mut rng, &dev)
+            .unwrap();
+        assert!(sum(&kept.h) > 0.0, "a finite state is carried");
+        let poisoned = RssmState {
+            h: (o1.last.h.clone() * f64::NAN).unwrap(),
+            z: o1.last.z.clone(),
+        };
+        carry.advance(&poisoned);
+        let (_, start) = carry
+            .sample(&replay, &model, 6, 5.0, &mut rng, &dev)
+            .unwrap();
+        assert_eq!(
+            sum(&start.h),
+            0.0,
+            "the NaN state must not start the next chunk"
+        );
+        assert_eq!(sum(&start.z), 0.0);
     }
 }

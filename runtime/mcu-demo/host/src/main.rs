@@ -11,7 +11,9 @@
 //! and for the map model (`Arch { inputs: Inputs::ScanMap, ..Arch::PAPER }`, which runs the
 //! runtime's mapper inside every step):
 //!
-//! - `map_model.vxs`: the same network reading 3 channels per beam, at the same precision;
+//! - `map_model.vxs`: the same network reading 3 channels per beam, at the same precision,
+//!   or with `--map-model FILE` a trained model file reading the map (for example
+//!   `models/explorer-int8.vxs`), copied as it is;
 //! - `map_scans.bin`, `map_poses.bin`: scans ray-cast in a room-and-corridor world (see
 //!   [`World`]) along a driven path, and the odometry pose of each (`x, y, yaw`, f32 LE);
 //! - `map_actions.bin`: the host policy's normalised actions for those scans and poses;
@@ -19,7 +21,7 @@
 //!   (720 f32 LE) from a mapper of its own fed the same scans and poses (u32 LE).
 //!
 //! Usage: `vxs-mcu-host OUT_DIR [--precision int8|int4|int4g64|f32] [--steps N] [--seed S]
-//! [--map-steps M]`
+//! [--map-steps M] [--map-model FILE]`
 
 use std::{env, fs, path::PathBuf, process::ExitCode};
 use vxs_runtime::mapper::{self, Mapper, Pose2};
@@ -47,6 +49,7 @@ struct Args {
     steps: usize,
     seed: u64,
     map_steps: usize,
+    map_model: Option<PathBuf>,
 }
 
 fn parse_args() -> Result<Args, String> {
@@ -58,6 +61,7 @@ fn parse_args() -> Result<Args, String> {
         steps: 8,
         seed: 7,
         map_steps: 64,
+        map_model: None,
     };
     while let Some(flag) = it.next() {
         let val = it.next().ok_or(format!("{flag} needs a value"))?;
@@ -66,6 +70,7 @@ fn parse_args() -> Result<Args, String> {
             "--steps" => a.steps = val.parse().map_err(|e| format!("--steps: {e}"))?,
             "--seed" => a.seed = val.parse().map_err(|e| format!("--seed: {e}"))?,
             "--map-steps" => a.map_steps = val.parse().map_err(|e| format!("--map-steps: {e}"))?,
+            "--map-model" => a.map_model = Some(val.into()),
             _ => return Err(format!("unknown flag {flag}")),
         }
     }
@@ -274,9 +279,27 @@ fn map_inputs(steps: usize, beams: usize) -> Vec<(Vec<f32>, Pose2)> {
 /// Writes the map model's files (see the crate docs) and prints a line about the mapper's
 /// work over the run.
 fn write_map(a: &Args, write: &dyn Fn(&str, &[u8]) -> Result<(), String>) -> Result<(), String> {
-    let bytes = arch_model_bytes(MAP_ARCH, a.precision, Heads::NONE, a.seed)?;
-    write("map_model.vxs", &bytes)?;
+    let bytes = match &a.map_model {
+        Some(p) => fs::read(p).map_err(|e| format!("{}: {e}", p.display()))?,
+        None => arch_model_bytes(MAP_ARCH, a.precision, Heads::NONE, a.seed)?,
+    };
     let model = Model::from_bytes(&bytes).map_err(|e| format!("host map load: {e:?}"))?;
+    // The firmware sizes its scan buffer and workspace for MAP_ARCH.
+    let arch = model.arch();
+    if arch.inputs != Inputs::ScanMap || arch.beams != MAP_ARCH.beams {
+        return Err(format!(
+            "the map model must read the map (inputs ScanMap) over {} beams; this one reads {:?} over {}",
+            MAP_ARCH.beams, arch.inputs, arch.beams
+        ));
+    }
+    let room = vxs_runtime::workspace_len(&MAP_ARCH);
+    if model.workspace_len() > room {
+        return Err(format!(
+            "the map model needs {} workspace floats; the firmware has {room} (a network larger than the paper's)",
+            model.workspace_len()
+        ));
+    }
+    write("map_model.vxs", &bytes)?;
     let mut ws = vec![0.0f32; model.workspace_len()];
     let mut policy = Policy::new(&model, &mut ws).map_err(|e| format!("host map policy: {e:?}"))?;
     let mut own =

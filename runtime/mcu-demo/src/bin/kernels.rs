@@ -112,6 +112,36 @@ fn main() -> ! {
     report("f32_plain_256x290", n, ROWS * COLS_F);
     check_f32(&yf, &yf2, "f32_plain vs faer");
 
+    // The runtime's f32 kernel (`lanes::matvec_f32`: VFMA.F32 assembly in the order every
+    // host kernel sums in), bit for bit against its plain-Rust statement (libm's fmaf).
+    let zero = [0.0f32; ROWS];
+    let (ok, n) = counter::measure(|| vxs_runtime::lanes::matvec_f32(&wf[..], &xf, &zero, &mut yf));
+    if !ok {
+        fail("lanes::matvec_f32 refused the shape");
+    }
+    report("f32_runtime_256x290", n, ROWS * COLS_F);
+    for (i, y) in yf.iter().enumerate() {
+        let row = wf.get(i * COLS_F..(i + 1) * COLS_F).unwrap_or(&[]);
+        let want = vxs_runtime::lanes::dot_f32_loop(row, &xf) + 0.0;
+        if y.to_bits() != want.to_bits() {
+            fail("lanes::matvec_f32 (FPU assembly) differs from lanes::dot_f32_loop");
+        }
+    }
+    // Conv windows shorter than a block of 16 (conv0: 3 channels x 5 taps) are all tail.
+    let (ok, n) = counter::measure(|| {
+        vxs_runtime::lanes::matvec_f32(&wf[..ROWS * 15], &xf[..15], &zero, &mut yf)
+    });
+    if !ok {
+        fail("lanes::matvec_f32 refused the 15-column shape");
+    }
+    report("f32_runtime_256x15", n, ROWS * 15);
+    for (i, y) in yf.iter().enumerate() {
+        let row = wf.get(i * 15..(i + 1) * 15).unwrap_or(&[]);
+        if y.to_bits() != (vxs_runtime::lanes::dot_f32_loop(row, &xf[..15]) + 0.0).to_bits() {
+            fail("lanes::matvec_f32 (FPU assembly, tail only) differs from lanes::dot_f32_loop");
+        }
+    }
+
     // int8 weights through the runtime's kernel (`dsp::matvec_packed`, including packing the
     // input), 256 x 288 (a head layer's size) and 16 rows of the 11520-wide encoder fc.
     for &(rows, cols, label_plain, label_fast) in &[

@@ -146,20 +146,23 @@ pub(crate) fn io(path: &Path) -> impl FnOnce(std::io::Error) -> CliError + '_ {
     }
 }
 
+/// `s` as one bash word: as it is when it holds only characters bash reads literally,
+/// else single-quoted.
+pub(crate) fn quote(s: &str) -> String {
+    if !s.is_empty()
+        && s.chars()
+            .all(|c| c.is_ascii_alphanumeric() || "-_./:=,+@%".contains(c))
+    {
+        s.to_string()
+    } else {
+        format!("'{}'", s.replace('\'', "'\\''"))
+    }
+}
+
 /// A shell-readable command line.
 pub(crate) fn shell(argv: &[String]) -> String {
-    let q = |s: &String| {
-        if !s.is_empty()
-            && s.chars()
-                .all(|c| c.is_ascii_alphanumeric() || "-_./:=,+".contains(c))
-        {
-            s.clone()
-        } else {
-            format!("'{}'", s.replace('\'', "'\\''"))
-        }
-    };
     std::iter::once("vxs".to_string())
-        .chain(argv.iter().map(q))
+        .chain(argv.iter().map(|a| quote(a)))
         .collect::<Vec<_>>()
         .join(" ")
 }

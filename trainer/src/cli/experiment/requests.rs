@@ -16,9 +16,6 @@ use crate::cli::{CliError, EnvArgs, HygieneArgs, PoolArgs};
 use crate::experiment::{AgentSpec, Perturbation};
 use crate::sim::BuiltinEnv;
 
-/// Episode length limit of the training runs (the `vxs train --max-steps` default).
-const TRAIN_MAX_STEPS: usize = 1000;
-
 /// One training run: agent `spec`, seed `seed`, to `budget` env steps on `env`.
 #[derive(Clone, Debug)]
 pub struct TrainRequest {
@@ -82,7 +79,7 @@ impl TrainRequest {
     pub fn args(&self, resume: bool) -> TrainArgs {
         TrainArgs {
             agent: self.spec.base,
-            env: EnvArgs::builtin(self.env, TRAIN_MAX_STEPS),
+            env: EnvArgs::builtin(self.env, crate::sim::env::MAX_STEPS),
             pool: PoolArgs::default(),
             preset: self.preset.clone(),
             config: self.config.clone(),

@@ -18,24 +18,11 @@ pub(super) fn label(w: usize, h: usize, ok: &[bool]) -> (Vec<u32>, Vec<usize>) {
         let mut n = 0;
         while let Some(c) = stack.pop() {
             n += 1;
-            let (x, y) = (c % w, c / w);
-            let mut visit = |d: usize| {
+            for d in crate::sim::map::neighbours4(c, w, h) {
                 if ok[d] && lab[d] == 0 {
                     lab[d] = id;
                     stack.push(d);
                 }
-            };
-            if x > 0 {
-                visit(c - 1);
-            }
-            if x + 1 < w {
-                visit(c + 1);
-            }
-            if y > 0 {
-                visit(c - w);
-            }
-            if y + 1 < h {
-                visit(c + w);
             }
         }
         sizes.push(n);

@@ -4,19 +4,8 @@ use std::path::Path;
 
 use super::jobs::array_spec;
 use super::SlurmOptions;
+use crate::cli::experiment::quote as q;
 use crate::cli::experiment::requests::{EvalRequest, TrainRequest};
-
-/// Single-quotes `s` for bash.
-pub(super) fn q(s: &str) -> String {
-    if !s.is_empty()
-        && s.chars()
-            .all(|c| c.is_ascii_alphanumeric() || "-_./:=,+@%".contains(c))
-    {
-        s.to_string()
-    } else {
-        format!("'{}'", s.replace('\'', "'\\''"))
-    }
-}
 
 /// The `#SBATCH` lines after the name and output: working directory and resources, the
 /// same for every task of a kind (the key that groups tasks into arrays).
