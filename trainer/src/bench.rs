@@ -1,7 +1,7 @@
 //! Training throughput: seconds per world-model update (by phase) and per behaviour update
 //! on synthetic room data, for `vxs bench train` and the criterion benches.
 
-use crate::agent::train::posterior_starts;
+use crate::agent::starts::posterior_starts;
 use crate::agent::AgentTrainer;
 use crate::config::Config;
 use crate::rng::{seeded, Rng};

@@ -8,6 +8,7 @@ pub mod collect;
 pub mod critic;
 pub mod curves;
 pub mod imagination_quality;
+pub mod starts;
 pub mod train;
 
 pub use actor::{Actor, ActorSample};

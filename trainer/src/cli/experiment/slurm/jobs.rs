@@ -46,28 +46,6 @@ pub struct Member {
     pub budget: Option<u64>,
 }
 
-/// `0-3,5,7-8`: the sbatch `--array` value of `indices`.
-pub fn array_spec(indices: &[u32]) -> String {
-    let mut v = indices.to_vec();
-    v.sort_unstable();
-    v.dedup();
-    let mut parts = vec![];
-    let mut i = 0;
-    while i < v.len() {
-        let mut j = i;
-        while j + 1 < v.len() && v[j + 1] == v[j] + 1 {
-            j += 1;
-        }
-        parts.push(if j == i {
-            v[i].to_string()
-        } else {
-            format!("{}-{}", v[i], v[j])
-        });
-        i = j + 1;
-    }
-    parts.join(",")
-}
-
 /// `("12", 3)` for array task `12_3`.
 pub fn split_task_id(id: &str) -> Option<(&str, u32)> {
     let (a, i) = id.split_once('_')?;

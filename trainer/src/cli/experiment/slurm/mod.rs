@@ -35,9 +35,11 @@ use crate::cli::CliError;
 mod jobs;
 mod scheduler;
 mod script;
+#[cfg(test)]
+mod tests;
 
-pub use jobs::{array_spec, split_task_id, tail, Entry, Jobs, Member};
-pub use scheduler::{is_live, parse_sacct, parse_squeue, Live, Sbatch, Scheduler};
+pub use jobs::{split_task_id, tail, Entry, Jobs, Member};
+pub use scheduler::{array_spec, is_live, parse_sacct, parse_squeue, Live, Sbatch, Scheduler};
 pub use script::{array_script, eval_script, tables_script, train_script};
 
 /// The sbatch settings of every job (`vxs experiment --partition ... --mem ...`).

@@ -1,4 +1,5 @@
-//! The Slurm commands (sbatch, squeue, sacct, scancel) behind a trait, and their output read.
+//! The Slurm commands (sbatch, squeue, sacct, scancel) behind a trait, their output read,
+//! and the `--array` value sbatch takes.
 
 use std::collections::BTreeMap;
 use std::path::Path;
@@ -142,4 +143,26 @@ pub fn is_live(l: &Live) -> bool {
             | "REVOKED"
     );
     !ended && l.reason != "DependencyNeverSatisfied"
+}
+
+/// `0-3,5,7-8`: the sbatch `--array` value of `indices`.
+pub fn array_spec(indices: &[u32]) -> String {
+    let mut v = indices.to_vec();
+    v.sort_unstable();
+    v.dedup();
+    let mut parts = vec![];
+    let mut i = 0;
+    while i < v.len() {
+        let mut j = i;
+        while j + 1 < v.len() && v[j + 1] == v[j] + 1 {
+            j += 1;
+        }
+        parts.push(if j == i {
+            v[i].to_string()
+        } else {
+            format!("{}-{}", v[i], v[j])
+        });
+        i = j + 1;
+    }
+    parts.join(",")
 }

@@ -2,7 +2,7 @@
 
 use std::path::Path;
 
-use super::jobs::array_spec;
+use super::scheduler::array_spec;
 use super::SlurmOptions;
 use crate::cli::experiment::quote as q;
 use crate::cli::experiment::requests::{EvalRequest, TrainRequest};
