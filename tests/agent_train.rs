@@ -186,3 +186,81 @@ fn a_run_resumes_with_another_replay_capacity() {
     assert!(err.contains("dreamer only"), "{err}");
     let _ = std::fs::remove_dir_all(&d);
 }
+
+/// `vxs train --resume --config FILE` is a next stage of the run: FILE is merged over the
+/// saved configuration (here a lower actor learning rate and a longer budget), the weights
+/// and counters carry on, the best weights kept so far move aside to `best-<env steps>`,
+/// and a FILE that would change the network is refused without touching the run.
+#[test]
+fn a_resume_with_a_config_is_a_next_stage_with_its_own_best() {
+    use clap::Parser;
+    use vxs_trainer::cli::{run, Cli};
+    let d = tmpdir("stage");
+    let out = d.display().to_string();
+    let write = |name: &str, text: &str| {
+        let p = d.join(name);
+        std::fs::create_dir_all(&d).unwrap();
+        std::fs::write(&p, text).unwrap();
+        p.display().to_string()
+    };
+    let train = |extra: &[&str]| -> Result<(), String> {
+        let mut argv = vec![
+            "vxs",
+            "train",
+            "--env",
+            "simple",
+            "--max-steps",
+            "60",
+            "--preset",
+            "debug",
+            "--seed",
+            "5",
+            "--out",
+            &out,
+        ];
+        argv.extend_from_slice(extra);
+        run(Cli::try_parse_from(argv).map_err(|e| e.to_string())?).map_err(|e| e.to_string())
+    };
+    let first = write("first.toml", "[agent]\neval_every = 100\n");
+    train(&["--config", &first, "--steps", "200"]).unwrap();
+    assert!(
+        d.join("best/checkpoint.json").exists(),
+        "stage one kept a best"
+    );
+    let before = AgentTrainer::resume(&d.join("checkpoint"), &Device::Cpu).unwrap();
+    let steps = before.wm.counters.env_steps;
+
+    // The run's own overlay again is no new stage: nothing moves.
+    train(&["--config", &first, "--steps", "200", "--resume"]).unwrap();
+    assert!(d.join("best/checkpoint.json").exists());
+
+    let next = write("next.toml", "[agent.actor_adam]\nlr = 1e-5\n");
+    train(&["--config", &next, "--steps", "300", "--resume"]).unwrap();
+    let t = AgentTrainer::resume(&d.join("checkpoint"), &Device::Cpu).unwrap();
+    assert_eq!(t.wm.config.agent.actor_adam.lr, 1e-5);
+    assert_eq!(
+        t.wm.config.agent.eval_every, 100,
+        "stage one's settings stay"
+    );
+    assert!(t.wm.counters.env_steps >= 300 && t.wm.counters.updates > before.wm.counters.updates);
+    assert!(
+        d.join(format!("best-{steps}/checkpoint.json")).exists(),
+        "stage one's best moved aside"
+    );
+    let saved = std::fs::read_to_string(d.join("config.toml")).unwrap();
+    let saved = vxs_trainer::config::Config::from_toml(&saved).unwrap();
+    assert_eq!(
+        saved.agent.actor_adam.lr, 1e-5,
+        "the run directory's config says so"
+    );
+
+    let wider = write("wider.toml", "[arch]\ndeter = 32\n");
+    let err = train(&["--config", &wider, "--steps", "400", "--resume"]).unwrap_err();
+    assert!(err.contains("arch"), "{err}");
+    let after = AgentTrainer::resume(&d.join("checkpoint"), &Device::Cpu).unwrap();
+    assert_eq!(
+        after.wm.counters, t.wm.counters,
+        "the refused call changed nothing"
+    );
+    let _ = std::fs::remove_dir_all(&d);
+}

@@ -401,6 +401,23 @@ impl Config {
         Ok(cfg)
     }
 
+    /// This configuration with the TOML text `overlay` (named `what` in errors) merged over
+    /// it, as `--config` merges over a preset, and validated.
+    pub fn overlaid(&self, what: &str, overlay: &str) -> Result<Self, ConfigError> {
+        let mut table =
+            toml::Table::try_from(self).map_err(|e| ConfigError::Invalid(e.to_string()))?;
+        let over: toml::Table = toml::from_str(overlay).map_err(|source| ConfigError::Parse {
+            what: what.into(),
+            source,
+        })?;
+        merge(&mut table, over);
+        let cfg: Config = table
+            .try_into()
+            .map_err(|e: toml::de::Error| ConfigError::Invalid(e.to_string()))?;
+        cfg.validate()?;
+        Ok(cfg)
+    }
+
     /// Parses a resolved config (as written by [`Config::to_toml`]).
     pub fn from_toml(text: &str) -> Result<Self, ConfigError> {
         let cfg: Config = toml::from_str(text).map_err(|source| ConfigError::Parse {

@@ -102,6 +102,29 @@ fn build(config: &Config, device: &Device) -> Result<(VarMap, WorldModel, Behavi
     Ok((varmap, model, behaviour))
 }
 
+/// Refuses a next-stage configuration that changes what the checkpoint's weights and replay
+/// mean (see [`AgentTrainer::resume_with`]).
+fn same_model(saved: &Config, next: &Config) -> Result<(), TrainError> {
+    let strip = |c: &Config| {
+        let mut w = c.world_model.clone();
+        w.adam = saved.world_model.adam;
+        w
+    };
+    let changed = [
+        ("arch", saved.arch != next.arch),
+        ("world_model", strip(saved) != strip(next)),
+        ("replay", saved.replay != next.replay),
+        ("seed", saved.seed != next.seed),
+    ];
+    match changed.iter().find(|(_, c)| *c) {
+        Some((what, _)) => Err(TrainError::Source(format!(
+            "a resumed run keeps its {what} settings (the checkpoint's weights and replay were \
+             made with them); only training, agent and optimiser settings can change"
+        ))),
+        None => Ok(()),
+    }
+}
+
 impl AgentTrainer {
     /// A fresh run: every network initialised from `config.seed`, empty replay.
     pub fn new(config: Config, device: &Device) -> Result<Self, TrainError> {
@@ -130,8 +153,27 @@ impl AgentTrainer {
 
     /// Continues the run saved in `dir` exactly where it stopped.
     pub fn resume(dir: &Path, device: &Device) -> Result<Self, TrainError> {
+        Self::resume_with(dir, device, None)
+    }
+
+    /// [`Self::resume`] under `config` instead of the saved configuration: a next stage of
+    /// the same run (learning rates, update counts, evaluations, teacher, budget). The
+    /// networks, the world model's losses and the replay settings must stay as saved
+    /// (`arch`, `world_model` but its optimiser, `replay`; the replay's capacity has
+    /// `--replay-capacity`); the weights, optimiser moments, replay and counters carry over.
+    pub fn resume_with(
+        dir: &Path,
+        device: &Device,
+        config: Option<Config>,
+    ) -> Result<Self, TrainError> {
         let ck = Checkpoint::load(dir, device)?;
-        let config = ck.config.clone();
+        let config = match config {
+            None => ck.config.clone(),
+            Some(c) => {
+                same_model(&ck.config, &c)?;
+                c
+            }
+        };
         let (varmap, model, mut behaviour) = build(&config, device)?;
         ck.apply_weights(&varmap)?;
         let mut adam = Adam::new_filtered(&varmap, config.world_model.adam, is_wm)?;

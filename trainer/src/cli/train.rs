@@ -36,7 +36,8 @@ pub struct TrainArgs {
     /// Config preset: paper, cpu, quick or debug.
     #[arg(long, default_value = "quick")]
     pub preset: String,
-    /// A TOML file overlaid on the preset (same keys as the saved config.toml).
+    /// A TOML file overlaid on the preset (same keys as the saved config.toml); with
+    /// --resume, merged over the run's saved configuration instead (see --resume).
     #[arg(long, value_name = "FILE.toml")]
     pub config: Option<PathBuf>,
     /// Master seed.
@@ -48,7 +49,10 @@ pub struct TrainArgs {
     /// Total environment steps (default: the preset's `train.total_steps`).
     #[arg(long)]
     pub steps: Option<usize>,
-    /// Continue the run saved in --out exactly where it stopped.
+    /// Continue the run saved in --out exactly where it stopped. With --config, FILE is
+    /// merged over the saved configuration: a next stage of the run (learning rates, update
+    /// counts, evaluations, budget; not the network, world model or replay settings), which
+    /// keeps its own best weights (the earlier ones move to DIR/best-<env steps>).
     #[arg(long)]
     pub resume: bool,
     /// The ablation switches (DREAMer-VXS only).
@@ -63,6 +67,50 @@ pub struct TrainArgs {
 
 fn other(e: impl std::fmt::Display) -> CliError {
     WmCliError::Other(e.to_string()).into()
+}
+
+/// With `--resume --config FILE`: the saved configuration with FILE merged over it, if that
+/// changes anything (a next stage of the run, `AgentTrainer::resume_with`); `None` when
+/// there is no FILE or it only repeats saved values (the experiment runner passes the
+/// run's own overlay again).
+fn next_stage(a: &TrainArgs, ckdir: &std::path::Path) -> Result<Option<Config>, CliError> {
+    let Some(text) = super::read_overlay(a.config.as_deref())? else {
+        return Ok(None);
+    };
+    let path = ckdir.join("config.toml");
+    let saved = std::fs::read_to_string(&path).map_err(|source| CliError::Io {
+        path: path.clone(),
+        source,
+    })?;
+    let mut saved = Config::from_toml(&saved).map_err(WmCliError::from)?;
+    let mut next = saved
+        .overlaid("--config", &text)
+        .map_err(WmCliError::from)?;
+    // --steps sets the budget whatever FILE says.
+    if let Some(s) = a.steps {
+        saved.train.total_steps = s;
+        next.train.total_steps = s;
+    }
+    Ok((next != saved).then_some(next))
+}
+
+/// A next stage keeps its own best evaluation: the weights kept so far (evaluated under the
+/// earlier settings) move from `DIR/best` to `DIR/best-<env steps>`.
+fn keep_best_aside(out: &std::path::Path, env_steps: u64) -> Result<(), CliError> {
+    let best = out.join("best");
+    if !best.exists() {
+        return Ok(());
+    }
+    let aside = out.join(format!("best-{env_steps}"));
+    std::fs::rename(&best, &aside).map_err(|source| CliError::Io {
+        path: aside,
+        source,
+    })?;
+    eprintln!(
+        "next stage from {env_steps} env steps: the earlier best weights are in {}",
+        out.join(format!("best-{env_steps}")).display()
+    );
+    Ok(())
 }
 
 /// The configuration a fresh run of `a` starts from and saves (every `vxs train` flag
@@ -292,7 +340,12 @@ pub fn run(a: &TrainArgs) -> Result<(), CliError> {
     let dev = Device::Cpu;
     let ckdir = a.out.join("checkpoint");
     let mut t = if a.resume {
-        let mut t = AgentTrainer::resume(&ckdir, &dev).map_err(WmCliError::from)?;
+        let next = next_stage(a, &ckdir)?;
+        let staged = next.is_some();
+        let mut t = AgentTrainer::resume_with(&ckdir, &dev, next).map_err(WmCliError::from)?;
+        if staged {
+            keep_best_aside(&a.out, t.wm.counters.env_steps)?;
+        }
         if let Some(s) = a.steps {
             t.wm.config.train.total_steps = s;
         }
