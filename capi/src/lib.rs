@@ -697,8 +697,8 @@ fn panic(_: &core::panic::PanicInfo) -> ! {
     }
 }
 
-/// Bare metal: faer references `alloc`, so the library needs an allocator; the runtime
-/// never allocates, and this one refuses every request.
+/// Bare metal: an allocator that refuses every request, so that nothing linked into the
+/// library can allocate (the runtime, built without `std`, never does).
 #[cfg(target_os = "none")]
 struct NoAlloc;
 

@@ -130,9 +130,10 @@ fn time(n: usize, only: Option<&str>) {
         };
         let min = us.first().copied().unwrap_or(f64::NAN);
         println!(
-            "{} median_us={median:.2} min_us={min:.2} kernels={:?}",
+            "{} median_us={median:.2} min_us={min:.2} kernels={:?} heap_bytes={}",
             name(p),
-            policy.kernels()
+            policy.kernels(),
+            policy.heap_bytes()
         );
     }
 }

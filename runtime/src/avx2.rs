@@ -1703,7 +1703,12 @@ mod tests {
             let s32 = vec![0.01f32; rows * g32];
             let s16 = vec![0x2000u16; rows * g64];
             let mut y = vec![0.0f32; rows];
-            let mut best = [f64::INFINITY; 3];
+            let t32 = crate::tiled_i4::TiledI4::new(&q32, Scales::F32(&s32), 32, rows, cols);
+            let t64 = crate::tiled_i4::TiledI4::new(&q64, Scales::F16(&s16), 64, rows, cols);
+            let (Some(t32), Some(t64)) = (t32, t64) else {
+                panic!("{name}: no tiled copy");
+            };
+            let mut best = [f64::INFINITY; 5];
             for _ in 0..1000 {
                 for (k, b) in best.iter_mut().enumerate() {
                     let t = Instant::now();
@@ -1713,7 +1718,9 @@ mod tests {
                             match k {
                                 0 => super::matvec_i8(&w8, &x, &mut y),
                                 1 => super::matvec_i4(&q32, Scales::F32(&s32), 32, &x, &mut y),
-                                _ => super::matvec_i4(&q64, Scales::F16(&s16), 64, &x, &mut y),
+                                2 => super::matvec_i4(&q64, Scales::F16(&s16), 64, &x, &mut y),
+                                3 => t32.matvec(&x, &mut y),
+                                _ => t64.matvec(&x, &mut y),
                             }
                         };
                     }
@@ -1721,10 +1728,13 @@ mod tests {
                 }
             }
             println!(
-                "{name} {rows}x{cols} x{calls}: int8 {:.1} us, int4 {:.1} us, int4g64 {:.1} us",
+                "{name} {rows}x{cols} x{calls}: int8 {:.1} us, int4 {:.1} us, int4g64 {:.1} us; \
+                 tiled: int4 {:.1} us, int4g64 {:.1} us",
                 best[0] * 1e6,
                 best[1] * 1e6,
-                best[2] * 1e6
+                best[2] * 1e6,
+                best[3] * 1e6,
+                best[4] * 1e6
             );
         }
     }

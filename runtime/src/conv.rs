@@ -118,10 +118,11 @@ impl Conv<'_> {
 
 #[cfg(all(feature = "std", target_arch = "x86_64"))]
 impl Conv<'_> {
-    /// int4 weights on AVX2: the input quantised once, then every position through
-    /// `avx2::conv_i4` (the scales transposed once for the layer, not per position) and
-    /// the same `y * sx + b` as `Linear::forward_q`; `None` (nothing done) where that
-    /// kernel does not take the layer.
+    /// int4 weights on AVX2: the input quantised once, then every position through the
+    /// layer's tiled copy (`tiled_i4`, made when the policy was), else `avx2::conv_i4`
+    /// (the scales transposed once for the layer, not per position), and the same
+    /// `y * sx + b` as `Linear::forward_q`; `None` (nothing done) where those kernels do
+    /// not take the layer.
     fn forward_i4_avx2(
         &self,
         q: &[u8],
@@ -139,13 +140,14 @@ impl Conv<'_> {
         }
         let n = self.len_out.checked_mul(c_out)?;
         let y = out.get_mut(..n)?;
-        let (xq, _, sx) = qs.load_unpacked(padded);
+        let (xq, sx, tiles) = qs.load_tiled(padded);
         let len_out = self.len_out;
         // SAFETY: `Kernels::Avx2` is only chosen when the CPU has AVX2 and FMA (`Choice`
         // holds supported kernels only).
         let ran = unsafe {
-            (win <= crate::avx2::NARROW_WIN
-                && crate::avx2::conv_i4_narrow(q, scales, group, xq, win, step, len_out, y))
+            tiles.find(q).is_some_and(|t| t.conv(xq, step, len_out, y))
+                || (win <= crate::avx2::NARROW_WIN
+                    && crate::avx2::conv_i4_narrow(q, scales, group, xq, win, step, len_out, y))
                 || crate::avx2::conv_i4(q, scales, group, xq, win, step, len_out, y)
         };
         if !ran {
@@ -286,23 +288,36 @@ mod tests {
                 let m1 = conv.forward(
                     &x,
                     &mut y1,
-                    &mut QScratch {
-                        k: crate::kernels::Choice::new(crate::kernels::Kernels::Portable),
-                        q: &mut q1,
-                        p: &mut p1,
-                    },
+                    &mut QScratch::new(
+                        crate::kernels::Choice::new(crate::kernels::Kernels::Portable),
+                        &mut q1,
+                        &mut p1,
+                    ),
                 );
                 let m2 = conv.forward(
                     &x,
                     &mut y2,
-                    &mut QScratch {
-                        k: crate::kernels::Choice::new(crate::kernels::Kernels::detect()),
-                        q: &mut q2,
-                        p: &mut p2,
-                    },
+                    &mut QScratch::new(
+                        crate::kernels::Choice::new(crate::kernels::Kernels::detect()),
+                        &mut q2,
+                        &mut p2,
+                    ),
                 );
                 assert_eq!(y1, y2, "c_in {c_in} k {k} s {stride} {w:?}");
                 assert_eq!(m1, m2);
+                // The int4 layers' tiled copy (what a policy on `Kernels::Avx2` runs).
+                #[cfg(all(feature = "std", target_arch = "x86_64"))]
+                if crate::kernels::Kernels::Avx2.supported() {
+                    let mut qs = QScratch::new(
+                        crate::kernels::Choice::new(crate::kernels::Kernels::Avx2),
+                        &mut q2,
+                        &mut p2,
+                    );
+                    qs.tiles = crate::tiled_i4::Tiles::of([&conv.lin].into_iter());
+                    let mut y5 = vec![0.0; len_out * c_out];
+                    assert_eq!(conv.forward(&x, &mut y5, &mut qs), m1);
+                    assert_eq!(y1, y5, "tiled, c_in {c_in} k {k} s {stride} {w:?}");
+                }
                 assert_eq!(m1, len_out * c_out * cols);
                 // And a plain linear layer with a ragged tail (cols not a multiple of 4).
                 let lin = Linear {
@@ -318,20 +333,20 @@ mod tests {
                 lin.forward(
                     &x[..cols - 2],
                     &mut y3,
-                    &mut QScratch {
-                        k: crate::kernels::Choice::new(crate::kernels::Kernels::Portable),
-                        q: &mut q1,
-                        p: &mut p1,
-                    },
+                    &mut QScratch::new(
+                        crate::kernels::Choice::new(crate::kernels::Kernels::Portable),
+                        &mut q1,
+                        &mut p1,
+                    ),
                 );
                 lin.forward(
                     &x[..cols - 2],
                     &mut y4,
-                    &mut QScratch {
-                        k: crate::kernels::Choice::new(crate::kernels::Kernels::detect()),
-                        q: &mut q2,
-                        p: &mut p2,
-                    },
+                    &mut QScratch::new(
+                        crate::kernels::Choice::new(crate::kernels::Kernels::detect()),
+                        &mut q2,
+                        &mut p2,
+                    ),
                 );
                 assert_eq!(y3, y4);
             }

@@ -1,8 +1,10 @@
 //! vxs-runtime: runs an exported DREAMer-VXS exploration policy on the robot.
 //!
 //! Why it looks the way it does: the same code must run on a Linux host and on a Cortex-M7
-//! with a fixed 10 Hz budget, so it is `no_std`, never allocates (the caller hands in one
-//! workspace slice, sized by [`workspace_len`]), never panics on any input (malformed files
+//! with a fixed 10 Hz budget, so it is `no_std`, never allocates in a step (the caller hands
+//! in one workspace slice, sized by [`workspace_len`]; the one allocation is an x86-64 `std`
+//! host's copy of the int4 layers for the AVX2 kernel, made with the policy:
+//! [`Policy::heap_bytes`]), never panics on any input (malformed files
 //! and NaN scans are errors or defined results), and does the same work every step.
 //! Weights are borrowed from the model file's bytes; `docs/model-format.md` describes the
 //! file byte by byte and `docs/runtime.md` the design and invariants.
@@ -54,6 +56,8 @@ mod quant;
 mod scales;
 mod scan;
 pub mod shield;
+#[cfg(all(feature = "std", target_arch = "x86_64"))]
+mod tiled_i4;
 #[cfg(all(feature = "std", target_arch = "x86_64"))]
 mod vnni;
 #[cfg(feature = "std")]

@@ -66,6 +66,15 @@ impl<'a> Linear<'a> {
     pub fn forward(&self, x: &[f32], y: &mut [f32], qs: &mut QScratch<'_>) -> usize {
         match self.w {
             Weights::F32(w) => self.forward_f32(w, x, y, qs.k),
+            #[cfg(all(feature = "std", target_arch = "x86_64"))]
+            Weights::Int4 { q, .. } if qs.tiles.find(q).is_some() => {
+                if let Some(done) = self.forward_tiled(q, x, y, qs) {
+                    return done;
+                }
+                let k = qs.k;
+                let (q, p, sx) = qs.load(x, self.packing());
+                self.forward_q(q, p, sx, y, k)
+            }
             _ => {
                 let k = qs.k;
                 let (q, p, sx) = qs.load(x, self.packing());
@@ -181,6 +190,29 @@ impl<'a> Linear<'a> {
             }
             Weights::F32(_) => {}
         }
+    }
+
+    /// int4 through the layer's tiled copy (`tiled_i4`), then the same `y * sx + b` as
+    /// [`Linear::forward_q`]; `None` where the copy does not take the shapes.
+    #[cfg(all(feature = "std", target_arch = "x86_64"))]
+    fn forward_tiled(
+        &self,
+        q: &[u8],
+        x: &[f32],
+        y: &mut [f32],
+        qs: &mut QScratch<'_>,
+    ) -> Option<usize> {
+        if qs.k.get() != Kernels::Avx2 || x.len() != self.cols || y.len() != self.rows {
+            return None;
+        }
+        let (xq, sx, tiles) = qs.load_tiled(x);
+        // SAFETY: `Kernels::Avx2` is only chosen when the CPU has AVX2 (`Choice` holds
+        // supported kernels only).
+        if !unsafe { tiles.find(q)?.matvec(xq, y) } {
+            return None;
+        }
+        self.finish_q(sx, y);
+        Some(self.rows * self.cols)
     }
 
     #[cfg(all(feature = "std", target_arch = "x86_64"))]
@@ -452,30 +484,29 @@ mod tests {
                 let m1 = lin.forward(
                     &x,
                     &mut y1,
-                    &mut QScratch {
-                        k: Choice::new(Kernels::Portable),
-                        q: &mut q1,
-                        p: &mut p1,
-                    },
+                    &mut QScratch::new(Choice::new(Kernels::Portable), &mut q1, &mut p1),
                 );
                 let m2 = lin.forward(
                     &x,
                     &mut y2,
-                    &mut QScratch {
-                        k: Choice::new(Kernels::detect()),
-                        q: &mut q2,
-                        p: &mut p2,
-                    },
+                    &mut QScratch::new(Choice::new(Kernels::detect()), &mut q2, &mut p2),
                 );
                 assert_eq!(y1, y2, "{rows} x {cols} {w:?}");
                 assert_eq!((m1, m2), (rows * cols, rows * cols));
-                // And against a plain dequantised dot product (loose: activation rounding).
-                let (_, _, sx) = QScratch {
-                    k: Choice::new(Kernels::Portable),
-                    q: &mut q1,
-                    p: &mut p1,
+                // The int4 layers' tiled copy (what a policy on `Kernels::Avx2` runs).
+                #[cfg(all(feature = "std", target_arch = "x86_64"))]
+                if Kernels::Avx2.supported() {
+                    let mut qs = QScratch::new(Choice::new(Kernels::Avx2), &mut q2, &mut p2);
+                    qs.tiles = crate::tiled_i4::Tiles::of([&lin].into_iter());
+                    let tiled = matches!(w, Weights::Int4 { q, .. } if qs.tiles.find(q).is_some());
+                    assert_eq!(tiled, matches!(w, Weights::Int4 { .. }));
+                    let mut y5 = vec![0.0; rows];
+                    assert_eq!(lin.forward(&x, &mut y5, &mut qs), rows * cols);
+                    assert_eq!(y1, y5, "tiled, {rows} x {cols} {w:?}");
                 }
-                .load(&x, Packing::None);
+                // And against a plain dequantised dot product (loose: activation rounding).
+                let (_, _, sx) = QScratch::new(Choice::new(Kernels::Portable), &mut q1, &mut p1)
+                    .load(&x, Packing::None);
                 // The dispatched kernels (AVX-512 VNNI / AVX2 on x86 hosts, DSP on ARM) give
                 // exactly the portable per-row loops' outputs.
                 let mut y3 = vec![0.0; rows];

@@ -224,6 +224,20 @@ impl<'a> Model<'a> {
         }
     }
 
+    /// Every linear layer of the model (the convs' weight matrices included).
+    #[cfg(all(feature = "std", target_arch = "x86_64"))]
+    pub(crate) fn linears(&self) -> impl Iterator<Item = &Linear<'a>> + '_ {
+        let heads = [&self.reward, &self.cont];
+        self.convs
+            .iter()
+            .map(|c| &c.lin)
+            .chain([&self.enc_fc, &self.gru_ih, &self.gru_hh])
+            .chain(self.post.iter())
+            .chain(self.prior.iter().flatten())
+            .chain(self.actor.layers.iter())
+            .chain(heads.into_iter().flatten().flat_map(|m| m.layers.iter()))
+    }
+
     fn base_layers(&self) -> impl Iterator<Item = (&Linear<'a>, usize)> + '_ {
         self.convs
             .iter()

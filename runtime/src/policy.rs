@@ -91,7 +91,8 @@ fn take<'a>(rest: &mut &'a mut [f32], n: usize) -> Result<&'a mut [f32], Error> 
 impl<'a> Policy<'a> {
     /// Splits `workspace` (at least [`Model::workspace_len`] values) into the step's buffers
     /// and starts an episode (`h = 0`). The kernels are the fastest this CPU runs
-    /// ([`Kernels::detect`]), chosen here once for every step.
+    /// ([`Kernels::detect`]), chosen here once for every step (see
+    /// [`Policy::heap_bytes`] for the one allocation a choice can make).
     pub fn new(model: &'a Model<'a>, workspace: &'a mut [f32]) -> Result<Self, Error> {
         Self::with_kernels(model, workspace, Kernels::detect())
     }
@@ -138,7 +139,12 @@ impl<'a> Policy<'a> {
         // for both, and the exclusive borrow moves to the new slice.
         let pw =
             unsafe { core::slice::from_raw_parts_mut(pf.as_mut_ptr().cast::<u32>(), pf.len()) };
-        let qs = QScratch { k, q, p: pw };
+        #[allow(unused_mut)]
+        let mut qs = QScratch::new(k, q, pw);
+        #[cfg(all(feature = "std", target_arch = "x86_64"))]
+        if k.get() == Kernels::Avx2 {
+            qs.tiles = crate::tiled_i4::Tiles::of(model.linears());
+        }
         let beams = model.arch().beams as usize;
         let (feat, scan) = take(r, l.map_obs)?.split_at_mut(l.map_obs.min(2 * beams));
         let map = if l.map_slots > 0 {
@@ -201,6 +207,16 @@ impl<'a> Policy<'a> {
     /// The kernels this policy's steps run.
     pub fn kernels(&self) -> Kernels {
         self.qs.k.get()
+    }
+
+    /// Bytes this policy holds on the heap: with [`Kernels::Avx2`] (x86-64, `std`), a copy
+    /// of the model's int4 layers in the layout that kernel reads fastest (made here once;
+    /// about the int4 weights' size plus f32 scales); else 0. Steps never allocate.
+    pub fn heap_bytes(&self) -> usize {
+        #[cfg(all(feature = "std", target_arch = "x86_64"))]
+        return self.qs.tiles.bytes();
+        #[cfg(not(all(feature = "std", target_arch = "x86_64")))]
+        0
     }
 
     /// The model this policy runs.

@@ -73,6 +73,22 @@ pub struct QScratch<'s> {
     pub q: &'s mut [i8],
     /// Two 16-bit values per word (see `dsp::pack_pairs`); half as many words as `q` values.
     pub p: &'s mut [u32],
+    /// The int4 layers copied into tiles for `Kernels::Avx2` (empty for other kernels).
+    #[cfg(all(feature = "std", target_arch = "x86_64"))]
+    pub tiles: crate::tiled_i4::Tiles,
+}
+
+impl<'s> QScratch<'s> {
+    /// Scratch over `q` and `p` for kernels `k`, without tiled layers.
+    pub fn new(k: Choice, q: &'s mut [i8], p: &'s mut [u32]) -> Self {
+        QScratch {
+            k,
+            q,
+            p,
+            #[cfg(all(feature = "std", target_arch = "x86_64"))]
+            tiles: crate::tiled_i4::Tiles::default(),
+        }
+    }
 }
 
 impl QScratch<'_> {
@@ -107,5 +123,15 @@ impl QScratch<'_> {
         let (q, _) = self.q.split_at_mut(n);
         let sx = quantize_with(x, q, self.k);
         (q, &mut *self.p, sx)
+    }
+
+    /// Quantises `x` without packing; returns the int8 values, the scale and the tiled
+    /// int4 layers.
+    #[cfg(all(feature = "std", target_arch = "x86_64"))]
+    pub fn load_tiled(&mut self, x: &[f32]) -> (&[i8], f32, &crate::tiled_i4::Tiles) {
+        let n = x.len().min(self.q.len());
+        let (q, _) = self.q.split_at_mut(n);
+        let sx = quantize_with(x, q, self.k);
+        (q, sx, &self.tiles)
     }
 }

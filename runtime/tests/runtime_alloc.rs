@@ -6,7 +6,9 @@ mod common;
 use std::alloc::{GlobalAlloc, Layout, System};
 use std::sync::atomic::{AtomicUsize, Ordering};
 
-use vxs_runtime::{Arch, Heads, Imagined, LaserScan, Model, ModelWriter, Policy, Precision};
+use vxs_runtime::{
+    Arch, Heads, Imagined, Kernels, LaserScan, Model, ModelWriter, Policy, Precision,
+};
 
 struct Counting;
 
@@ -63,8 +65,28 @@ fn steps_never_allocate() {
         let loaded = ALLOCS.load(Ordering::SeqCst);
         assert_eq!(loaded, before, "{p:?}: Model::from_bytes allocated");
         let mut ws = vec![0.0f32; model.workspace_len()];
-        let start = ALLOCS.load(Ordering::SeqCst);
+        // Portable kernels: creating a policy allocates nothing either.
+        let made = ALLOCS.load(Ordering::SeqCst);
+        let portable = Policy::with_kernels(&model, &mut ws, Kernels::Portable).unwrap();
+        assert_eq!(portable.heap_bytes(), 0);
+        drop(portable);
+        assert_eq!(
+            ALLOCS.load(Ordering::SeqCst),
+            made,
+            "{p:?}: Policy::with_kernels allocated"
+        );
+        // The detected kernels: only a policy that reports heap bytes (the AVX2 host's
+        // tiled int4 copy) allocated when it was made.
+        let made = ALLOCS.load(Ordering::SeqCst);
         let mut policy = Policy::new(&model, &mut ws).unwrap();
+        let start = ALLOCS.load(Ordering::SeqCst);
+        assert_eq!(
+            start > made,
+            policy.heap_bytes() > 0,
+            "{p:?}: Policy::new allocated {} times, heap_bytes {}",
+            start - made,
+            policy.heap_bytes()
+        );
         for s in &inputs {
             policy.step(s, None).unwrap();
             policy.step_report(s, None).unwrap();

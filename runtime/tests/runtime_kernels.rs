@@ -23,6 +23,9 @@ fn run(model: &Model<'_>, k: Kernels, inputs: &[Vec<f32>]) -> (Kernels, Vec<[f32
     let mut ws = vec![0.0f32; model.workspace_len()];
     let mut p = Policy::with_kernels(model, &mut ws, k).expect("policy");
     let got = p.kernels();
+    // AVX2 steps int4 layers through their tiled copy (the policy's one allocation).
+    let int4 = matches!(model.precision(), Precision::Int4 | Precision::Int4G64);
+    assert_eq!(p.heap_bytes() > 0, got == Kernels::Avx2 && int4, "{got:?}");
     let acts = inputs
         .iter()
         .map(|s| p.step(s, None).expect("step").normalized)
