@@ -70,20 +70,6 @@ pub(crate) mod expm1_consts {
     pub const LOW: f32 = -17.5;
 }
 
-/// ELU over a slice, in place.
-pub fn elu_inplace(xs: &mut [f32]) {
-    // x86-64 hosts with `std`: the same operations in AVX2 intrinsics, 8 lanes at a time
-    // (no FMA, so the values are bit-identical; test `avx2::tests::elu_equals_scalar`).
-    // The compiler's own vectorisation of the loop below stores through `VMASKMOVPS`
-    // (to keep `x` where `max`'s NaN rule would pick it), which is slow on AMD cores.
-    #[cfg(all(feature = "std", target_arch = "x86_64"))]
-    if std::is_x86_feature_detected!("avx2") {
-        // SAFETY: the CPU supports AVX2, checked just above.
-        return unsafe { crate::avx2::elu_inplace(xs) };
-    }
-    elu_slice(xs);
-}
-
 /// [`elu`] over a slice, one value at a time (the reference of the SIMD copies).
 #[inline(always)]
 pub(crate) fn elu_slice(xs: &mut [f32]) {
@@ -161,27 +147,5 @@ mod tests {
         assert_eq!(elu(f32::NEG_INFINITY), -1.0);
         assert_eq!(elu(f32::NAN), 0.0);
         assert!((elu(-1.0) - (-0.632_120_56)).abs() < 1e-7);
-    }
-
-    #[test]
-    fn slice_elu_equals_scalar_elu_bit_for_bit() {
-        // The host's vectorised copy must give what the MCU's scalar loop gives.
-        let mut s = 7u32;
-        let xs: Vec<f32> = (0..4099)
-            .map(|i| match i % 97 {
-                0 => f32::NAN,
-                1 => f32::NEG_INFINITY,
-                2 => -0.0,
-                _ => {
-                    s = s.wrapping_mul(1_664_525).wrapping_add(1_013_904_223);
-                    (s >> 8) as f32 / (1u32 << 24) as f32 * 40.0 - 30.0
-                }
-            })
-            .collect();
-        let mut ys = xs.clone();
-        elu_inplace(&mut ys);
-        for (x, y) in xs.iter().zip(&ys) {
-            assert_eq!(y.to_bits(), elu(*x).to_bits(), "at {x}");
-        }
     }
 }

@@ -9,7 +9,7 @@
 #[cfg(all(feature = "std", target_arch = "x86_64"))]
 use crate::kernels::Kernels;
 use crate::linear::{Linear, Weights};
-use crate::quant::{Packing, QScratch};
+use crate::scratch::{Packing, QScratch};
 
 /// One encoder convolution.
 #[derive(Clone, Copy, Debug)]
@@ -220,7 +220,7 @@ pub(crate) fn wrap_pad(buf: &mut [f32], len: usize, c: usize, pad: usize) {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::quant::QScratch;
+    use crate::scratch::QScratch;
 
     /// The DSP-packed int8 and int4 paths give exactly the portable paths' outputs (int4:
     /// windows packed once and windows packed one by one, groups of 32 and 64).
@@ -313,7 +313,7 @@ mod tests {
                         &mut q2,
                         &mut p2,
                     );
-                    qs.tiles = crate::tiled_i4::Tiles::of([&conv.lin].into_iter());
+                    qs.tiles = crate::tiled_i4::Tiles::new(conv.lin.tiled().into_iter());
                     let mut y5 = vec![0.0; len_out * c_out];
                     assert_eq!(conv.forward(&x, &mut y5, &mut qs), m1);
                     assert_eq!(y1, y5, "tiled, c_in {c_in} k {k} s {stride} {w:?}");

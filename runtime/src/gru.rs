@@ -2,7 +2,7 @@
 
 use crate::activation::{sigmoid, tanh};
 use crate::linear::Linear;
-use crate::quant::QScratch;
+use crate::scratch::QScratch;
 
 /// `h <- GRU(h, x)` with `gi = W_ih x + b_ih`, `gh = W_hh h + b_hh`:
 /// `r = sig(gi_r + gh_r)`, `u = sig(gi_u + gh_u)`, `n = tanh(gi_n + r * gh_n)`,

@@ -55,6 +55,7 @@ mod policy;
 mod quant;
 mod scales;
 mod scan;
+mod scratch;
 pub mod shield;
 #[cfg(all(feature = "std", target_arch = "x86_64"))]
 mod tiled_i4;

@@ -11,8 +11,8 @@ use crate::kernels::Choice;
     test
 ))]
 use crate::kernels::Kernels;
-use crate::quant::{Packing, QScratch};
 use crate::scales::Scales;
+use crate::scratch::{Packing, QScratch};
 
 /// A weight matrix in one of the file's precisions, rows contiguous.
 #[derive(Clone, Copy, Debug)]
@@ -46,6 +46,18 @@ impl<'a> Linear<'a> {
             Weights::F32(w) => w.len() * 4,
             Weights::Int8 { q, scales } => q.len() + scales.len() * 4,
             Weights::Int4 { q, scales, .. } => q.len() + scales.bytes(),
+        }
+    }
+
+    /// This layer's copy for the tiled AVX2 int4 kernel (`None` unless the weights are
+    /// int4 in a layout that kernel takes).
+    #[cfg(all(feature = "std", target_arch = "x86_64"))]
+    pub fn tiled(&self) -> Option<crate::tiled_i4::TiledI4> {
+        match self.w {
+            Weights::Int4 { q, scales, group } => {
+                crate::tiled_i4::TiledI4::new(q, scales, group, self.rows, self.cols)
+            }
+            _ => None,
         }
     }
 
@@ -497,7 +509,7 @@ mod tests {
                 #[cfg(all(feature = "std", target_arch = "x86_64"))]
                 if Kernels::Avx2.supported() {
                     let mut qs = QScratch::new(Choice::new(Kernels::Avx2), &mut q2, &mut p2);
-                    qs.tiles = crate::tiled_i4::Tiles::of([&lin].into_iter());
+                    qs.tiles = crate::tiled_i4::Tiles::new(lin.tiled().into_iter());
                     let tiled = matches!(w, Weights::Int4 { q, .. } if qs.tiles.find(q).is_some());
                     assert_eq!(tiled, matches!(w, Weights::Int4 { .. }));
                     let mut y5 = vec![0.0; rows];

@@ -1,9 +1,8 @@
 //! A head: hidden linear layers with ELU, then an output layer without activation.
 
-use crate::activation::elu_inplace;
 use crate::format::MAX_HEAD_LAYERS;
 use crate::linear::Linear;
-use crate::quant::QScratch;
+use crate::scratch::QScratch;
 
 /// Layers in order; the last one is the `out` layer.
 #[derive(Clone, Debug)]
@@ -35,7 +34,7 @@ impl Mlp<'_> {
             } else {
                 done += l.forward(prefix(src, l.cols), y, qs);
             }
-            elu_inplace(y);
+            qs.elu(y);
             core::mem::swap(&mut src, &mut dst);
         }
         let input = if hidden.is_empty() {

@@ -1,6 +1,6 @@
 //! The deployed policy: one step per scan, recurrent state owned between steps.
 
-use crate::activation::{elu_inplace, sigmoid, softplus, tanh};
+use crate::activation::{sigmoid, softplus, tanh};
 use crate::conv::{wrap_pad, Conv};
 use crate::error::Error;
 use crate::kernels::{Choice, Kernels};
@@ -8,8 +8,8 @@ use crate::layout::Layout;
 use crate::mapper::{Mapper, Pose2};
 use crate::mlp::{prefix, prefix_mut};
 use crate::model::Model;
-use crate::quant::QScratch;
 use crate::scan::{observe, LaserScan};
+use crate::scratch::QScratch;
 
 /// A command for the robot, plus the network's normalised action.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -143,7 +143,7 @@ impl<'a> Policy<'a> {
         let mut qs = QScratch::new(k, q, pw);
         #[cfg(all(feature = "std", target_arch = "x86_64"))]
         if k.get() == Kernels::Avx2 {
-            qs.tiles = crate::tiled_i4::Tiles::of(model.linears());
+            qs.tiles = crate::tiled_i4::Tiles::new(model.linears().filter_map(|l| l.tiled()));
         }
         let beams = model.arch().beams as usize;
         let (feat, scan) = take(r, l.map_obs)?.split_at_mut(l.map_obs.min(2 * beams));
@@ -302,7 +302,7 @@ impl<'a> Policy<'a> {
         for step in out.iter_mut() {
             // z = prior mean(h).
             macs += prior[0].forward(self.ih, prefix_mut(self.hid_a, prior[0].rows), &mut self.qs);
-            elu_inplace(prefix_mut(self.hid_a, prior[0].rows));
+            self.qs.elu(prefix_mut(self.hid_a, prior[0].rows));
             macs += prior[1].forward(
                 prefix(self.hid_a, prior[1].cols),
                 prefix_mut(self.prior, 2 * st),
@@ -409,11 +409,11 @@ impl<'a> Policy<'a> {
                 .get_mut(start..start + n)
                 .ok_or(Error::WorkspaceTooSmall)?;
             macs += conv.forward(input, y, &mut self.qs);
-            elu_inplace(y);
+            self.qs.elu(y);
             input = next;
         }
         macs += m.enc_fc.forward(self.flat, self.e, &mut self.qs);
-        elu_inplace(self.e);
+        self.qs.elu(self.e);
 
         // Posterior mean from [h; e].
         let he = prefix_mut(self.cat, d + self.e.len());
@@ -421,7 +421,7 @@ impl<'a> Policy<'a> {
         let [p0, p1] = &m.post;
         let hid = prefix_mut(self.hid_a, p0.rows);
         macs += p0.forward(he, hid, &mut self.qs);
-        elu_inplace(hid);
+        self.qs.elu(hid);
         macs += p1.forward(hid, self.post, &mut self.qs);
         std_from_pre(self.post, st, arch.latent_min_std);
         self.z.copy_from_slice(prefix(self.post, st));
@@ -451,7 +451,7 @@ impl<'a> Policy<'a> {
             if let Some([q0, q1]) = &m.prior {
                 let hid = prefix_mut(self.hid_a, q0.rows);
                 macs += q0.forward(self.h, hid, &mut self.qs);
-                elu_inplace(hid);
+                self.qs.elu(hid);
                 macs += q1.forward(hid, self.prior, &mut self.qs);
                 std_from_pre(self.prior, st, arch.latent_min_std);
                 rep.surprise = Some(kl(self.post, self.prior, st));

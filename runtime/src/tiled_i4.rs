@@ -28,7 +28,6 @@ use core::arch::x86_64::{
 };
 use std::vec::Vec;
 
-use crate::linear::{Linear, Weights};
 use crate::scales::{i4_layout, Scales};
 
 /// Rows per tile (the f32 lanes of one vector).
@@ -351,17 +350,11 @@ pub(crate) struct Tiles {
 }
 
 impl Tiles {
-    /// Tiled copies of every int4 layer in `layers` that the kernel takes.
-    pub(crate) fn of<'m, 'a: 'm>(layers: impl Iterator<Item = &'m Linear<'a>>) -> Tiles {
-        let list = layers
-            .filter_map(|l| match l.w {
-                Weights::Int4 { q, scales, group } => {
-                    TiledI4::new(q, scales, group, l.rows, l.cols)
-                }
-                _ => None,
-            })
-            .collect();
-        Tiles { list }
+    /// The given copies (`Linear::tiled` of a model's layers).
+    pub(crate) fn new(copies: impl Iterator<Item = TiledI4>) -> Tiles {
+        Tiles {
+            list: copies.collect(),
+        }
     }
 
     /// The copy of the layer whose file weights are `q`, if there is one.

@@ -67,9 +67,10 @@ fn steps_never_allocate() {
         let mut ws = vec![0.0f32; model.workspace_len()];
         // Portable kernels: creating a policy allocates nothing either.
         let made = ALLOCS.load(Ordering::SeqCst);
-        let portable = Policy::with_kernels(&model, &mut ws, Kernels::Portable).unwrap();
-        assert_eq!(portable.heap_bytes(), 0);
-        drop(portable);
+        {
+            let portable = Policy::with_kernels(&model, &mut ws, Kernels::Portable).unwrap();
+            assert_eq!(portable.heap_bytes(), 0);
+        }
         assert_eq!(
             ALLOCS.load(Ordering::SeqCst),
             made,
