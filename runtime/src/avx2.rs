@@ -1272,9 +1272,9 @@ mod tests {
         if !crate::Kernels::Avx2.supported() {
             return;
         }
-        let mut s = 41u32;
+        let mut next = crate::lcg::lcg(41u32);
         let mut r = || {
-            s = s.wrapping_mul(1_664_525).wrapping_add(1_013_904_223);
+            let s = next();
             (s >> 8) as f32 / (1u32 << 23) as f32 - 1.0
         };
         // (rows, c_in, kernel, stride, len_out): the paper's three convs, ragged rows and
@@ -1389,7 +1389,7 @@ mod tests {
             f32::MIN,
         ];
         for _ in 0..20_000 {
-            s = s.wrapping_mul(1_664_525).wrapping_add(1_013_904_223);
+            s = crate::lcg::step(s);
             // Random bit patterns (every exponent), and uniform values in [-30, 10).
             xs.push(f32::from_bits(s));
             xs.push((s >> 8) as f32 / (1u32 << 24) as f32 * 40.0 - 30.0);
@@ -1425,9 +1425,9 @@ mod tests {
         if !std::is_x86_feature_detected!("avx2") {
             return;
         }
-        let mut s = 77u32;
+        let mut next = crate::lcg::lcg(77u32);
         let mut r = || {
-            s = s.wrapping_mul(1_664_525).wrapping_add(1_013_904_223);
+            let s = next();
             (s >> 8) as f32 / (1u32 << 24) as f32 * 2.0 - 1.0
         };
         let mut cases: Vec<Vec<f32>> = Vec::new();
@@ -1493,9 +1493,9 @@ mod tests {
         if !crate::Kernels::Avx2.supported() {
             return;
         }
-        let mut s = 43u32;
+        let mut next = crate::lcg::lcg(43u32);
         let mut r = || {
-            s = s.wrapping_mul(1_664_525).wrapping_add(1_013_904_223);
+            let s = next();
             s >> 8
         };
         for (rows, c_in, k, stride, len_out) in [
@@ -1571,9 +1571,9 @@ mod tests {
         if !crate::Kernels::Avx2.supported() {
             return;
         }
-        let mut s = 47u32;
+        let mut next = crate::lcg::lcg(47u32);
         let mut r = || {
-            s = s.wrapping_mul(1_664_525).wrapping_add(1_013_904_223);
+            let s = next();
             s >> 8
         };
         for (rows, c_in, k, stride, len_out) in [
@@ -1675,9 +1675,9 @@ mod tests {
         if !crate::Kernels::Avx2.supported() {
             return;
         }
-        let mut s = 9u32;
+        let mut next = crate::lcg::lcg(9u32);
         let mut r = || {
-            s = s.wrapping_mul(1_664_525).wrapping_add(1_013_904_223);
+            let s = next();
             s >> 8
         };
         // (rows, cols, calls per step): conv0, conv1, conv2 per position, enc.fc, a

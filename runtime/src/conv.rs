@@ -226,9 +226,9 @@ mod tests {
     /// windows packed once and windows packed one by one, groups of 32 and 64).
     #[test]
     fn packed_conv_equals_portable() {
-        let mut s = 3u32;
+        let mut next = crate::lcg::lcg(3u32);
         let mut r = || {
-            s = s.wrapping_mul(1_664_525).wrapping_add(1_013_904_223);
+            let s = next();
             (s >> 8) as f32 / (1u32 << 24) as f32 * 2.0 - 1.0
         };
         let shapes = [(32usize, 5usize, 2usize), (64, 3, 1), (1, 5, 2), (6, 3, 1)];

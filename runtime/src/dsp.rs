@@ -569,9 +569,9 @@ mod tests {
 
     #[test]
     fn packed_dot_equals_plain_dot() {
-        let mut s = 7u32;
+        let mut next = crate::lcg::lcg(7u32);
         let mut r = || {
-            s = s.wrapping_mul(1_664_525).wrapping_add(1_013_904_223);
+            let s = next();
             (s >> 24) as u8 as i8
         };
         for n in [0usize, 4, 8, 12, 32, 36, 100, 11520] {
@@ -587,9 +587,9 @@ mod tests {
 
     #[test]
     fn two_row_dot_equals_plain_dot() {
-        let mut s = 11u32;
+        let mut next = crate::lcg::lcg(11u32);
         let mut r = || {
-            s = s.wrapping_mul(1_664_525).wrapping_add(1_013_904_223);
+            let s = next();
             (s >> 24) as u8 as i8
         };
         for n in [0usize, 4, 8, 12, 16, 20, 160, 11520] {
@@ -610,9 +610,9 @@ mod tests {
     /// value and inputs of -128 and 127.
     #[test]
     fn int4_matvec_equals_plain() {
-        let mut s = 5u32;
+        let mut next = crate::lcg::lcg(5u32);
         let mut r = || {
-            s = s.wrapping_mul(1_664_525).wrapping_add(1_013_904_223);
+            let s = next();
             s >> 8
         };
         for (rows, cols, group) in [

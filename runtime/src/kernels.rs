@@ -125,9 +125,9 @@ pub(crate) type I4Kernel<'k> =
 /// conv windows, the paper's widest layer).
 #[cfg(test)]
 pub(crate) fn check_matvec_f32(kernel: &F32Kernel<'_>) {
-    let mut s = 23u32;
+    let mut next = crate::lcg::lcg(23u32);
     let mut r = || {
-        s = s.wrapping_mul(1_664_525).wrapping_add(1_013_904_223);
+        let s = next();
         (s >> 8) as f32 / (1u32 << 23) as f32 - 1.0
     };
     let shapes = [
@@ -171,9 +171,9 @@ pub(crate) unsafe fn check_matvec_i8(
     kernel: unsafe fn(&[i8], &[i8], &mut [f32]) -> bool,
     shapes: &[(usize, usize)],
 ) {
-    let mut s = 17u32;
+    let mut next = crate::lcg::lcg(17u32);
     let mut r = || {
-        s = s.wrapping_mul(1_664_525).wrapping_add(1_013_904_223);
+        let s = next();
         ((s >> 24) as u8 as i8).max(-127)
     };
     for extremes in [false, true] {
@@ -239,9 +239,9 @@ const I4_SHAPES: &[(usize, usize, usize)] = &[
 #[cfg(test)]
 pub(crate) fn check_matvec_i4_shapes(kernel: &I4Kernel<'_>, shapes: &[(usize, usize, usize)]) {
     use crate::scales::Scales;
-    let mut s = 5u32;
+    let mut next = crate::lcg::lcg(5u32);
     let mut r = || {
-        s = s.wrapping_mul(1_664_525).wrapping_add(1_013_904_223);
+        let s = next();
         s >> 8
     };
     for &(rows, cols, group) in shapes {

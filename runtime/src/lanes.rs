@@ -193,9 +193,9 @@ mod tests {
 
     #[test]
     fn matvec_is_the_row_dots_plus_bias() {
-        let mut s = 5u32;
+        let mut next = crate::lcg::lcg(5u32);
         let mut r = || {
-            s = s.wrapping_mul(1_664_525).wrapping_add(1_013_904_223);
+            let s = next();
             (s >> 8) as f32 / (1u32 << 23) as f32 - 1.0
         };
         for (rows, cols) in [(3, 0), (2, 1), (4, 15), (5, 16), (3, 33), (2, 290)] {

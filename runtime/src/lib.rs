@@ -45,6 +45,8 @@ pub mod lanes;
 #[cfg(not(feature = "kernels"))]
 mod lanes;
 mod layout;
+#[cfg(test)]
+mod lcg;
 mod linear;
 pub mod mapper;
 mod mlp;

@@ -424,11 +424,8 @@ mod tests {
     use super::*;
 
     fn rng(seed: u32) -> impl FnMut() -> u32 {
-        let mut s = seed;
-        move || {
-            s = s.wrapping_mul(1_664_525).wrapping_add(1_013_904_223);
-            s >> 8
-        }
+        let mut next = crate::lcg::lcg(seed);
+        move || next() >> 8
     }
 
     /// The packed two-row int8 and int4 paths (the ones ARM runs) give exactly the portable

@@ -132,7 +132,7 @@ mod tests {
                 1 => f32::NEG_INFINITY,
                 2 => -0.0,
                 _ => {
-                    s = s.wrapping_mul(1_664_525).wrapping_add(1_013_904_223);
+                    s = crate::lcg::step(s);
                     (s >> 8) as f32 / (1u32 << 24) as f32 * 40.0 - 30.0
                 }
             })
