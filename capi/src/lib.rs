@@ -2,7 +2,9 @@
 //! `include/vxs.h`).
 //!
 //! A thin layer over [`vxs_runtime::Policy`]: the caller owns all memory (the model bytes
-//! and one workspace), nothing is allocated, every failure is a [`vxs_status`], and no
+//! and one workspace), nothing is allocated ([`vxs_runtime::Policy::without_heap`], with
+//! the fastest kernels the CPU runs: on hosts the runtime's `std` feature asks the CPU at
+//! run time), every failure is a [`vxs_status`], and no
 //! input crashes the library, NULL pointers included. The policy itself (the parsed
 //! [`vxs_runtime::Model`] and the [`vxs_runtime::Policy`] that borrows it) is placed at the
 //! start of the caller's workspace, followed by the runtime's f32 working memory; the
@@ -40,7 +42,7 @@ extern crate std;
 use core::ffi::{c_char, c_void, CStr};
 use core::mem::{align_of, size_of, MaybeUninit};
 use core::ptr;
-use vxs_runtime::{Error, LaserScan, Model, Policy, Pose2};
+use vxs_runtime::{Error, Kernels, LaserScan, Model, Policy, Pose2};
 
 /// Required alignment of the model bytes' first byte, in bytes: the runtime reads f32
 /// weights in place and every block sits at a multiple of 16 from the file start.
@@ -479,7 +481,9 @@ unsafe fn init(
         model_slot.write(parsed);
         let model_ref: &'static Model<'static> = &*model_slot;
         let ws = core::slice::from_raw_parts_mut(base.add(HEADER).cast::<f32>(), floats);
-        let policy = Policy::new(model_ref, ws).map_err(status_of)?;
+        // The fastest kernels this CPU runs, and nothing on the heap (the caller owns all
+        // memory; `Policy::without_heap`).
+        let policy = Policy::without_heap(model_ref, ws, Kernels::detect()).map_err(status_of)?;
         ptr::addr_of_mut!((*p).policy)
             .cast::<Policy<'static>>()
             .write(policy);

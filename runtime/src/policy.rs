@@ -105,6 +105,30 @@ impl<'a> Policy<'a> {
         workspace: &'a mut [f32],
         kernels: Kernels,
     ) -> Result<Self, Error> {
+        Self::build(model, workspace, kernels, true)
+    }
+
+    /// [`Policy::with_kernels`] for callers that own all memory (the C API): this policy
+    /// never touches the heap, not even when it is created, so [`Policy::heap_bytes`] is
+    /// 0 and nothing needs dropping. The one difference in speed: on [`Kernels::Avx2`],
+    /// int4 layers run the row-major AVX2 kernel instead of a tiled copy (about 1.2x
+    /// slower than int8 there, instead of faster). The same bits either way.
+    pub fn without_heap(
+        model: &'a Model<'a>,
+        workspace: &'a mut [f32],
+        kernels: Kernels,
+    ) -> Result<Self, Error> {
+        Self::build(model, workspace, kernels, false)
+    }
+
+    /// The policy over `workspace` for `kernels`; `tile`: whether a policy on
+    /// [`Kernels::Avx2`] copies its int4 layers into tiles.
+    fn build(
+        model: &'a Model<'a>,
+        workspace: &'a mut [f32],
+        kernels: Kernels,
+        tile: bool,
+    ) -> Result<Self, Error> {
         let k = Choice::new(kernels);
         let l = Layout::new(model.arch());
         if workspace.len() < l.total {
@@ -141,8 +165,10 @@ impl<'a> Policy<'a> {
             unsafe { core::slice::from_raw_parts_mut(pf.as_mut_ptr().cast::<u32>(), pf.len()) };
         #[allow(unused_mut)]
         let mut qs = QScratch::new(k, q, pw);
+        #[cfg(not(all(feature = "std", target_arch = "x86_64")))]
+        let _ = tile;
         #[cfg(all(feature = "std", target_arch = "x86_64"))]
-        if k.get() == Kernels::Avx2 {
+        if tile && k.get() == Kernels::Avx2 {
             qs.tiles = crate::tiled_i4::Tiles::new(model.linears().filter_map(|l| l.tiled()));
         }
         let beams = model.arch().beams as usize;

@@ -71,6 +71,11 @@ fn steps_never_allocate() {
             let portable = Policy::with_kernels(&model, &mut ws, Kernels::Portable).unwrap();
             assert_eq!(portable.heap_bytes(), 0);
         }
+        // Nor does `without_heap` with the detected kernels (what the C API makes).
+        {
+            let fast = Policy::without_heap(&model, &mut ws, Kernels::detect()).unwrap();
+            assert_eq!((fast.heap_bytes(), fast.kernels()), (0, Kernels::detect()));
+        }
         assert_eq!(
             ALLOCS.load(Ordering::SeqCst),
             made,
