@@ -9,7 +9,7 @@ use std::hint::black_box;
 use std::sync::Arc;
 
 use criterion::{criterion_group, criterion_main, Criterion, Throughput};
-use vxs_trainer::sim::{BuiltinEnv, Env, EnvConfig, Pose, VecEnv, World};
+use vxs_sim::{BuiltinEnv, Env, EnvConfig, Pose, VecEnv, World};
 
 fn poses(world: &Arc<World>, n: usize) -> Vec<Pose> {
     let mut env = Env::new(Arc::clone(world), EnvConfig::default()).unwrap();

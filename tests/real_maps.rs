@@ -1,4 +1,4 @@
-//! Maps made by SLAM (trainer/maps/real/): every image format map_server reads, map
+//! Maps made by SLAM (sim/maps/real/): every image format map_server reads, map
 //! hygiene, and frontier exploration leaving its start room.
 
 use std::path::{Path, PathBuf};
@@ -11,9 +11,7 @@ use vxs_trainer::sim::{
 };
 
 fn real(name: &str) -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR"))
-        .join("trainer/maps/real")
-        .join(name)
+    Path::new(vxs_trainer::sim::builtin::REAL_MAPS_DIR).join(name)
 }
 
 fn tmpdir(name: &str) -> PathBuf {

@@ -2,7 +2,7 @@
 
 use std::sync::Arc;
 
-use vxs_trainer::sim::{
+use vxs_sim::{
     episode_seed, BuiltinEnv, Env, EnvConfig, EnvError, ObstacleConfig, OccupancyMap, Pose,
     RewardTerms, RobotConfig, VecEnv, World,
 };

@@ -2,7 +2,7 @@
 
 use std::sync::Arc;
 
-use vxs_trainer::sim::{Circle, Env, EnvConfig, OccupancyMap, Pose, World};
+use vxs_sim::{Circle, Env, EnvConfig, OccupancyMap, Pose, World};
 
 /// A `w x h` m map at `res` with everything blocked whose cell centre satisfies `blocked`.
 fn map_from(w: f64, h: f64, res: f64, blocked: impl Fn(f64, f64) -> bool) -> OccupancyMap {
@@ -118,10 +118,7 @@ fn first_scan_of_a_convex_room_explores_all_of_it() {
 #[test]
 fn fast_scan_agrees_with_the_cell_by_cell_traversal() {
     // `scan` jumps through open space; `scan_explore` walks every cell. Same ranges.
-    for env in [
-        vxs_trainer::sim::BuiltinEnv::Maze,
-        vxs_trainer::sim::BuiltinEnv::Complex,
-    ] {
+    for env in [vxs_sim::BuiltinEnv::Maze, vxs_sim::BuiltinEnv::Complex] {
         let world = Arc::new(World::new(Arc::new(env.load_map().unwrap()), 0.5).unwrap());
         let mut env = Env::new(Arc::clone(&world), EnvConfig::default()).unwrap();
         let mut ex = world.new_explored();

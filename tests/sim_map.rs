@@ -3,8 +3,8 @@
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
 
-use vxs_trainer::sim::mapgen;
-use vxs_trainer::sim::{BuiltinEnv, OccupancyMap, World};
+use vxs_sim::mapgen;
+use vxs_sim::{BuiltinEnv, OccupancyMap, World};
 
 fn tmpdir(name: &str) -> PathBuf {
     let d = std::env::temp_dir().join(format!("vxs-map-{name}-{}", std::process::id()));

@@ -1,6 +1,6 @@
 //! Metrics on a constructed trajectory and the aggregation.
 
-use vxs_trainer::metrics::{mean_ci95, t975, EpisodeRecorder, Summary, EES_MIN_PATH_M};
+use vxs_sim::metrics::{mean_ci95, t975, EpisodeRecorder, Summary, EES_MIN_PATH_M};
 
 #[test]
 fn metrics_of_a_constructed_trajectory() {

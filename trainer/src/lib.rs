@@ -1,4 +1,7 @@
-//! vxs-trainer: LiDAR simulator, DREAMer-VXS world model and agent, baselines, evaluation.
+//! vxs-trainer: DREAMer-VXS world model and agent, baselines, evaluation.
+//!
+//! The simulator and the exploration metrics are the crate `vxs-sim` (no neural-network
+//! dependencies), re-exported here as [`sim`] and [`metrics`].
 
 pub mod agent;
 pub mod bag;
@@ -11,7 +14,6 @@ pub mod episode;
 pub mod experiment;
 pub mod figure;
 pub mod interrupt;
-pub mod metrics;
 pub mod nn;
 pub mod ops;
 pub mod policy;
@@ -19,7 +21,9 @@ pub mod render;
 pub mod replay;
 pub mod rng;
 pub mod run_log;
-pub mod sim;
 pub mod trained;
 pub mod tuning;
 pub mod wm;
+
+pub use vxs_sim as sim;
+pub use vxs_sim::metrics;

@@ -41,7 +41,7 @@ pub struct EvalArgs {
     #[arg(long, value_name = "DIR")]
     pub out: Option<PathBuf>,
     /// Evaluate on every map of a suite, one table row per map, instead of one map:
-    /// `real-maps` (the SLAM maps in trainer/maps/real/) or `paper` (simple, complex, maze,
+    /// `real-maps` (the SLAM maps in sim/maps/real/) or `paper` (simple, complex, maze,
     /// dynamic). With --out: DIR/MAP/metrics.json, DIR/MAP/trajectories.png, DIR/suite.json.
     #[arg(long, value_name = "SUITE", conflicts_with_all = ["map", "env", "generated", "maps"])]
     pub suite: Option<Suite>,
@@ -53,14 +53,14 @@ pub struct EvalArgs {
 /// The evaluation suites of `vxs eval --suite`.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
 pub enum Suite {
-    /// The maps made by SLAM on real robots, shipped in trainer/maps/real/.
+    /// The maps made by SLAM on real robots, shipped in sim/maps/real/.
     RealMaps,
     /// The four built-in maps of the paper.
     Paper,
 }
 
-/// Where the real-maps suite lives (the trainer crate's `maps/real/`).
-pub const REAL_MAPS_DIR: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/maps/real");
+/// Where the real-maps suite lives (the sim crate's `maps/real/`).
+pub const REAL_MAPS_DIR: &str = crate::sim::builtin::REAL_MAPS_DIR;
 
 /// The map files (`*.yaml`, sorted) of the real-maps suite.
 pub fn real_map_files() -> Result<Vec<PathBuf>, CliError> {

@@ -83,7 +83,7 @@ pub enum Command {
         /// Seed of the generated family (as `vxs train --map-seed`).
         #[arg(long, default_value_t = 0, requires = "generated")]
         seed: u64,
-        /// Output directory (required with --generated; else trainer/maps).
+        /// Output directory (required with --generated; else sim/maps).
         #[arg(long, value_name = "DIR")]
         out: Option<PathBuf>,
     },
@@ -369,7 +369,7 @@ pub fn run(cli: Cli) -> Result<(), CliError> {
             generated: None,
             out,
             ..
-        } => make_maps(&out.unwrap_or_else(|| PathBuf::from("trainer/maps"))),
+        } => make_maps(&out.unwrap_or_else(|| PathBuf::from("sim/maps"))),
     }
 }
 

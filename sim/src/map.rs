@@ -408,7 +408,8 @@ pub fn encode_yaml(image: &str, map: &OccupancyMap) -> String {
 }
 
 /// What unknown cells (grey in a SLAM map) become.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize, clap::ValueEnum)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[cfg_attr(feature = "clap", derive(clap::ValueEnum))]
 #[serde(rename_all = "kebab-case")]
 pub enum UnknownAs {
     /// Blocked, like walls (map_server's and the default reading: drive only where known free).
@@ -422,7 +423,8 @@ pub enum UnknownAs {
 }
 
 /// Where episodes may start.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize, clap::ValueEnum)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[cfg_attr(feature = "clap", derive(clap::ValueEnum))]
 #[serde(rename_all = "kebab-case")]
 pub enum StartRegion {
     /// Any cell with the start clearance (the default).
@@ -472,7 +474,7 @@ impl MapHygiene {
 }
 
 /// Offsets `(dx, dy)` of a grid cell's 8 neighbours, the 4 straight ones first.
-pub(crate) const N8: [(isize, isize); 8] = [
+pub const N8: [(isize, isize); 8] = [
     (1, 0),
     (-1, 0),
     (0, 1),

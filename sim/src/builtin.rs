@@ -1,10 +1,14 @@
-//! The four built-in environments. Their maps ship as map_server files in `trainer/maps/`
+//! The four built-in environments. Their maps ship as map_server files in `sim/maps/`
 //! (embedded in the binary, parsed by the same loader as user maps).
 
 use std::path::Path;
 use std::str::FromStr;
 
 use super::map::{parse_yaml, MapError, OccupancyMap};
+
+/// The maps made by SLAM on real robots that ship with this crate's source, `maps/real/`
+/// (sources and licences in its README). They are files, not embedded.
+pub const REAL_MAPS_DIR: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/maps/real");
 
 /// Moving obstacles on the Dynamic map.
 pub const DYNAMIC_OBSTACLES: usize = 6;
@@ -43,28 +47,28 @@ impl BuiltinEnv {
             0
         }
     }
-    /// The embedded YAML and PGM (file names as in `trainer/maps/`).
+    /// The embedded YAML and PGM (file names as in `sim/maps/`).
     fn files(self) -> (&'static str, &'static str, &'static [u8]) {
         match self {
             Self::Simple => (
                 "simple.yaml",
-                include_str!("../../maps/simple.yaml"),
-                include_bytes!("../../maps/simple.pgm"),
+                include_str!("../maps/simple.yaml"),
+                include_bytes!("../maps/simple.pgm"),
             ),
             Self::Complex => (
                 "complex.yaml",
-                include_str!("../../maps/complex.yaml"),
-                include_bytes!("../../maps/complex.pgm"),
+                include_str!("../maps/complex.yaml"),
+                include_bytes!("../maps/complex.pgm"),
             ),
             Self::Maze => (
                 "maze.yaml",
-                include_str!("../../maps/maze.yaml"),
-                include_bytes!("../../maps/maze.pgm"),
+                include_str!("../maps/maze.yaml"),
+                include_bytes!("../maps/maze.pgm"),
             ),
             Self::Dynamic => (
                 "dynamic.yaml",
-                include_str!("../../maps/dynamic.yaml"),
-                include_bytes!("../../maps/complex.pgm"),
+                include_str!("../maps/dynamic.yaml"),
+                include_bytes!("../maps/complex.pgm"),
             ),
         }
     }

@@ -433,7 +433,7 @@ fn axis(p: f64, d: f64) -> (isize, f64, f64) {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::sim::{BuiltinEnv, Env, EnvConfig, World};
+    use crate::{BuiltinEnv, Env, EnvConfig, World};
     use std::sync::Arc;
 
     /// The march plus coarse marking must give the fine walk's ranges and exactly its set

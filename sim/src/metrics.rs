@@ -4,7 +4,7 @@ use std::collections::BTreeMap;
 
 use serde::Serialize;
 
-use crate::sim::{Env, Step};
+use crate::{Env, Step};
 
 /// Discount for `discounted_return`.
 pub const GAMMA: f64 = 0.99;

@@ -1,8 +1,25 @@
-//! The LiDAR exploration simulator of docs/design.md §1.
+//! vxs-sim: the 2D LiDAR exploration simulator of DREAMer-VXS (docs/design.md §1) and the
+//! exploration metrics of §3, without the trainer's neural-network stack.
 //!
 //! [`World`] holds what is shared per map (grid, ray caster, start cells); [`Env`] is one
 //! robot with Gymnasium-style `reset(seed)` / `step(action)`; [`VecEnv`] steps many in
-//! parallel. See `docs/simulator.md`.
+//! parallel; [`metrics`] turns episodes into the paper's numbers. Maps come from
+//! [`BuiltinEnv`] (simple / complex / maze / dynamic, embedded), map_server files
+//! ([`OccupancyMap::load`]), the floor-plan generator ([`floorplan`]) or a [`MapPool`].
+//! See `docs/simulator.md`.
+//!
+//! ```
+//! use std::sync::Arc;
+//! use vxs_sim::{BuiltinEnv, Env, EnvConfig, World, START_CLEARANCE};
+//!
+//! let map = Arc::new(BuiltinEnv::Simple.load_map().unwrap());
+//! let world = Arc::new(World::new(map, START_CLEARANCE).unwrap());
+//! let mut env = Env::new(world, EnvConfig::default()).unwrap();
+//! let scan = env.reset(7).unwrap();
+//! assert_eq!(scan.len(), vxs_sim::NUM_BEAMS);
+//! let step = env.step([0.3, 0.0]).unwrap(); // [v m/s, w rad/s], clamped to the limits
+//! assert!(step.info.coverage > 0.0);
+//! ```
 
 pub mod builtin;
 pub mod env;
@@ -12,6 +29,7 @@ pub mod lidar;
 pub mod map;
 pub mod map_image;
 pub mod mapgen;
+pub mod metrics;
 pub mod obstacles;
 pub mod pool;
 pub mod reward;

@@ -18,7 +18,7 @@ pub(super) fn label(w: usize, h: usize, ok: &[bool]) -> (Vec<u32>, Vec<usize>) {
         let mut n = 0;
         while let Some(c) = stack.pop() {
             n += 1;
-            for d in crate::sim::map::neighbours4(c, w, h) {
+            for d in crate::map::neighbours4(c, w, h) {
                 if ok[d] && lab[d] == 0 {
                     lab[d] = id;
                     stack.push(d);

@@ -1,5 +1,5 @@
 //! Deterministic generator of the four built-in maps (`vxs make-maps` writes them to
-//! `trainer/maps/`; a test checks the committed files still match this code).
+//! `sim/maps/`; a test checks the committed files still match this code).
 //!
 //! Maps are carved: start fully blocked, cut free rectangles (rooms, corridors), then put
 //! furniture back. All sizes in metres; cells are 0.05 m.
