@@ -888,7 +888,7 @@ unsafe fn tiles_i4<const NB: usize>(
 
 /// A 32-byte aligned stack buffer.
 #[repr(C, align(32))]
-struct Align32<T>(T);
+pub(crate) struct Align32<T>(pub(crate) T);
 
 /// One row's 64 int4 weights at `p` (32 bytes; only the first 16, the upper half read as
 /// zero, unless `full`) times the even (`e`) and odd (`o`) inputs: sixteen i16 lanes,
@@ -1232,7 +1232,7 @@ fn scales4(s: Scales<'_>, i: usize, stride: usize) -> __m128 {
 /// Sum of the eight i32 lanes.
 #[inline]
 #[target_feature(enable = "avx2")]
-fn hsum(a: __m256i) -> i32 {
+pub(crate) fn hsum(a: __m256i) -> i32 {
     let s = _mm_add_epi32(_mm256_castsi256_si128(a), _mm256_extracti128_si256::<1>(a));
     let s = _mm_add_epi32(s, _mm_shuffle_epi32::<0b01_00_11_10>(s));
     let s = _mm_add_epi32(s, _mm_shuffle_epi32::<0b10_11_00_01>(s));

@@ -78,16 +78,11 @@ impl<'a> Linear<'a> {
     pub fn forward(&self, x: &[f32], y: &mut [f32], qs: &mut QScratch<'_>) -> usize {
         match self.w {
             Weights::F32(w) => self.forward_f32(w, x, y, qs.k),
-            #[cfg(all(feature = "std", target_arch = "x86_64"))]
-            Weights::Int4 { q, .. } if qs.tiles.find(q).is_some() => {
-                if let Some(done) = self.forward_tiled(q, x, y, qs) {
+            _ => {
+                #[cfg(all(feature = "std", target_arch = "x86_64"))]
+                if let Some(done) = self.forward_tiled(x, y, qs) {
                     return done;
                 }
-                let k = qs.k;
-                let (q, p, sx) = qs.load(x, self.packing());
-                self.forward_q(q, p, sx, y, k)
-            }
-            _ => {
                 let k = qs.k;
                 let (q, p, sx) = qs.load(x, self.packing());
                 self.forward_q(q, p, sx, y, k)
@@ -205,16 +200,18 @@ impl<'a> Linear<'a> {
     }
 
     /// int4 through the layer's tiled copy (`tiled_i4`), then the same `y * sx + b` as
-    /// [`Linear::forward_q`]; `None` where the copy does not take the shapes.
+    /// [`Linear::forward_q`]; `None` (nothing quantised, unless the copy then refuses)
+    /// where the layer has no copy or the shapes do not match.
     #[cfg(all(feature = "std", target_arch = "x86_64"))]
-    fn forward_tiled(
-        &self,
-        q: &[u8],
-        x: &[f32],
-        y: &mut [f32],
-        qs: &mut QScratch<'_>,
-    ) -> Option<usize> {
-        if qs.k.get() != Kernels::Avx2 || x.len() != self.cols || y.len() != self.rows {
+    fn forward_tiled(&self, x: &[f32], y: &mut [f32], qs: &mut QScratch<'_>) -> Option<usize> {
+        let Weights::Int4 { q, .. } = self.w else {
+            return None;
+        };
+        if qs.k.get() != Kernels::Avx2
+            || x.len() != self.cols
+            || y.len() != self.rows
+            || qs.tiles.find(q).is_none()
+        {
             return None;
         }
         let (xq, sx, tiles) = qs.load_tiled(x);

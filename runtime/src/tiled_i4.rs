@@ -20,14 +20,13 @@
 
 use core::arch::x86_64::{
     __m256, _mm256_add_epi16, _mm256_add_epi32, _mm256_add_ps, _mm256_and_si256,
-    _mm256_castsi256_si128, _mm256_cvtepi32_ps, _mm256_extracti128_si256, _mm256_load_ps,
-    _mm256_load_si256, _mm256_loadu_si256, _mm256_madd_epi16, _mm256_maddubs_epi16, _mm256_mul_ps,
-    _mm256_set1_epi16, _mm256_set1_epi32, _mm256_set1_epi8, _mm256_setzero_ps,
-    _mm256_setzero_si256, _mm256_srli_epi16, _mm256_storeu_ps, _mm256_sub_epi32, _mm_add_epi32,
-    _mm_cvtsi128_si32, _mm_shuffle_epi32,
+    _mm256_cvtepi32_ps, _mm256_load_ps, _mm256_load_si256, _mm256_loadu_si256, _mm256_madd_epi16,
+    _mm256_maddubs_epi16, _mm256_mul_ps, _mm256_set1_epi16, _mm256_set1_epi32, _mm256_set1_epi8,
+    _mm256_setzero_ps, _mm256_setzero_si256, _mm256_srli_epi16, _mm256_storeu_ps, _mm256_sub_epi32,
 };
 use std::vec::Vec;
 
+use crate::avx2::Align32;
 use crate::scales::{i4_layout, Scales};
 
 /// Rows per tile (the f32 lanes of one vector).
@@ -328,19 +327,9 @@ fn group_excess(x: &[i8], group: usize, out: &mut [i32]) {
                 _mm256_madd_epi16(_mm256_maddubs_epi16(ones8, v), ones16),
             );
         }
-        let s = _mm_add_epi32(
-            _mm256_castsi256_si128(acc),
-            _mm256_extracti128_si256::<1>(acc),
-        );
-        let s = _mm_add_epi32(s, _mm_shuffle_epi32::<0b01_00_11_10>(s));
-        let s = _mm_add_epi32(s, _mm_shuffle_epi32::<0b10_11_00_01>(s));
-        *e = 8 * _mm_cvtsi128_si32(s);
+        *e = 8 * crate::avx2::hsum(acc);
     }
 }
-
-/// A 32-byte aligned stack buffer.
-#[repr(C, align(32))]
-struct Align32<T>(T);
 
 /// The tiled copies of a model's int4 layers (empty unless the policy runs
 /// `Kernels::Avx2`), found by the address of the file's weights.
